@@ -1,0 +1,17 @@
+"""One exception class per kind of failure of the science core."""
+
+
+class KickError(Exception):
+    """Base class of every error kick_ros raises on bad input or a failed run."""
+
+
+class ParameterError(KickError, ValueError):
+    """A robot or contact parameter is missing, unknown, of the wrong type or out of range."""
+
+
+class PlanError(KickError, ValueError):
+    """A kick plan is malformed: missing key, wrong shape, non-finite number, out of range."""
+
+
+class SimulationError(KickError, RuntimeError):
+    """The integrator could not finish a kick (step budget, event storm, non-finite state)."""
