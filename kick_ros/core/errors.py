@@ -15,3 +15,11 @@ class PlanError(KickError, ValueError):
 
 class SimulationError(KickError, RuntimeError):
     """The integrator could not finish a kick (step budget, event storm, non-finite state)."""
+
+
+class OptimizerSettingsError(KickError, ValueError):
+    """Optimizer settings or a preset file are malformed: unknown key, wrong type, out of range."""
+
+
+class EvaluatorError(KickError, RuntimeError):
+    """A batch evaluator broke its contract (wrong length, missing field, non-finite cost)."""
