@@ -26,8 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .model import (FREE, N_MECH, N_STATE, SLIDE_NEG, SLIDE_POS, STICK, cog_velocity_y,
-                    cog_y, dynamics, toe)
+from .model import (FREE, N_MECH, N_STATE, N_WORK, SLIDE_NEG, SLIDE_POS, STICK, cog_velocity_y,
+                    cog_y, dynamics, dynamics_ws, toe)
 
 __all__ = ["integrate", "UNDECIDED", "TORQUE_FOURIER", "TORQUE_CONSTANT", "STATUS", "STAT",
            "N_STATS"]
@@ -67,31 +67,41 @@ _P = np.array([
     [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
 
 _THETAS = np.array([0.25, 0.5, 0.75, 1.0])
+# Scratch layout of the integrator's buffer: state, interpolation weights, accelerations, work.
+_ACC = N_STATE + 8
+_WS = _ACC + 4
+_BUF = _WS + N_WORK
 _MAX_EVENTS_AT_ONCE = 16
 _SLIP_EPS = 1e-12  # m/s: a slip speed below this at a contact start counts as zero
 
 
 @njit(cache=True)
-def torque_at(t, tk, tf, A, tconst, out):
-    """Joint torques at time t: Fourier sine plan on [0, t_f) (zero after) or a constant."""
+def torque3(t, tk, tf, A, tconst):
+    """Joint torques (ankle, knee, hip) in N m at time t: Fourier sine plan on [0, t_f)
+    (zero after) or a constant."""
     if tk == TORQUE_CONSTANT:
-        out[0] = tconst[0]; out[1] = tconst[1]; out[2] = tconst[2]
-        return
-    out[0] = 0.0; out[1] = 0.0; out[2] = 0.0
+        return tconst[0], tconst[1], tconst[2]
     if t <= 0.0 or t >= tf:
-        return
+        return 0.0, 0.0, 0.0
     x = math.pi * t / tf
-    s1 = math.sin(x)
     c2 = 2.0 * math.cos(x)
     s_prev = 0.0
-    s_cur = s1
+    s_cur = math.sin(x)
+    t0 = 0.0; t1 = 0.0; t2 = 0.0
     for j in range(A.shape[0]):
-        out[0] += A[j, 0] * s_cur
-        out[1] += A[j, 1] * s_cur
-        out[2] += A[j, 2] * s_cur
+        t0 += A[j, 0] * s_cur
+        t1 += A[j, 1] * s_cur
+        t2 += A[j, 2] * s_cur
         s_next = c2 * s_cur - s_prev  # sin((j+2)x) from the Chebyshev recurrence
         s_prev = s_cur
         s_cur = s_next
+    return t0, t1, t2
+
+
+@njit(cache=True)
+def torque_at(t, tk, tf, A, tconst, out):
+    """:func:`torque3` into the array ``out`` (3,)."""
+    out[0], out[1], out[2] = torque3(t, tk, tf, A, tconst)
 
 
 @njit(cache=True)
@@ -106,29 +116,26 @@ def torque_rate_at_zero(tf, A, out):
 
 
 @njit(cache=True)
-def rhs(t, x, mode, pre, tk, tf, A, tconst, dx):
-    """Time derivative of the 12-entry state; returns (f_N, f_T)."""
-    tau = np.empty(3)
-    torque_at(t, tk, tf, A, tconst, tau)
-    acc = np.empty(4)
-    fN, fT, _ = dynamics(x, tau, mode, pre, acc)
+def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
+    """Time derivative of the 12-entry state (``ws``: scratch of N_WORK); returns (f_N, f_T)."""
+    tau0, tau1, tau2 = torque3(t, tk, tf, A, tconst)
+    fN, fT, _ = dynamics_ws(x, tau0, tau1, tau2, mode, pre, dx[4:8], ws)
     for i in range(4):
         dx[i] = x[4 + i]
-        dx[4 + i] = acc[i]
-    dx[8] = tau[0] * (x[5] - x[6]) + tau[1] * (x[6] - x[7]) + tau[2] * x[7]
+    dx[8] = tau0 * (x[5] - x[6]) + tau1 * (x[6] - x[7]) + tau2 * x[7]
     if mode == FREE:
         dx[9] = 0.0
     else:
         l1 = pre[13]; l2 = pre[14]; l3 = pre[15]
         dgT = l1 * math.cos(x[1]) * x[5] + l2 * math.cos(x[2]) * x[6] + l3 * math.cos(x[3]) * x[7]
         dx[9] = fT * dgT
-    dx[10] = tau[0] * tau[0] + tau[1] * tau[1] + tau[2] * tau[2]
+    dx[10] = tau0 * tau0 + tau1 * tau1 + tau2 * tau2
     dx[11] = fN
     return fN, fT
 
 
 @njit(cache=True)
-def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol):
+def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws):
     """One Dormand-Prince step from (t, x) with K[0] = f(t, x) given; returns the error norm."""
     for s in range(1, 6):
         for i in range(N_STATE):
@@ -136,13 +143,13 @@ def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol):
             for j in range(s):
                 v += h * _A[s, j] * K[j, i]
             xs[i] = v
-        rhs(t + _C[s] * h, xs, mode, pre, tk, tf, A, tconst, K[s])
+        rhs(t + _C[s] * h, xs, mode, pre, tk, tf, A, tconst, K[s], ws)
     for i in range(N_STATE):
         v = x[i]
         for j in range(6):
             v += h * _B[j] * K[j, i]
         xnew[i] = v
-    rhs(t + h, xnew, mode, pre, tk, tf, A, tconst, K[6])
+    rhs(t + h, xnew, mode, pre, tk, tf, A, tconst, K[6], ws)
     acc = 0.0
     for i in range(N_MECH):  # quadratures are not error-controlled
         e = 0.0
@@ -156,8 +163,11 @@ def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol):
 
 @njit(cache=True)
 def _interp(x, h, K, theta, out, n):
-    """Dense output (4th order) of the first n state entries at fraction theta of the step."""
-    b = np.empty(7)
+    """Dense output (4th order) of the first n state entries at fraction theta of the step.
+
+    ``out`` needs N_STATE + 7 entries: the weights go after the state.
+    """
+    b = out[N_STATE:N_STATE + 7]
     t2 = theta * theta
     for j in range(7):
         b[j] = theta * _P[j, 0] + t2 * _P[j, 1] + t2 * theta * _P[j, 2] + t2 * t2 * _P[j, 3]
@@ -180,10 +190,9 @@ def _event_value(kind, theta, x, h, K, t0, mode, pre, tk, tf, A, tconst, buf):
         if kind == 1:
             return dgN
         return dgT if mode == SLIDE_POS else -dgT
-    tau = np.empty(3)
-    torque_at(t0 + theta * h, tk, tf, A, tconst, tau)
-    acc = np.empty(4)
-    fN, fT, fstick = dynamics(buf, tau, STICK, pre, acc)
+    tau0, tau1, tau2 = torque3(t0 + theta * h, tk, tf, A, tconst)
+    fN, fT, fstick = dynamics_ws(buf, tau0, tau1, tau2, STICK, pre, buf[_ACC:_ACC + 4],
+                                 buf[_WS:_WS + N_WORK])
     return pre[20] * fN - abs(fstick)
 
 
@@ -368,7 +377,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     K = np.empty((7, N_STATE))
     xs_buf = np.empty(N_STATE)
     xnew = np.empty(N_STATE)
-    buf = np.empty(N_STATE)
+    buf = np.empty(_BUF)
+    ws = buf[_WS:_WS + N_WORK]
     gv = np.empty(4)
     dgv = np.empty(4)
     ev = np.empty(4)
@@ -378,7 +388,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         if mode != FREE:
             stats[4] = t
             stats[16] = 1.0
-    fN, fT = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0])
+    fN, fT = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
     h = h0 if h0 > 0.0 else 1e-6
     n_steps = 0
     events_here = 0
@@ -403,7 +413,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         if t + h >= stop:
             h = stop - t
             at_stop = True
-        err = _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol)
+        err = _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws)
         n_steps += 1
         if not (err <= 1.0):
             if not math.isfinite(err) and h < 1e-13:
@@ -452,10 +462,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 for s in range(4):
                     ev[s] = _event_value(3, _THETAS[s], x, h, K, t, mode, pre, tk, tf, A,
                                          tconst, buf)
-                acc0 = np.empty(4)
-                tau0 = np.empty(3)
-                torque_at(t, tk, tf, A, tconst, tau0)
-                fN0, _, fs0 = dynamics(x, tau0, STICK, pre, acc0)
+                q0, q1, q2 = torque3(t, tk, tf, A, tconst)
+                fN0, _, fs0 = dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
                 th3 = _first_crossing(3, False, ev, max(pre[20] * fN0 - abs(fs0), 0.0), x, h,
                                       K, t, mode, pre, tk, tf, A, tconst, buf, min(th_ev, 1.0))
             else:
@@ -515,7 +523,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         # ---- an event at theta = th_ev: recompute the state there by a shorter step ----
         he = th_ev * h
         if he > 0.0:
-            _rk_step(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol)
+            _rk_step(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws)
             for i in range(N_STATE):
                 x[i] = xnew[i]
         te = t + he
@@ -560,7 +568,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             acc = np.empty(4)
             fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
             mode = SLIDE_NEG if fstick > 0.0 else SLIDE_POS
-        rhs(t, x, mode, pre, tk, tf, A, tconst, K[0])
+        rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
     if status == 0:
         for i in range(N_STATE):
             if not math.isfinite(x[i]):

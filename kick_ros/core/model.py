@@ -29,7 +29,7 @@ from numba import njit
 from .params import RobotParams
 
 __all__ = [
-    "precompute", "initial_state", "dynamics", "toe", "cog_y", "cog_velocity_y",
+    "precompute", "initial_state", "dynamics", "dynamics_ws", "N_WORK", "toe", "cog_y", "cog_velocity_y",
     "kinetic_energy", "joint_reactions", "body_points", "body_cogs",
     "joint_from_absolute", "absolute_from_joint", "N_STATE", "N_MECH", "QUAD",
     "FREE", "SLIDE_POS", "SLIDE_NEG", "STICK",
@@ -84,31 +84,45 @@ def initial_state(params: RobotParams, phi0) -> np.ndarray:
     return x
 
 
+#: Size of the scratch vector the compiled dynamics work in (no heap allocation per call).
+N_WORK = 64
+
+
 @njit(cache=True)
-def _solve4(M, rhs, out):
-    """Solve the 4x4 symmetric positive definite system ``M out = rhs`` (Cholesky)."""
-    L = np.zeros((4, 4))
+def _solve4(ws, m0, r0, o0):
+    """Solve ``M out = rhs`` for the 4x4 SPD matrix at ws[m0:m0+16] (Cholesky, in place).
+
+    The right-hand side is ws[r0:r0+4], the solution goes to ws[o0:o0+4]; the factor
+    overwrites the lower triangle of M, so several right-hand sides reuse it
+    (:func:`_solve4_again`).
+    """
     for j in range(4):
-        d = M[j, j]
+        d = ws[m0 + 5 * j]
         for k in range(j):
-            d -= L[j, k] * L[j, k]
-        L[j, j] = math.sqrt(d)
+            d -= ws[m0 + 4 * j + k] ** 2
+        d = math.sqrt(d)
+        ws[m0 + 5 * j] = d
         for i in range(j + 1, 4):
-            v = M[i, j]
+            v = ws[m0 + 4 * i + j]
             for k in range(j):
-                v -= L[i, k] * L[j, k]
-            L[i, j] = v / L[j, j]
-    y = np.zeros(4)
+                v -= ws[m0 + 4 * i + k] * ws[m0 + 4 * j + k]
+            ws[m0 + 4 * i + j] = v / d
+    _solve4_again(ws, m0, r0, o0)
+
+
+@njit(cache=True)
+def _solve4_again(ws, m0, r0, o0):
+    """Forward and back substitution with the Cholesky factor left by :func:`_solve4`."""
     for i in range(4):
-        v = rhs[i]
+        v = ws[r0 + i]
         for k in range(i):
-            v -= L[i, k] * y[k]
-        y[i] = v / L[i, i]
+            v -= ws[m0 + 4 * i + k] * ws[o0 + k]
+        ws[o0 + i] = v / ws[m0 + 5 * i]
     for i in range(3, -1, -1):
-        v = y[i]
+        v = ws[o0 + i]
         for k in range(i + 1, 4):
-            v -= L[k, i] * out[k]
-        out[i] = v / L[i, i]
+            v -= ws[m0 + 4 * k + i] * ws[o0 + k]
+        ws[o0 + i] = v / ws[m0 + 5 * i]
 
 
 @njit(cache=True)
@@ -127,21 +141,27 @@ def dynamics(x, tau, mode, pre, acc):
         ``(f_N, f_T, f_stick)``: wall force on the toe in N (normal, tangential) and the
         tangential force that would keep the toe's slip speed constant (N; 0 when FREE).
     """
+    ws = np.empty(N_WORK)
+    return dynamics_ws(x, tau[0], tau[1], tau[2], mode, pre, acc, ws)
+
+
+@njit(cache=True)
+def dynamics_ws(x, tau0, tau1, tau2, mode, pre, acc, ws):
+    """:func:`dynamics` working in the scratch vector ``ws`` (N_WORK,): the integrator's form."""
     s1 = math.sin(x[1]); s2 = math.sin(x[2]); s3 = math.sin(x[3])
     c1 = math.cos(x[1]); c2 = math.cos(x[2]); c3 = math.cos(x[3])
     sn = (s1, s2, s3)
     cs = (c1, c2, c3)
     w = (x[5], x[6], x[7])
-    M = np.empty((4, 4))
-    Q = np.empty(4)
-    M[0, 0] = pre[_MTOT]
+    M, R, U = 0, 16, 20  # M (4x4), right-hand side and solution blocks of ws
+    ws[M] = pre[_MTOT]
     b0 = 0.0
     for k in range(3):
         Dk = pre[_D + k]
-        M[0, k + 1] = Dk * sn[k]
-        M[k + 1, 0] = Dk * sn[k]
+        ws[M + k + 1] = Dk * sn[k]
+        ws[M + 4 * (k + 1)] = Dk * sn[k]
         b0 += Dk * cs[k] * w[k] * w[k]
-    Q[0] = -b0
+    ws[R] = -b0
     for j in range(3):
         bj = 0.0
         for k in range(3):
@@ -149,33 +169,35 @@ def dynamics(x, tau, mode, pre, acc):
             # cos/sin(phi_j - phi_k) from the products, no extra transcendental calls
             cjk = cs[j] * cs[k] + sn[j] * sn[k]
             sjk = sn[j] * cs[k] - cs[j] * sn[k]
-            M[j + 1, k + 1] = Cjk * cjk
+            ws[M + 4 * (j + 1) + k + 1] = Cjk * cjk
             bj += Cjk * sjk * w[k] * w[k]
-        M[j + 1, j + 1] += pre[_I + j]
-        Q[j + 1] = -bj
-    Q[1] += tau[0]
-    Q[2] += tau[1] - tau[0]
-    Q[3] += tau[2] - tau[1]
+        ws[M + 5 * (j + 1)] += pre[_I + j]
+        ws[R + j + 1] = -bj
+    ws[R + 1] += tau0
+    ws[R + 2] += tau1 - tau0
+    ws[R + 3] += tau2 - tau1
     fN = 0.0
     fT = 0.0
     fstick = 0.0
     if mode == FREE:
-        _solve4(M, Q, acc)
+        _solve4(ws, M, R, U)
+        for i in range(4):
+            acc[i] = ws[U + i]
         return fN, fT, fstick
     l1 = pre[_L]; l2 = pre[_L + 1]; l3 = pre[_L + 2]
     g = x[0] - (l1 * c1 + l2 * c2 + l3 * c3)
     fN = -pre[_K] * g
-    Q[0] += fN
-    Q[1] += l1 * s1 * fN
-    Q[2] += l2 * s2 * fN
-    Q[3] += l3 * s3 * fN
-    _solve4(M, Q, acc)
-    Jx = np.empty(4)
-    Jx[0] = 0.0; Jx[1] = l1 * c1; Jx[2] = l2 * c2; Jx[3] = l3 * c3
-    u = np.empty(4)
-    _solve4(M, Jx, u)
-    wJ = Jx[1] * u[1] + Jx[2] * u[2] + Jx[3] * u[3]
-    a0 = (Jx[1] * acc[1] + Jx[2] * acc[2] + Jx[3] * acc[3]
+    ws[R] += fN
+    ws[R + 1] += l1 * s1 * fN
+    ws[R + 2] += l2 * s2 * fN
+    ws[R + 3] += l3 * s3 * fN
+    _solve4(ws, M, R, U)
+    # u = M^-1 Jx: the toe's tangential response to a unit tangential force
+    JX, UX = 24, 28
+    ws[JX] = 0.0; ws[JX + 1] = l1 * c1; ws[JX + 2] = l2 * c2; ws[JX + 3] = l3 * c3
+    _solve4_again(ws, M, JX, UX)
+    wJ = ws[JX + 1] * ws[UX + 1] + ws[JX + 2] * ws[UX + 2] + ws[JX + 3] * ws[UX + 3]
+    a0 = (ws[JX + 1] * ws[U + 1] + ws[JX + 2] * ws[U + 2] + ws[JX + 3] * ws[U + 3]
           - (l1 * s1 * w[0] * w[0] + l2 * s2 * w[1] * w[1] + l3 * s3 * w[2] * w[2]))
     fstick = -a0 / wJ
     if mode == STICK:
@@ -185,7 +207,7 @@ def dynamics(x, tau, mode, pre, acc):
     else:
         fT = pre[_MU] * fN
     for i in range(4):
-        acc[i] += u[i] * fT
+        acc[i] = ws[U + i] + ws[UX + i] * fT
     return fN, fT, fstick
 
 

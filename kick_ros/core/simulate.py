@@ -2,6 +2,7 @@
 leg driven step by step with commanded torques (the simulator node's engine)."""
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -14,17 +15,18 @@ from . import model
 from .errors import SimulationError
 from .integrator import (N_STATS, STAT, STATUS, TORQUE_CONSTANT, TORQUE_FOURIER, UNDECIDED,
                          integrate, torque_at)
-from .model import FREE, N_MECH, N_STATE, QUAD, STICK, precompute
+from .model import FREE, N_MECH, N_STATE, QUAD, STICK
+from .model import precompute as _precompute
 from .params import RobotParams
 from .plan import KickPlan
 
-__all__ = ["simulate", "KickResult", "Trajectory", "evaluate_batch", "BatchResult", "LegStepper",
+__all__ = ["simulate", "simulate_state", "KickResult", "Trajectory", "evaluate_batch", "BatchResult", "LegStepper",
            "DEFAULT_RTOL", "DEFAULT_ATOL", "DEFAULT_HORIZON_S", "design_vector", "plan_from_design"]
 
 #: Default tolerances (relative, absolute on m, rad, m/s, rad/s): chosen so the take-off
 #: velocity is converged to 1e-6 relative (test/test_convergence.py).
-DEFAULT_RTOL = 1e-9
-DEFAULT_ATOL = 1e-12
+DEFAULT_RTOL = 1e-8
+DEFAULT_ATOL = 1e-10
 #: The paper plots to 0.2 s and quotes G_y(0.2); a take-off later than this counts as none.
 DEFAULT_HORIZON_S = 0.2
 #: Largest step in s: keeps the per-step scan for grazing dips on a resolved trajectory.
@@ -132,6 +134,14 @@ class KickResult:
             "impulse", "horizon", "status", "n_steps", "n_rejected", "n_events")}
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                 for k, v in out.items()}
+
+
+@functools.lru_cache(maxsize=64)
+def precompute(params: RobotParams) -> np.ndarray:
+    """Cached :func:`kick_ros.core.model.precompute` (parameters are immutable)."""
+    pre = _precompute(params)
+    pre.setflags(write=False)
+    return pre
 
 
 def _full_state(params: RobotParams, phi0) -> np.ndarray:
@@ -433,3 +443,34 @@ class LegStepper:
     def cog_y(self) -> float:
         """G_y of the whole leg in m."""
         return float(model.cog_y(self.state, self._pre))
+
+
+def simulate_state(x0, duration: float, *, tau=(0.0, 0.0, 0.0),
+                   params: RobotParams | None = None, sample_rate_hz: float | None = None,
+                   stop_at_takeoff: bool = False, rtol: float = DEFAULT_RTOL,
+                   atol: float = DEFAULT_ATOL, hmax: float = DEFAULT_HMAX_S
+                   ) -> tuple[dict[str, float], Trajectory | None]:
+    """Integrate from an arbitrary mechanical state (8,) with constant torques (N m).
+
+    For tests and studies that need a start other than rest on the wall. Returns the
+    integrator statistics (:data:`kick_ros.core.integrator.STAT` names) and, when a sample
+    rate is given, the trajectory sampled from t = 0.
+    """
+    params = params or RobotParams()
+    pre = precompute(params)
+    x = np.zeros(N_STATE)
+    x[:N_MECH] = np.asarray(x0, dtype=float)
+    if sample_rate_hz:
+        ts = np.arange(int(math.floor(duration * sample_rate_hz + 1e-9)) + 1) / sample_rate_hz
+    else:
+        ts = np.zeros(0)
+    xs = np.zeros((ts.shape[0], N_STATE))
+    ms = np.zeros(ts.shape[0], dtype=np.int64)
+    stats = np.zeros(N_STATS)
+    tconst = np.asarray(tau, dtype=float)
+    integrate(x, 0.0, float(duration), UNDECIDED, pre, TORQUE_CONSTANT, 1.0, np.zeros((1, 3)),
+              tconst, rtol, atol, hmax, 1e-6, stop_at_takeoff, ts, xs, ms, stats, _MAX_STEPS)
+    named = {name: float(stats[i]) for name, i in STAT.items()}
+    named["status_text"] = STATUS[int(stats[STAT["status"]])]
+    traj = _trajectory(params, pre, None, ts, xs, ms, tconst) if ts.shape[0] else None
+    return named, traj
