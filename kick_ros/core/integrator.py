@@ -350,6 +350,24 @@ def _initial_mode(x, t, pre, tk, tf, A, tconst):
 
 
 @njit(cache=True)
+def _project_to_stick(x, t, pre, tk, tf, A, tconst, buf):
+    """Remove the residual slip speed when the toe sticks.
+
+    The event leaves ``dg_T/dt`` at the root finder's and the step's error, not at 0, and
+    the stick constraint holds only the slip *acceleration* at 0: without this the stuck toe
+    would creep and friction would do (tiny) positive work. The correction is the smallest
+    change of the velocities in the kinetic-energy metric, dz -= M^-1 J_x^T (J_x dz) / w.
+    """
+    ws = buf[_WS:_WS + N_WORK]
+    q0, q1, q2 = torque3(t, tk, tf, A, tconst)
+    dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
+    v = ws[25] * x[5] + ws[26] * x[6] + ws[27] * x[7]
+    w = ws[25] * ws[29] + ws[26] * ws[30] + ws[27] * ws[31]
+    for i in range(4):
+        x[4 + i] -= ws[28 + i] * v / w
+
+
+@njit(cache=True)
 def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
               stop_at_takeoff, ts, xs, ms, stats, max_steps):
     """Advance the state ``x`` (12,) in place from t0 to t_end.
@@ -473,21 +491,29 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             if th3 < th_ev:
                 th_ev = th3
                 kind_ev = 3 if mode == STICK else 2
-            # deepest penetration inside the step: a minimum of g_N
+            # deepest penetration inside the step (up to an event): a minimum of g_N
             prev_dg = dg0
             prev_t = 0.0
             lim = min(th_ev, 1.0)
-            for s in range(4):
-                if _THETAS[s] > lim:
-                    break
-                if prev_dg < 0.0 < dgv[s]:
-                    tm = _root(1, prev_t, _THETAS[s], prev_dg, dgv[s], x, h, K, t, mode, pre,
+            for s in range(5):
+                if s < 4 and _THETAS[s] < lim:
+                    th_s = _THETAS[s]
+                    g_s = gv[s]
+                    dg_s = dgv[s]
+                else:
+                    th_s = lim
+                    g_s = _event_value(0, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+                    dg_s = _event_value(1, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+                if prev_dg < 0.0 < dg_s:
+                    tm = _root(1, prev_t, th_s, prev_dg, dg_s, x, h, K, t, mode, pre,
                                tk, tf, A, tconst, buf)
                     gm = _event_value(0, tm, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
                     stats[5] = max(stats[5], -pre[19] * gm)
-                stats[5] = max(stats[5], -pre[19] * gv[s])
-                prev_dg = dgv[s]
-                prev_t = _THETAS[s]
+                stats[5] = max(stats[5], -pre[19] * g_s)
+                if th_s >= lim:
+                    break
+                prev_dg = dg_s
+                prev_t = th_s
         lim = min(th_ev, 1.0)
         if not takeoff_seen:
             for s in range(4):
@@ -561,6 +587,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         elif kind_ev == 2:
             # the slip speed reached zero: stick, or slide on the way the force drives it
             mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, False)
+            if mode == STICK:
+                _project_to_stick(x, t, pre, tk, tf, A, tconst, buf)
         else:
             # the holding force left the friction cone: slide the way it was pushing
             tau = np.empty(3)
