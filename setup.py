@@ -34,7 +34,7 @@ setup(
     install_requires=["numpy>=1.24", "scipy>=1.10", "numba>=0.58", "PyYAML>=6", "tqdm>=4.60"],
     extras_require={
         "ros": ROS_WHEELS,
-        "bag": ["mcap>=1.1", "rosbags>=0.10"],
+        "bag": ["mcap>=1.1", "rosbags>=0.10", "mcap-ros2-support>=0.5"],
         "plot": ["matplotlib>=3.7"],
         "opt": ["cma>=3.3"],
         "test": ["pytest>=7", "hypothesis>=6", "colcon-core", "colcon-ros", "colcon-python-setup-py"],
