@@ -10,5 +10,5 @@
       # (s_i = l_i / 2, I_i = m_i l_i^2 / 12).
       com_offsets_m: []
       inertias_kg_m2: []
-      contact_stiffness_n_per_m: 1.7e7          # K in (9)
+      contact_stiffness_n_per_m: 17000000.0     # K in (9), 1.7e7
       friction_coefficient: 0.1                 # mu in (10)

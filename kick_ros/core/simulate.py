@@ -21,12 +21,19 @@ from .params import RobotParams
 from .plan import KickPlan
 
 __all__ = ["simulate", "simulate_state", "KickResult", "Trajectory", "evaluate_batch", "BatchResult", "LegStepper",
-           "DEFAULT_RTOL", "DEFAULT_ATOL", "DEFAULT_HORIZON_S", "design_vector", "plan_from_design"]
+           "DEFAULT_RTOL", "DEFAULT_ATOL", "BATCH_RTOL", "BATCH_ATOL", "DEFAULT_HORIZON_S", "design_vector", "plan_from_design"]
 
-#: Default tolerances (relative, absolute on m, rad, m/s, rad/s): chosen so the take-off
-#: velocity is converged to 1e-6 relative (test/test_convergence.py).
-DEFAULT_RTOL = 1e-8
-DEFAULT_ATOL = 1e-10
+#: Default tolerances of :func:`simulate` (relative, and absolute on m, rad, m/s, rad/s):
+#: the take-off velocity is converged to ~1e-8 and the take-off time to ~1e-6 relative
+#: (test/test_convergence.py, test/test_agreement.py). The take-off time of a push is the
+#: ill-conditioned one: the toe leaves the wall slowly, so an error in g_N of rtol x 0.6 m
+#: moves it by that over dg_N/dt.
+DEFAULT_RTOL = 1e-9
+DEFAULT_ATOL = 1e-11
+#: Screening tolerances of :func:`evaluate_batch` (the optimiser's inner loop): take-off
+#: velocity to ~1e-7 relative at 40 % less work; reported results are re-simulated.
+BATCH_RTOL = 1e-8
+BATCH_ATOL = 1e-10
 #: The paper plots to 0.2 s and quotes G_y(0.2); a take-off later than this counts as none.
 DEFAULT_HORIZON_S = 0.2
 #: Largest step in s: keeps the per-step scan for grazing dips on a resolved trajectory.
@@ -316,7 +323,7 @@ def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, out):
 
 def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
                    horizon: float = DEFAULT_HORIZON_S, workers: int | None = None,
-                   rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+                   rtol: float = BATCH_RTOL, atol: float = BATCH_ATOL,
                    hmax: float = DEFAULT_HMAX_S) -> BatchResult:
     """Simulate every row of ``X`` (n, 3h + 4) to its take-off, in parallel threads.
 
