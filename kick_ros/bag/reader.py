@@ -4,6 +4,11 @@ Used by playback and by plots. Messages are deserialised by rosbags' ``AnyReader
 the types defined by the bag's own schemas, so they are rosbags dataclasses (fields as
 in the ``.msg``), not rclpy objects; to republish, use :func:`read_bag_raw` and publish
 the bytes with an rclpy ``publish`` of a serialized message.
+
+rclpy's ``serialize_message`` (Fast DDS's size estimate) can return a few bytes beyond
+the end of the CDR data (seen for ``trajectory_msgs/JointTrajectory``); rosbags rejects
+such buffers as a "size mismatch", so :func:`deserialize` decodes the message and
+ignores trailing bytes, as the ROS 2 deserialisers do.
 """
 from __future__ import annotations
 
@@ -15,7 +20,8 @@ from typing import Any, Dict, Iterable, Iterator, Optional
 from .errors import BagFormatError, BagNotFoundError
 from .locate import locate_bag
 
-__all__ = ["BagMessage", "RawBagMessage", "read_bag", "read_bag_raw", "count_messages"]
+__all__ = ["BagMessage", "RawBagMessage", "read_bag", "read_bag_raw", "count_messages",
+           "deserialize"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,20 @@ class RawBagMessage:
 
     def __iter__(self) -> Iterator[Any]:
         return iter((self.topic, self.msgtype, self.timestamp_ns, self.data))
+
+
+def deserialize(typestore: Any, raw: bytes | memoryview, msgtype: str) -> Any:
+    """Decode CDR ``raw`` of ``msgtype`` with a rosbags typestore, ignoring trailing bytes."""
+    from rosbags.serde import SerdeError
+    try:
+        return typestore.deserialize_cdr(raw, msgtype)
+    except SerdeError as exc:
+        if "size mismatch" not in str(exc):
+            raise
+    msgdef = typestore.get_msgdef(msgtype)
+    func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+    message, _ = func(memoryview(raw)[4:], 0, msgdef.cls, typestore)
+    return message
 
 
 def _open_reader(path: str | os.PathLike[str]) -> Any:
@@ -76,7 +96,7 @@ def _iterate(path: str | os.PathLike[str], topics: Optional[Iterable[str]],
         for conn, timestamp, raw in reader.messages(connections=conns):
             if decode:
                 yield BagMessage(conn.topic, conn.msgtype, timestamp,
-                                 reader.deserialize(raw, conn.msgtype))
+                                 deserialize(reader.typestore, raw, conn.msgtype))
             else:
                 yield RawBagMessage(conn.topic, conn.msgtype, timestamp, bytes(raw))
     except (BagFormatError, BagNotFoundError):
