@@ -43,8 +43,8 @@ STATUS = {0: "ok", 1: "step budget exhausted", 2: "event storm (too many mode sw
 STAT = {"status": 0, "takeoff": 1, "takeoff_time": 2, "takeoff_velocity": 3, "contact_start": 4,
         "peak_fN": 5, "max_dphi1": 6, "min_dphi1": 7, "G_y_takeoff": 8, "n_accepted": 9,
         "n_rejected": 10, "n_events": 11, "t_final": 12, "impulse_takeoff": 13, "h_last": 14,
-        "mode_final": 15, "n_contacts": 16, "t_first_event": 17}
-N_STATS = 18
+        "mode_final": 15, "n_contacts": 16, "t_first_event": 17, "t_dphi1_positive": 18}
+N_STATS = 19
 
 # Dormand-Prince 5(4) tableau and its 4th-order continuous extension (as in scipy's RK45).
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
@@ -369,7 +369,7 @@ def _project_to_stick(x, t, pre, tk, tf, A, tconst, buf):
 
 @njit(cache=True)
 def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
-              stop_at_takeoff, ts, xs, ms, stats, max_steps):
+              stop_at_takeoff, stop_dphi1_positive, ts, xs, ms, stats, max_steps):
     """Advance the state ``x`` (12,) in place from t0 to t_end.
 
     Args:
@@ -379,6 +379,9 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             coefficients A (h, 3) in N m, or TORQUE_CONSTANT with tconst (3,) in N m).
         rtol, atol: error tolerances on the 8 mechanical states; hmax, h0: step limits in s.
         stop_at_takeoff: return at the first take-off after t0.
+        stop_dphi1_positive: return as soon as dphi_1/dt > 0 is seen before take-off (the
+            push case's constraint (20) is then broken, whatever follows); the time is
+            stats[t_dphi1_positive] (-1 when it never happens).
         ts, xs, ms: sample times (sorted, s), output states (n, 12) and modes (n,).
         stats: output statistics, see :data:`STAT`.
         max_steps: accepted + rejected step budget.
@@ -392,6 +395,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     stats[6] = -np.inf
     stats[7] = np.inf
     stats[17] = -1.0
+    stats[18] = -1.0
     K = np.empty((7, N_STATE))
     xs_buf = np.empty(N_STATE)
     xnew = np.empty(N_STATE)
@@ -522,6 +526,10 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 _interp(x, h, K, _THETAS[s], buf, N_MECH)
                 stats[6] = max(stats[6], buf[5])
                 stats[7] = min(stats[7], buf[5])
+                if buf[5] > 0.0 and stats[18] < 0.0:
+                    stats[18] = t + _THETAS[s] * h
+            if stop_dphi1_positive and stats[18] >= 0.0:
+                break
         t_piece = t + lim * h
         if kind_ev < 0:
             t_piece = stop if at_stop else t + h

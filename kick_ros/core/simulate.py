@@ -191,7 +191,7 @@ def simulate(plan: KickPlan, params: RobotParams | None = None, *,
     stats = np.zeros(N_STATS)
     integrate(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, float(plan.t_f),
               np.ascontiguousarray(plan.a, dtype=float), np.zeros(3), rtol, atol, hmax, 1e-6,
-              stop_at_takeoff, ts, xs, ms, stats, _MAX_STEPS)
+              stop_at_takeoff, False, ts, xs, ms, stats, _MAX_STEPS)
     traj = _trajectory(params, pre, plan, ts, xs, ms) if ts.shape[0] else None
     return _result(stats, plan.J, horizon, traj)
 
@@ -286,7 +286,9 @@ class BatchResult:
     """Per-row outcome of :func:`evaluate_batch`; arrays of length n (SI units).
 
     ``takeoff_velocity`` and ``takeoff_time`` are NaN without take-off; ``status`` is the
-    integrator status code (0 = ok, see :data:`kick_ros.core.integrator.STATUS`).
+    integrator status code (0 = ok, see :data:`kick_ros.core.integrator.STATUS`);
+    ``t_dphi1_positive`` is the first time (s) dphi_1/dt > 0 was seen before take-off, NaN
+    if never (the push constraint (20) holds).
     """
 
     takeoff: np.ndarray
@@ -298,13 +300,14 @@ class BatchResult:
     contact_start: np.ndarray
     status: np.ndarray
     n_steps: np.ndarray
+    t_dphi1_positive: np.ndarray
 
     def __len__(self) -> int:
         return int(self.takeoff.shape[0])
 
 
 @njit(parallel=True, cache=True)
-def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, out):
+def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, stop_dphi1, out):
     n = X.shape[0]
     for r in prange(n):
         A = np.ascontiguousarray(X[r, :3 * h].reshape((h, 3)))
@@ -315,7 +318,7 @@ def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, out):
         x[1] = X[r, 3 * h + 1]; x[2] = X[r, 3 * h + 2]; x[3] = X[r, 3 * h + 3]
         stats = np.zeros(N_STATS)
         integrate(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, tf, A, np.zeros(3), rtol,
-                  atol, hmax, 1e-6, True, np.zeros(0), np.zeros((0, N_STATE)),
+                  atol, hmax, 1e-6, True, stop_dphi1, np.zeros(0), np.zeros((0, N_STATE)),
                   np.zeros(0, dtype=np.int64), stats, max_steps)
         for i in range(N_STATS):
             out[r, i] = stats[i]
@@ -324,10 +327,15 @@ def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, out):
 def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
                    horizon: float = DEFAULT_HORIZON_S, workers: int | None = None,
                    rtol: float = BATCH_RTOL, atol: float = BATCH_ATOL,
-                   hmax: float = DEFAULT_HMAX_S) -> BatchResult:
+                   hmax: float = DEFAULT_HMAX_S,
+                   stop_when_dphi1_positive: bool = False) -> BatchResult:
     """Simulate every row of ``X`` (n, 3h + 4) to its take-off, in parallel threads.
 
     Rows are independent, so the result is the same bit for bit for any ``workers``.
+    With ``stop_when_dphi1_positive`` (the push case) a row stops as soon as
+    dphi_1/dt > 0 is seen before take-off: constraint (20) is broken whatever follows, so
+    the row reports no take-off, ``max_dphi1 > 0`` (the largest rate seen up to the stop)
+    and ``t_dphi1_positive``, the time of the violation, which can grade a penalty.
     """
     X = np.ascontiguousarray(X, dtype=float)
     if X.ndim != 2 or X.shape[1] != 3 * h + 4:
@@ -343,7 +351,7 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
     if workers is not None:
         numba.set_num_threads(max(1, min(int(workers), numba.config.NUMBA_NUM_THREADS)))
     try:
-        _batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS, out)
+        _batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS, bool(stop_when_dphi1_positive), out)
     finally:
         numba.set_num_threads(prev)
     ok = out[:, STAT["status"]] == 0
@@ -358,7 +366,9 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
         peak_normal_force=out[:, STAT["peak_fN"]],
         contact_start=np.where(out[:, STAT["contact_start"]] >= 0, out[:, STAT["contact_start"]], nan),
         status=out[:, STAT["status"]].astype(np.int64),
-        n_steps=out[:, STAT["n_accepted"]].astype(np.int64))
+        n_steps=out[:, STAT["n_accepted"]].astype(np.int64),
+        t_dphi1_positive=np.where(out[:, STAT["t_dphi1_positive"]] >= 0,
+                                  out[:, STAT["t_dphi1_positive"]], nan))
 
 
 # ---------------------------------------------------------------------------------------
@@ -408,7 +418,7 @@ class LegStepper:
         t_end = self.t + dt
         self.mode = int(integrate(self.state, self.t, t_end, self.mode, self._pre, TORQUE_CONSTANT,
                                   1.0, self._A, self._tau, self._rtol, self._atol, self._hmax,
-                                  self._h, False, self._ts, self._xs, self._ms, self._stats,
+                                  self._h, False, False, self._ts, self._xs, self._ms, self._stats,
                                   _MAX_STEPS))
         status = int(self._stats[STAT["status"]])
         if status != 0:
@@ -476,7 +486,7 @@ def simulate_state(x0, duration: float, *, tau=(0.0, 0.0, 0.0),
     stats = np.zeros(N_STATS)
     tconst = np.asarray(tau, dtype=float)
     integrate(x, 0.0, float(duration), UNDECIDED, pre, TORQUE_CONSTANT, 1.0, np.zeros((1, 3)),
-              tconst, rtol, atol, hmax, 1e-6, stop_at_takeoff, ts, xs, ms, stats, _MAX_STEPS)
+              tconst, rtol, atol, hmax, 1e-6, stop_at_takeoff, False, ts, xs, ms, stats, _MAX_STEPS)
     named = {name: float(stats[i]) for name, i in STAT.items()}
     named["status_text"] = STATUS[int(stats[STAT["status"]])]
     traj = _trajectory(params, pre, None, ts, xs, ms, tconst) if ts.shape[0] else None
