@@ -169,14 +169,10 @@ def _robot_block(doc: Any, path: Path) -> Mapping[str, Any]:
         if isinstance(node_block, Mapping) and "ros__parameters" in node_block:
             ros = node_block["ros__parameters"] or {}
             if "robot" in ros:
-                return _unflatten(ros["robot"])
+                return ros["robot"] or {}
             flat = {k[len("robot."):]: v for k, v in ros.items() if k.startswith("robot.")}
             if flat:
                 return flat
     if "robot" in doc:
-        return _unflatten(doc["robot"])
+        return doc["robot"] or {}
     return doc
-
-
-def _unflatten(block: Any) -> Any:
-    return block if block is not None else {}
