@@ -101,6 +101,8 @@ class TrialResult:
         reported_durable: last durable message count the child printed before dying.
         recorded: messages in the bag as found after the kill (= after recovery).
         readable_as_is: rosbags and the mcap reader opened the bag without recovery.
+        cut_mid_write: the file does not end with the MCAP magic, i.e. the kill landed
+            inside a flush's ``pwrite`` (then only recovery can make it readable).
         intact: the recorded messages are exactly the first ``recorded`` ones written.
         recovered_consistent: after recovery the content is unchanged and
             metadata.yaml counts match the file.
@@ -111,6 +113,7 @@ class TrialResult:
     reported_durable: int
     recorded: int
     readable_as_is: bool
+    cut_mid_write: bool
     intact: bool
     recovered_consistent: bool
     loss_s: float
@@ -164,6 +167,7 @@ def _check_content(msgs: List[Tuple[str, int, int, bytes]]) -> List[str]:
 def run_trial(*, workdir: Path, seed: int, rate_hz: float = 1000.0,
               flush_period_s: float = 0.2, min_flushes: int = 3) -> TrialResult:
     """Record in a child, SIGKILL it at a random moment, and check the bag."""
+    from kick_ros.bag.mcapfile import MAGIC
     from kick_ros.bag.metadata import read_metadata_yaml
     from kick_ros.bag.recover import recover_bag
 
@@ -200,17 +204,20 @@ def run_trial(*, workdir: Path, seed: int, rate_hz: float = 1000.0,
             durable = int(line.split()[1])
     problems: List[str] = []
     mcap_path = bag / f"{bag.name}_0.mcap"
+    with open(mcap_path, "rb") as fh:
+        fh.seek(-len(MAGIC), 2)
+        cut_mid_write = fh.read() != MAGIC
     readable = True
     try:
         direct = _read_mcap(mcap_path)
         via_rosbags = _read_rosbags(bag)
-        if [(t, s, d) for t, _, s, d in direct] != via_rosbags:
+        if [(topic, stamp, data) for topic, _, stamp, data in direct] != via_rosbags:
             problems.append("rosbags and the mcap reader disagree before recovery")
     except Exception as exc:  # a cut file (kill inside pwrite): recovery must fix it
         readable = False
         direct = []
-        problems_note = f"not readable before recovery: {exc}"
-        print(problems_note, file=sys.stderr)
+        if not cut_mid_write:
+            problems.append(f"file ends cleanly but is not readable before recovery: {exc}")
     report = recover_bag(bag)
     after = _read_mcap(mcap_path)
     if readable and after != direct:
@@ -229,6 +236,7 @@ def run_trial(*, workdir: Path, seed: int, rate_hz: float = 1000.0,
         problems.append(f"metadata.yaml counts {counts} != file {actual}")
     newest = max((s for _, _, s, _ in after), default=0)
     return TrialResult(reported_durable=durable, recorded=len(after), readable_as_is=readable,
+                       cut_mid_write=cut_mid_write,
                        intact=not any("message " in p for p in problems),
                        recovered_consistent=consistent, loss_s=(t_kill - newest) / 1e9,
                        problems=problems)
@@ -255,7 +263,8 @@ def main(argv: List[str] | None = None) -> int:
                           flush_period_s=args.flush_period)
             results.append(r)
             print(f"trial {i}: recorded {r.recorded} (durable reported {r.reported_durable}), "
-                  f"readable as is: {r.readable_as_is}, loss {r.loss_s * 1e3:.1f} ms, "
+                  f"readable as is: {r.readable_as_is}"
+                  f"{' (killed inside a write)' if r.cut_mid_write else ''}, loss {r.loss_s * 1e3:.1f} ms, "
                   f"{'ok' if r.ok else 'FAIL: ' + '; '.join(r.problems)}")
             shutil.rmtree(work / f"trial_{args.seed + i}", ignore_errors=True)
     finally:

@@ -19,6 +19,7 @@ from typing import Any, Dict, Iterable, Iterator, Optional
 
 from .errors import BagFormatError, BagNotFoundError
 from .locate import locate_bag
+from .scan import check_header
 
 __all__ = ["BagMessage", "RawBagMessage", "read_bag", "read_bag_raw", "count_messages",
            "deserialize"]
@@ -69,6 +70,7 @@ def _open_reader(path: str | os.PathLike[str]) -> Any:
     from rosbags.typesys import Stores, get_typestore
 
     loc = locate_bag(path)
+    check_header(loc.mcap_path)
     target = loc.folder if (loc.given.is_dir() and loc.metadata_path.is_file()) else \
         loc.mcap_path
     reader = AnyReader([Path(target)], default_typestore=get_typestore(Stores.ROS2_JAZZY))

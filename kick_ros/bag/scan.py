@@ -23,7 +23,7 @@ from mcap.records import Channel, MetadataIndex, Schema
 from .errors import BagFormatError
 from .mcapfile import MAGIC, ChunkBuffer, ChunkEntry, McapState, decompress, record_bytes
 
-__all__ = ["ScanResult", "scan_mcap"]
+__all__ = ["ScanResult", "scan_mcap", "check_header"]
 
 _U8 = struct.Struct("<Q")
 _U16 = struct.Struct("<H")
@@ -227,42 +227,59 @@ def _footer_has_summary(fh: BinaryIO, size: int) -> bool:
     return summary_start != 0 and summary_start < size
 
 
-def scan_mcap(path: Path) -> ScanResult:
-    """Scan ``path``; raises :class:`BagFormatError` unless it starts like an MCAP file."""
+def _open(path: Path) -> BinaryIO:
     try:
-        fh = open(path, "rb")
+        return open(path, "rb")
     except FileNotFoundError:
         raise BagFormatError(f"{path}: no such file") from None
     except OSError as exc:
         raise BagFormatError(f"{path}: cannot open: {exc.strerror}") from None
-    with fh:
+
+
+def _header(fh: BinaryIO, path: Path, size: int) -> Tuple[str, int]:
+    """Check magic, Header and profile; return (library, offset after the Header)."""
+    if size == 0:
+        raise BagFormatError(f"{path}: file is empty")
+    magic = _read_exact(fh, 8)
+    if magic != MAGIC:
+        raise BagFormatError(f"{path}: not an MCAP file (wrong magic bytes)")
+    head = _read_exact(fh, 9)
+    if len(head) < 9:
+        raise BagFormatError(f"{path}: MCAP header is cut off")
+    opcode, length = _REC.unpack(head)
+    if opcode != Opcode.HEADER or 17 + length > size:
+        raise BagFormatError(f"{path}: MCAP header record is missing or cut off")
+    body = _read_exact(fh, length)
+    try:
+        profile, p = _string(body, 0)
+        library, _ = _string(body, p)
+    except _Bad as exc:
+        raise BagFormatError(f"{path}: MCAP header is malformed ({exc})") from None
+    if profile != "ros2":
+        raise BagFormatError(f"{path}: MCAP profile is {profile!r}, not 'ros2' (not a "
+                             "rosbag2 bag)")
+    return library, 17 + length
+
+
+def check_header(path: Path) -> None:
+    """Raise :class:`BagFormatError` unless ``path`` starts as an MCAP rosbag2 file."""
+    with _open(path) as fh:
         fh.seek(0, 2)
         size = fh.tell()
         fh.seek(0)
-        if size == 0:
-            raise BagFormatError(f"{path}: file is empty")
-        magic = _read_exact(fh, 8)
-        if magic != MAGIC:
-            raise BagFormatError(f"{path}: not an MCAP file (wrong magic bytes)")
-        head = _read_exact(fh, 9)
-        if len(head) < 9:
-            raise BagFormatError(f"{path}: MCAP header is cut off")
-        opcode, length = _REC.unpack(head)
-        if opcode != Opcode.HEADER or 17 + length > size:
-            raise BagFormatError(f"{path}: MCAP header record is missing or cut off")
-        body = _read_exact(fh, length)
-        try:
-            profile, p = _string(body, 0)
-            library, _ = _string(body, p)
-        except _Bad as exc:
-            raise BagFormatError(f"{path}: MCAP header is malformed ({exc})") from None
-        if profile != "ros2":
-            raise BagFormatError(f"{path}: MCAP profile is {profile!r}, not 'ros2' (not a "
-                                 "rosbag2 bag)")
+        _header(fh, path, size)
+
+
+def scan_mcap(path: Path) -> ScanResult:
+    """Scan ``path``; raises :class:`BagFormatError` unless it starts like an MCAP file."""
+    with _open(path) as fh:
+        fh.seek(0, 2)
+        size = fh.tell()
+        fh.seek(0)
+        library, pos = _header(fh, path, size)
         state = McapState()
         result = ScanResult(library=library, state=state, metadata=None, prefix_end=0,
                             file_size=size, clean_end=False, has_summary=False, problem="")
-        pos = 17 + length
         last_chunk: Optional[ChunkEntry] = None
         last_chunk_channels: Set[int] = set()
         last_chunk_end = 0
