@@ -425,3 +425,24 @@ def test_bad_input_is_rejected(tmp_path):
         w.write("/c", raw, log_time_ns=2)
     for exc in (BagExistsError, BagWriteError, TopicError, MessageTypeError, QosError):
         assert "\n" not in str(exc("x"))
+
+
+def test_background_thread_flushes_an_idle_chunk(tmp_path):
+    """With no further writes, the flush thread still hands the last chunk to the OS."""
+    import time
+
+    from std_msgs.msg import Float64MultiArray
+    now = [0]
+    with BagWriter(tmp_path / "idle", flush_period_s=0.05, clock_ns=lambda: now[0]) as w:
+        w.add_topic("/c", "std_msgs/msg/Float64MultiArray")
+        for i in range(5):
+            w.write("/c", serialize_message(Float64MultiArray(data=[float(i)])),
+                    log_time_ns=i)
+        assert w.durable_message_count == 0  # the chunk is 0 s old on the writer's clock
+        now[0] = 10**9  # it is now older than the period: only the thread can flush it
+        deadline = time.monotonic() + 30.0  # liveness only; typically < 0.02 s
+        while w.durable_message_count < 5 and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert w.durable_message_count == 5
+        doc = yaml.safe_load((tmp_path / "idle" / "metadata.yaml").read_text())
+        assert doc["rosbag2_bagfile_information"]["message_count"] == 5

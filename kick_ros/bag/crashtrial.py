@@ -264,7 +264,8 @@ def main(argv: List[str] | None = None) -> int:
             results.append(r)
             print(f"trial {i}: recorded {r.recorded} (durable reported {r.reported_durable}), "
                   f"readable as is: {r.readable_as_is}"
-                  f"{' (killed inside a write)' if r.cut_mid_write else ''}, loss {r.loss_s * 1e3:.1f} ms, "
+                  f"{' (killed inside a write)' if r.cut_mid_write else ''}, "
+                  f"loss {r.loss_s * 1e3:.1f} ms, "
                   f"{'ok' if r.ok else 'FAIL: ' + '; '.join(r.problems)}")
             shutil.rmtree(work / f"trial_{args.seed + i}", ignore_errors=True)
     finally:
