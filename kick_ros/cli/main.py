@@ -11,6 +11,7 @@ from ..core.errors import KickError
 #: Modules that add a verb each: every one defines ``register(subparsers)``.
 VERBS = (
     "kick_ros.cli.simulate",
+    "kick_ros.cli.optimize",
     "kick_ros.cli.bag",
 )
 

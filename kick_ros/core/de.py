@@ -395,8 +395,9 @@ class OptimizeResult:
         interrupted: stopped by Ctrl-C (KeyboardInterrupt); the rest is the best so far.
         beta: tolerance the final population was judged under.
         history: one :class:`GenerationInfo` per completed generation.
-        population, population_cost, population_J, population_velocity: final population
-            (cost inf outside the tolerance), for re-checking the best few.
+        population, population_cost, population_J, population_velocity,
+        population_takeoff_time: final population (cost inf outside the tolerance; velocity
+            and take-off time nan where not simulated), for re-checking the best few.
     """
 
     x: np.ndarray
@@ -418,6 +419,7 @@ class OptimizeResult:
     population_cost: np.ndarray = field(default_factory=lambda: np.empty(0))
     population_J: np.ndarray = field(default_factory=lambda: np.empty(0))
     population_velocity: np.ndarray = field(default_factory=lambda: np.empty(0))
+    population_takeoff_time: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def top(self, k: int) -> np.ndarray:
         """Indices into ``population`` of the k best valid individuals, best first."""
@@ -529,7 +531,8 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
         cost=float(eff[m]), case=case, seed=seed, settings=s, n_simulations=core.n_evaluated,
         generations_completed=core.generations_completed, interrupted=core.interrupted,
         beta=core.beta, history=history, population=pop.X.copy(), population_cost=eff,
-        population_J=J, population_velocity=pop.aux[:, 1].copy())
+        population_J=J, population_velocity=pop.aux[:, 1].copy(),
+        population_takeoff_time=pop.aux[:, 2].copy())
 
 
 def _info(state: GenerationState, s: OptimizerSettings) -> GenerationInfo:

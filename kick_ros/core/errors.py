@@ -23,3 +23,7 @@ class OptimizerSettingsError(KickError, ValueError):
 
 class EvaluatorError(KickError, RuntimeError):
     """A batch evaluator broke its contract (wrong length, missing field, non-finite cost)."""
+
+
+class OptimizeOutputError(KickError, OSError):
+    """An optimiser run's files (plan, history, result, cache) cannot be written or read."""
