@@ -78,6 +78,42 @@ def detect_takeoff(force: Signal, *, after: float = 0.0) -> tuple[float, float] 
     return None
 
 
+def _takeoff(params: RobotParams, angles: Signal | None, rates: Signal | None,
+             normal: Signal | None) -> tuple[float | None, float | None,
+                                             tuple[float, float] | None]:
+    """Take-off time, velocity and contact window of the recorded kick.
+
+    With joint states: the core's :class:`kick_ros.core.takeoff.TakeoffDetector` (the code
+    the monitor runs), each joint state paired with the wrench of the same stamp (within
+    0.1 ms; unknown otherwise). With only wrenches: :func:`detect_takeoff` (no velocity).
+    """
+    from kick_ros.core.takeoff import TakeoffDetector
+
+    usable = angles is not None and rates is not None and np.isfinite(angles.y).all() \
+        and np.isfinite(rates.y).all()
+    if not usable:
+        if normal is None:
+            return None, None, None
+        window = detect_takeoff(normal)
+        return (window[1] if window else None), None, window
+    det = TakeoffDetector(params)
+    f_at = [None] * len(angles)
+    if normal is not None and len(normal):
+        idx = np.clip(np.searchsorted(normal.t, angles.t), 0, len(normal) - 1)
+        for k, t in enumerate(angles.t):
+            best = min((j for j in (idx[k] - 1, idx[k]) if 0 <= j < len(normal)),
+                       key=lambda j: abs(normal.t[j] - t))
+            if abs(normal.t[best] - t) <= 1e-4:
+                f_at[k] = float(normal.y[best])
+    for k in range(len(angles)):
+        if det.add_sample(float(angles.t[k]), angles.y[k], rates.y[k], f_at[k]) is not None:
+            break
+    est = det.result
+    if est is None:
+        return None, None, None
+    return est.takeoff_time, est.velocity, (est.contact_start, est.takeoff_time)
+
+
 def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tuple[Recording, list[str]]:
     """Read a bag into a :class:`Recording` and the warnings it gave (one line each).
 
@@ -165,17 +201,8 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
         z = model.absolute_from_joint(joint_angles.y[:, :3], joint_angles.y[:, 3])
         posture = Signal(joint_angles.t, z)
         cog = Signal(joint_angles.t, _cog(params, joint_angles, joint_rates))
-    takeoff_time = takeoff_velocity = None
-    window = None
     normal = Signal(force.t, force.y[:, 0]) if force is not None else None
-    if normal is not None:
-        window = detect_takeoff(normal)
-        if window is not None:
-            takeoff_time = window[1]
-            if cog is not None:
-                after = np.nonzero(cog.t >= takeoff_time - 1e-12)[0]
-                if after.size and np.isfinite(cog.y[after[0], 1]):
-                    takeoff_velocity = float(cog.y[after[0], 1])
+    takeoff_time, takeoff_velocity, window = _takeoff(params, joint_angles, joint_rates, normal)
     if commands is not None:
         torque, step = commands, True
     else:
