@@ -18,9 +18,12 @@ Objective (the paper minimises xi-bar = 1/v; the cost here is ordered the same w
 kicks and keeps failures apart from them):
 
 * a real kick (took off, finite v > 0, and in Case 2 max dphi1/dt < 0): ``cost = -v`` (< 0);
-* Case 2 kick that took off with v > 0 but broke (20) (max dphi1/dt >= 0 before take-off):
-  ``cost = PENALTY_OFFSET + min(max_dphi1, PENALTY_CAP)`` (>= 1; graded, a smaller violation
-  ranks better; nan max_dphi1 counts as the cap);
+* Case 2 kick that broke (20) (dphi1/dt > 0 seen before take-off): when the evaluator reports
+  the time of the violation (``t_dphi1_positive``, as :func:`kick_ros.core.simulate.evaluate_batch`
+  does), ``cost = PENALTY_OFFSET + 1 - t_violation / horizon`` (in [1, 2]: a later violation
+  ranks better; the same whether the simulator stopped the kick at the violation or ran it on);
+  otherwise, for a kick that took off with v > 0, ``cost = PENALTY_OFFSET + min(max_dphi1,
+  PENALTY_CAP)`` (>= 1; a smaller violation ranks better; nan max_dphi1 counts as the cap);
 * failure (no take-off within the horizon, or v <= 0, or v not finite): ``cost = FAILURE_COST``
   (1e9; all failures tie);
 * budget not met in the current generation: ``cost = inf`` (not simulated, as in the paper).
@@ -97,10 +100,20 @@ Evaluator = Callable[[np.ndarray], EvaluationLike]
 # --- the objective ----------------------------------------------------------------------
 
 def kick_cost(takeoff: np.ndarray, velocity: np.ndarray, max_dphi1: np.ndarray | None, *,
-              case: str) -> np.ndarray:
+              case: str, t_violation: np.ndarray | None = None,
+              horizon: float = 0.2) -> np.ndarray:
     """Cost (lower is better) of simulated kicks; see the module docstring for the tiers.
 
     ``takeoff`` bool (n,), ``velocity`` m/s (n,), ``max_dphi1`` rad/s (n,) or None (Case 1).
+
+    Case 2 with ``t_violation`` (s, (n,), nan where dphi1/dt > 0 was never seen before
+    take-off; the simulator's ``t_dphi1_positive``): a kick that breaks (20) costs
+    ``PENALTY_OFFSET + 1 - t_violation / horizon`` (in [1, 2]: the later the violation, the
+    better), whether or not it then took off, so the ranking is the same whether the
+    simulator ran such a kick to its take-off or stopped it at the violation. A kick with no
+    recorded violation time that still has ``max_dphi1 >= 0`` costs ``PENALTY_OFFSET + 1``.
+    Without ``t_violation`` a broken kick that took off costs ``PENALTY_OFFSET +
+    min(max_dphi1, PENALTY_CAP)`` (graded by the size of the violation).
     """
     if case not in CASES:
         raise OptimizerSettingsError(f"case: expected one of {', '.join(CASES)}, got {case!r}")
@@ -114,6 +127,14 @@ def kick_cost(takeoff: np.ndarray, velocity: np.ndarray, max_dphi1: np.ndarray |
         if max_dphi1 is None:
             raise EvaluatorError("max_dphi1: Case 2 (push) needs max dphi1/dt per kick, got none")
         md = np.asarray(max_dphi1, dtype=float)
+        if t_violation is not None:
+            tv = np.asarray(t_violation, dtype=float)
+            with np.errstate(invalid="ignore"):
+                timed = np.isfinite(tv) & (tv >= 0.0)
+                broken_late = real & ~timed & ~(md < 0.0)
+            cost[timed] = PENALTY_OFFSET + 1.0 - np.clip(tv[timed] / horizon, 0.0, 1.0)
+            cost[broken_late] = PENALTY_OFFSET + 1.0
+            return cost
         with np.errstate(invalid="ignore"):
             broken = real & ~(md < 0.0)
         viol = np.clip(np.nan_to_num(md[broken], nan=PENALTY_CAP), 0.0, PENALTY_CAP)
@@ -459,7 +480,8 @@ def _column(ev: Any, name: str, n: int, *, required: bool) -> np.ndarray | None:
     return arr
 
 
-def _kick_core_evaluator(evaluate: Evaluator, case: str) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+def _kick_core_evaluator(evaluate: Evaluator, case: str,
+                         horizon: float) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
     def core(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = X.shape[0]
         ev = evaluate(X)
@@ -467,9 +489,11 @@ def _kick_core_evaluator(evaluate: Evaluator, case: str) -> Callable[[np.ndarray
         v = _column(ev, "takeoff_velocity", n, required=True).astype(float)  # type: ignore[union-attr]
         md = _column(ev, "max_dphi1", n, required=case == "push")
         tt = _column(ev, "takeoff_time", n, required=False)
+        tv = _column(ev, "t_dphi1_positive", n, required=False) if case == "push" else None
         md_f = np.full(n, np.nan) if md is None else md.astype(float)
         tt_f = np.full(n, np.nan) if tt is None else tt.astype(float)
-        cost = kick_cost(takeoff, v, md_f if md is not None else None, case=case)
+        cost = kick_cost(takeoff, v, md_f if md is not None else None, case=case,
+                         t_violation=None if tv is None else tv.astype(float), horizon=horizon)
         return cost, np.column_stack([takeoff.astype(float), v, tt_f, md_f])
     return core
 
@@ -514,7 +538,7 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
             progress(info)
 
     core = de_minimize(
-        _kick_core_evaluator(evaluate, case), sample_population(s, s.population_size, rng),
+        _kick_core_evaluator(evaluate, case, s.horizon_s), sample_population(s, s.population_size, rng),
         generations=L, scale_factor=s.scale_factor, crossover_rate=s.crossover_rate, rng=rng,
         violation=lambda X: budget_violation(X, h=h, alpha=s.alpha),
         tolerance=lambda n: float(beta_schedule(n, generations=L, eps=s.eps, rho=s.rho)),

@@ -35,8 +35,8 @@ from .design import OptimizerSettings
 from .errors import OptimizeOutputError, OptimizerSettingsError, PlanError
 from .params import RobotParams
 from .plan import KickPlan, load_plan, save_plan
-from .simulate import (DEFAULT_ATOL, DEFAULT_HMAX_S, DEFAULT_RTOL, BatchResult, KickResult,
-                       evaluate_batch, simulate)
+from .simulate import (BATCH_ATOL, BATCH_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S, DEFAULT_RTOL,
+                       BatchResult, evaluate_batch, simulate)
 
 __all__ = ["TIGHT_RTOL", "TIGHT_ATOL", "TIGHT_HMAX_S", "RECHECK_AGREEMENT", "RECHECK_TOP",
            "PLAN_FILE", "HISTORY_FILE", "RESULT_FILE", "KickEvaluator", "RecheckedCandidate",
@@ -64,13 +64,15 @@ class KickEvaluator:
     """
 
     def __init__(self, *, h: int, params: RobotParams | None = None, horizon: float = 0.2,
-                 workers: int | None = None, rtol: float = DEFAULT_RTOL,
-                 atol: float = DEFAULT_ATOL, hmax: float = DEFAULT_HMAX_S) -> None:
+                 workers: int | None = None, rtol: float = BATCH_RTOL,
+                 atol: float = BATCH_ATOL, hmax: float = DEFAULT_HMAX_S,
+                 stop_when_dphi1_positive: bool = False) -> None:
         self.h = int(h)
         self.params = params or RobotParams()
         self.horizon = float(horizon)
         self.workers = workers
         self.rtol, self.atol, self.hmax = float(rtol), float(atol), float(hmax)
+        self.stop_when_dphi1_positive = bool(stop_when_dphi1_positive)
         self.n_kicks = 0
         self.n_calls = 0
         self.seconds = 0.0
@@ -78,7 +80,8 @@ class KickEvaluator:
     def __call__(self, X: np.ndarray) -> BatchResult:
         t0 = time.perf_counter()
         out = evaluate_batch(X, h=self.h, params=self.params, horizon=self.horizon,
-                             workers=self.workers, rtol=self.rtol, atol=self.atol, hmax=self.hmax)
+                             workers=self.workers, rtol=self.rtol, atol=self.atol, hmax=self.hmax,
+                             stop_when_dphi1_positive=self.stop_when_dphi1_positive)
         self.seconds += time.perf_counter() - t0
         self.n_kicks += int(np.shape(X)[0])
         self.n_calls += 1
@@ -306,7 +309,7 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
                  progress: Callable[[GenerationInfo], None] | None = None,
                  out_dir: str | Path | None = None, recheck_top: int = RECHECK_TOP,
                  evaluator: Callable[[np.ndarray], Any] | None = None,
-                 describe: bool = True, command: str | None = None) -> RunOutcome:
+                 push_early_stop: bool = True, command: str | None = None) -> RunOutcome:
     """Run the DE on one case, re-check the best few at tight tolerance, write the files.
 
     Args:
@@ -319,8 +322,14 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
         out_dir: where to write plan.yaml, history.csv and result.json (None: nothing written).
         recheck_top: how many of the final best to re-check.
         evaluator: replaces the default :class:`KickEvaluator` (same contract).
-        describe: add :func:`kick_motion` facts of the reported plan.
+        push_early_stop: in Case 2, stop a kick's simulation at the first dphi1/dt > 0 (it
+            is penalised whatever follows; the DE's ranking, hence the run, is the same bit
+            for bit as without, see :func:`kick_ros.core.de.kick_cost`).
         command: the command line, recorded in the outputs.
+
+    The reported ``score`` is the take-off velocity of :func:`kick_ros.core.simulate.simulate`
+    at its default tolerances (what ``kick simulate`` prints for plan.yaml); ``score_de`` the
+    value the DE saw (screening tolerances), ``score_tight`` the re-check's.
 
     A Ctrl-C during the DE ends it with the best of the last complete generation (the DE
     catches it); a Ctrl-C during the re-check skips the rest of it. Either way the files
@@ -328,7 +337,8 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
     """
     params = params or RobotParams()
     ev = evaluator if evaluator is not None else KickEvaluator(
-        h=settings.harmonics, params=params, horizon=settings.horizon_s, workers=workers)
+        h=settings.harmonics, params=params, horizon=settings.horizon_s, workers=workers,
+        stop_when_dphi1_positive=push_early_stop and case == "push")
     t0 = time.perf_counter()
     result = optimize(ev, settings, case=case, seed=seed, progress=progress)
     t_de = time.perf_counter() - t0
@@ -338,28 +348,36 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
         report = RecheckReport([], None, TIGHT_RTOL, TIGHT_ATOL, TIGHT_HMAX_S, RECHECK_AGREEMENT,
                                skipped="interrupted")
     wall = time.perf_counter() - t0
-    outcome = _outcome(result, report, ev, params, wall, t_de, describe, command)
+    outcome = _outcome(result, report, ev, params, wall, t_de, command)
     if out_dir is not None:
         write_run(outcome, out_dir)
     return outcome
 
 
 def _outcome(result: OptimizeResult, report: RecheckReport, ev: Any, params: RobotParams,
-             wall: float, t_de: float, describe: bool, command: str | None) -> RunOutcome:
+             wall: float, t_de: float, command: str | None) -> RunOutcome:
     s = result.settings
     chosen = report.chosen
     if chosen is not None:
-        x, v, vt, tt, valid = chosen.x, chosen.loose_velocity, chosen.tight_velocity, \
-            chosen.loose_takeoff_time, True
+        x, v_de, vt, valid = chosen.x, chosen.loose_velocity, chosen.tight_velocity, True
     else:
-        x, v, vt, tt, valid = result.x, result.velocity, math.nan, result.takeoff_time, result.valid
+        x, v_de, vt, valid = result.x, result.velocity, math.nan, result.valid
     J = float(torque_consumption(x, h=s.harmonics)[0])
+    bare = s.layout.to_plan(x)
+    motion = kick_motion(bare, params, horizon=s.horizon_s)
+    v = motion["takeoff_velocity"] if motion["takeoff"] else math.nan
+    valid = valid and math.isfinite(v)
+    if result.case == "push":  # the reported plan must keep (20) in kick simulate too
+        md = motion["max_dphi1"]
+        valid = valid and md is not None and md < 0.0
     extra: dict[str, Any] = {
         "case": result.case,
         "score": _num(v) if valid else None,
+        "score_de": _num(v_de),
         "score_tight": _num(vt),
         "J": J,
-        "takeoff_time": _num(tt),
+        "takeoff_time": motion["takeoff_time"],
+        "G_y_at_0_2": motion["G_y_at_0_2"],
         "seed": int(result.seed),
         "recheck_passed": chosen is not None,
         "optimizer": "differential evolution best/1/bin (paper section III)",
@@ -371,13 +389,13 @@ def _outcome(result: OptimizeResult, report: RecheckReport, ev: Any, params: Rob
         "settings": s.to_mapping(),
     }
     plan = s.layout.to_plan(x, extra)
-    motion = kick_motion(plan, params, horizon=s.horizon_s) if describe else {}
     kps = getattr(ev, "kicks_per_second", math.nan)
     summary = {
         "case": result.case, "seed": int(result.seed), "preset": s.name,
-        "velocity": _num(v) if valid else None, "velocity_tight": _num(vt), "J": J,
-        "alpha": s.alpha, "J_minus_alpha": J - s.alpha,
-        "takeoff_time": _num(tt), "G_y_at_0_2": motion.get("G_y_at_0_2"),
+        "velocity": _num(v) if valid else None, "velocity_de": _num(v_de),
+        "velocity_tight": _num(vt), "J": J, "alpha": s.alpha, "J_minus_alpha": J - s.alpha,
+        "t_f": float(x[s.layout.t_f]), "phi0": [float(p) for p in x[s.layout.phi0]],
+        "takeoff_time": motion["takeoff_time"], "G_y_at_0_2": motion["G_y_at_0_2"],
         "valid": bool(valid), "recheck_passed": chosen is not None,
         "de_best_velocity": _num(result.velocity), "interrupted": bool(result.interrupted),
         "generations_completed": int(result.generations_completed),
@@ -385,6 +403,7 @@ def _outcome(result: OptimizeResult, report: RecheckReport, ev: Any, params: Rob
         "wall_time_s": wall, "de_time_s": t_de,
         "simulation_time_s": _num(getattr(ev, "seconds", math.nan)),
         "kicks_per_second": _num(kps), "workers": getattr(ev, "workers", None),
+        "push_early_stop": bool(getattr(ev, "stop_when_dphi1_positive", False)),
         "command": command, "settings": s.to_mapping(), "motion": motion,
         "recheck": report.to_json_dict(), "kick_ros_version": __version__,
     }
@@ -435,7 +454,7 @@ def cache_key(case: str, settings: OptimizerSettings, seed: int, params: RobotPa
     doc = {"format": CACHE_FORMAT, "version": __version__, "case": case,
            "settings": {k: v for k, v in settings.to_mapping().items() if k != "name"},
            "seed": int(seed), "params": (params or RobotParams()).to_mapping(),
-           "sim": [DEFAULT_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S],
+           "sim": [BATCH_RTOL, BATCH_ATOL, DEFAULT_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S],
            "recheck": [recheck_top, TIGHT_RTOL, TIGHT_ATOL, TIGHT_HMAX_S, RECHECK_AGREEMENT]}
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:20]
