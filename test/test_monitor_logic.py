@@ -75,6 +75,14 @@ def test_default_limits_are_the_papers_budget():
     assert lim.torque_limit_nm == (10.0, 10.0, 10.0)
     assert lim.watchdog_timeout_s == 0.010
     assert lim.overshoot_bound == pytest.approx(0.001 * 300.0)
+    assert lim.tick_period_s == pytest.approx(0.001)
+
+
+@pytest.mark.parametrize("timeout, check, tick", [(0.010, 0.001, 0.001), (0.0105, 0.001, 0.0105 / 11),
+                                                  (0.010, 0.003, 0.0025), (0.002, 0.002, 0.002)])
+def test_tick_period_divides_the_watchdog_timeout(timeout, check, tick):
+    lim = MonitorLimits(watchdog_timeout_s=timeout, check_period_s=check)
+    assert lim.tick_period_s == pytest.approx(tick) and lim.tick_period_s <= check
 
 
 @pytest.mark.parametrize("field, value", [
@@ -131,7 +139,7 @@ def test_watchdog_deadlines():
     w = Watchdog(0.01, 0.5)
     assert w.deadline() is None and not w.expired(1e9)
     w.start(1.0)
-    assert w.deadline() == 1.5 and not w.expired(1.5) and w.expired(1.5000001)
+    assert w.deadline() == 1.5 and not w.expired(1.4999999) and w.expired(1.5)
     w.feed(1.2)
     assert w.deadline() == pytest.approx(1.21) and w.age(1.205) == pytest.approx(0.005)
     w.stop()
@@ -393,12 +401,13 @@ def test_stale_commands_via_the_injected_steady_clock():
     logic, clock = armed(watchdog_timeout_s=0.010)
     clock.advance(DT)
     assert logic.on_command([1.0, 1.0, 1.0]).ok
-    clock.advance(0.010)
-    assert logic.tick().ok and logic.state is MonitorState.ARMED        # exactly at timeout
-    clock.advance(1e-6)
-    action = logic.tick()
+    t_cmd = clock.t
+    clock.t = t_cmd + 0.0099999
+    assert logic.tick().ok and logic.state is MonitorState.ARMED        # just inside
+    clock.t = t_cmd + 0.010
+    action = logic.tick()                                               # a whole timeout
     assert action.reason is Reason.STALE and action.publish == ZERO
-    assert logic.stale_after_s == pytest.approx(0.010001)
+    assert logic.stale_after_s == pytest.approx(0.010)
     assert "no valid command for 10 ms" in logic.fault.detail
 
 
@@ -496,16 +505,25 @@ def test_status_values_level_message_and_summary():
     assert fresh.level() == "OK" and fresh.message() == "DISARMED: ready to arm"
 
 
-def test_takeoff_observer_hook_keeps_counts_and_prediction():
+def test_takeoff_observer_feeds_the_core_detector():
+    # A leg moving off the wall at a constant rail speed after an impulse: samples at
+    # 1 kHz, contact at t = 1 ms (f_N > 0), free from t = 2 ms on.
     obs = TakeoffObserver()
     obs.set_prediction(1.5)
-    obs.on_joint_state(0.001, [0.6, -1.2, 0.6, 0.5], [0.0, 0.0, 0.0, 0.0])
-    obs.on_wrench(0.001, 0.0, 12.0)
+    pos = [0.6, -1.2, 0.6, 0.5]
+    for k, (v_rail, f_n) in enumerate([(0.0, 0.0), (0.0, 50.0), (0.8, 0.0), (0.8, 0.0)]):
+        t = 1e-3 * k
+        obs.on_joint_state(t, pos, [0.0, 0.0, 0.0, v_rail])
+        obs.on_wrench(t, 0.0, f_n)
     report = obs.report()
-    assert report.predicted_velocity_mps == 1.5 and report.in_contact is True
-    assert report.n_joint_states == 1 and report.n_wrenches == 1
+    assert report.predicted_velocity_mps == 1.5 and report.in_contact is False
+    assert report.n_joint_states == 4 and report.n_wrenches == 4
+    # All links translate with the rail: dG_y/dt equals the rail speed.
+    assert report.realised_velocity_mps == pytest.approx(0.8, rel=1e-12)
+    assert report.takeoff_time_s == pytest.approx(2e-3)
     obs.reset()
-    assert obs.report().n_joint_states == 0 and obs.report().predicted_velocity_mps == 1.5
+    assert obs.report().n_joint_states == 0 and obs.report().realised_velocity_mps is None
+    assert obs.report().predicted_velocity_mps == 1.5
     with pytest.raises(ValueError, match="velocity_mps"):
         obs.set_prediction(math.nan)
 

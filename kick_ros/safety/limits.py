@@ -46,8 +46,9 @@ class MonitorLimits:
         watchdog_timeout_s: longest steady-clock gap between valid commands while armed, s.
         arm_timeout_s: longest steady-clock wait for the first command after arming, s
             (the output is zero until then).
-        check_period_s: period of the steady-clock check (watchdog and budget), s; it bounds
-            the budget overshoot, so it should not exceed one control period.
+        check_period_s: longest period of the steady-clock check (watchdog and budget), s;
+            it bounds the budget overshoot, so it should not exceed one control period (the
+            check runs at :attr:`tick_period_s`, a divisor of the watchdog timeout).
         posture_tolerance_rad: largest |measured - planned| initial joint angle, rad (the
             difference is wrapped to (-pi, pi]: the joints turn without limit).
         joint_state_max_age_s: the posture check needs a joint state this recent, s.
@@ -96,6 +97,14 @@ class MonitorLimits:
     def budget(self) -> float:
         """The largest allowed ``int sum tau^2 dt``, N^2 m^2 s: ``alpha (1 + tolerance)``."""
         return self.alpha_n2m2s * (1.0 + self.budget_tolerance)
+
+    @property
+    def tick_period_s(self) -> float:
+        """Period of the periodic check, s: the largest divisor of the watchdog timeout
+        not above ``check_period_s``. With the check restarted at each valid command, a
+        check then falls exactly on the watchdog deadline."""
+        n = math.ceil(self.watchdog_timeout_s / self.check_period_s - 1e-9)
+        return self.watchdog_timeout_s / n
 
     @property
     def max_power(self) -> float:

@@ -1,16 +1,19 @@
-"""Hook for the take-off report: predicted versus realised take-off velocity.
+"""Take-off report of the monitor: predicted versus realised take-off velocity.
 
 The monitor node feeds every valid ``/joint_states`` and ``/toe_force/wrench`` sample to a
 :class:`TakeoffObserver` and puts :meth:`TakeoffObserver.report` on ``/diagnostics``.
-Detection of contact, take-off and the take-off COG velocity belongs to the science core
-(the same code that runs offline); this class keeps the samples' latest values and counts
-and leaves :meth:`_detect` for that code to fill in.
+Detection of contact, take-off and the take-off COG velocity is the science core's
+:class:`kick_ros.core.takeoff.TakeoffDetector` (the same code that runs offline); this
+class only adapts it and holds the prediction (set by whoever knows the plan's offline
+result: :meth:`TakeoffObserver.set_prediction`).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 from typing import Sequence
+
+from ..core.takeoff import TakeoffDetector
 
 __all__ = ["TakeoffObserver", "TakeoffReport"]
 
@@ -23,9 +26,10 @@ class TakeoffReport:
         predicted_velocity_mps: the plan's predicted take-off COG velocity dG_y/dt, m/s.
         realised_velocity_mps: the measured one, m/s (None until a take-off is seen).
         takeoff_time_s: time of take-off on the samples' clock (sim time), s.
-        in_contact: whether the toe currently pushes on the wall (f_N > 0), None if unknown.
-        n_joint_states: samples seen.
-        n_wrenches: samples seen.
+        in_contact: whether the toe pushed on the wall at the last force sample
+            (f_N > 0), None if unknown.
+        n_joint_states: joint-state samples seen since the last reset.
+        n_wrenches: wrench samples seen since the last reset.
     """
 
     predicted_velocity_mps: float | None = None
@@ -37,18 +41,22 @@ class TakeoffReport:
 
 
 class TakeoffObserver:
-    """Collects joint states and toe wrenches; reports take-off (see module docstring)."""
+    """Feeds a core take-off detector and reports predicted versus realised.
 
-    def __init__(self) -> None:
-        self.reset()
+    Args:
+        detector: the detector to feed (default: a :class:`TakeoffDetector` of the
+            paper's leg).
+    """
+
+    def __init__(self, detector: TakeoffDetector | None = None) -> None:
+        self.detector = detector if detector is not None else TakeoffDetector()
+        self._predicted: float | None = None
+        self._n_states = 0
+        self._n_wrenches = 0
 
     def reset(self) -> None:
-        """Forget everything but the prediction (a new kick)."""
-        self._predicted: float | None = getattr(self, "_predicted", None)
-        self._realised: float | None = None
-        self._takeoff_time: float | None = None
-        self._last_state: tuple[float, tuple[float, ...], tuple[float, ...]] | None = None
-        self._last_force: tuple[float, float, float] | None = None
+        """Forget the samples (a new kick); the prediction stays until set again."""
+        self.detector.reset()
         self._n_states = 0
         self._n_wrenches = 0
 
@@ -61,26 +69,20 @@ class TakeoffObserver:
     def on_joint_state(self, t_s: float, positions: Sequence[float],
                        velocities: Sequence[float]) -> None:
         """One joint state at time ``t_s`` (s): positions and velocities in the order
-        ankle, knee, hip (rad, rad/s), rail (m, m/s); velocities may be empty."""
-        self._last_state = (float(t_s), tuple(positions), tuple(velocities))
+        ankle, knee, hip (rad, rad/s), rail (m, m/s); velocities may be empty (then the
+        sample cannot give a velocity and is ignored by the detector)."""
         self._n_states += 1
-        self._detect()
+        self.detector.add_joint_state(t_s, positions, velocities)
 
     def on_wrench(self, t_s: float, f_t_n: float, f_n_n: float) -> None:
         """One toe wrench at ``t_s`` (s): tangential and normal force of the wall, N."""
-        self._last_force = (float(t_s), float(f_t_n), float(f_n_n))
         self._n_wrenches += 1
-        self._detect()
-
-    def _detect(self) -> None:
-        """Update contact / take-off / realised velocity from the samples.
-
-        Left for the core's take-off detector (the offline code); until then the report
-        carries the prediction and the contact flag only.
-        """
+        self.detector.add_wrench(t_s, f_t_n, f_n_n)
 
     def report(self) -> TakeoffReport:
         """The current take-off report."""
-        contact = None if self._last_force is None else self._last_force[2] > 0.0
-        return TakeoffReport(self._predicted, self._realised, self._takeoff_time, contact,
-                             self._n_states, self._n_wrenches)
+        result = self.detector.result
+        return TakeoffReport(self._predicted,
+                             None if result is None else result.velocity,
+                             None if result is None else result.takeoff_time,
+                             self.detector.in_contact, self._n_states, self._n_wrenches)

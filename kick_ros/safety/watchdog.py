@@ -53,7 +53,7 @@ class Watchdog:
         self.t_last = float(now)
 
     def deadline(self) -> float | None:
-        """Steady time (s) after which :meth:`expired` is true, or None when not running."""
+        """Steady time (s) from which on :meth:`expired` is true, or None when not running."""
         if self.t_start is None:
             return None
         if self.t_last is None:
@@ -61,9 +61,10 @@ class Watchdog:
         return self.t_last + self.timeout_s
 
     def expired(self, now: float) -> bool:
-        """True when running and ``now`` is strictly past the deadline."""
+        """True when running and ``now`` has reached the deadline (a whole timeout without a
+        valid command)."""
         deadline = self.deadline()
-        return deadline is not None and float(now) > deadline
+        return deadline is not None and float(now) >= deadline
 
     def age(self, now: float) -> float | None:
         """Seconds since the last valid command (or since start), None when not running."""

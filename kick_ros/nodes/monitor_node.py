@@ -1,0 +1,419 @@
+"""``monitor``: the only path from software to the actuators (lifecycle node).
+
+Forwards ``/kick/torque_request`` to ``/effort_controller/commands`` while armed, after
+checking the plan, the measured posture, every command, the torque budget and the
+watchdog; a thin adapter over :class:`kick_ros.safety.monitor_logic.MonitorLogic`.
+
+Interface (names as in shared/design/architecture.md):
+
+=================================  ==============================  ===========================
+subscribes                         type                            notes
+=================================  ==============================  ===========================
+``/kick/plan``                     trajectory_msgs/JointTrajectory transient-local, depth 1
+``/kick/torque_request``           std_msgs/Float64MultiArray      [ankle, knee, hip] N m
+``/joint_states``                  sensor_msgs/JointState          posture check, take-off hook
+``/toe_force/wrench``              geometry_msgs/WrenchStamped     take-off hook
+=================================  ==============================  ===========================
+
+publishes ``/effort_controller/commands`` (std_msgs/Float64MultiArray, what the actuators
+apply: every forwarded command, and zeros on disarm, fault, e-stop, activate, deactivate)
+and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``kick_ros/monitor``,
+hardware_id ``kick_leg``, at ``diagnostics_rate_hz`` and on every state change).
+Services ``/monitor/arm``, ``/monitor/disarm``, ``/monitor/estop`` (std_srvs/Trigger).
+Parameters: :data:`PARAMS` (config/monitor.yaml).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import fields
+from typing import Any, Callable, Protocol, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.errors import ParameterError
+from ..safety import (STATE_JOINTS, Action, MonitorLimits, MonitorLogic, MonitorState,
+                      TakeoffObserver)
+from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
+                     ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
+                     read_parameters, run_node, steady_clock)
+
+__all__ = ["MonitorNode", "PARAMS", "Recorder", "main"]
+
+NODE_NAME = "monitor"
+DIAGNOSTIC_NAME = "kick_ros/monitor"
+PLAN_TOPIC = "/kick/plan"
+REQUEST_TOPIC = "/kick/torque_request"
+COMMAND_TOPIC = "/effort_controller/commands"
+JOINT_STATE_TOPIC = "/joint_states"
+WRENCH_TOPIC = "/toe_force/wrench"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+
+#: The monitor's parameters (all read-only: a safety limit changes only with a restart).
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("autostart", True, "configure and activate on start; false waits for lifecycle "
+              "transitions (ros2 lifecycle set /monitor configure)"),
+    ParamSpec("alpha_n2m2s", 0.12, "torque budget alpha, int sum tau^2 dt", "N^2 m^2 s",
+              (0.0, 1000.0), low_open=True),
+    ParamSpec("budget_tolerance", 0.1, "relative tolerance: a plan and the forwarded stream "
+              "may use alpha * (1 + budget_tolerance)", "", (0.0, 1.0)),
+    ParamSpec("torque_limit_nm", [10.0, 10.0, 10.0], "per-joint torque magnitude limit, "
+              "ankle, knee, hip; commands are clamped to it, plans beyond it refused", "N m",
+              (0.0, 1e4), low_open=True, length=3),
+    ParamSpec("watchdog_timeout_s", 0.010, "longest steady-clock gap between valid commands "
+              "while armed", "s", (1e-4, 10.0)),
+    ParamSpec("arm_timeout_s", 1.0, "longest steady-clock wait for the first command after "
+              "arming (output is zero until then)", "s", (1e-3, 3600.0)),
+    ParamSpec("check_period_s", 0.001, "period of the steady-clock watchdog and budget check; "
+              "the budget overshoot is at most check_period_s * sum(limit^2); keep it <= one "
+              "control period and <= watchdog_timeout_s", "s", (1e-5, 1.0)),
+    ParamSpec("posture_tolerance_rad", 0.05, "largest |measured - planned| initial joint "
+              "angle for arming (wrapped to (-pi, pi])", "rad", (0.0, math.pi)),
+    ParamSpec("joint_state_max_age_s", 1.0, "the posture check needs a joint state at most "
+              "this old (steady clock)", "s", (1e-3, 1e6)),
+    ParamSpec("diagnostics_rate_hz", 10.0, "rate of /diagnostics (also sent on every state "
+              "change)", "Hz", (0.1, 1000.0)),
+    ParamSpec("budget_clock", "ros", "time base of the budget integral: ros = node clock "
+              "(sim time under use_sim_time, the actuators' time), steady = steady clock",
+              choices=("ros", "steady")),
+)
+_LIMIT_FIELDS = tuple(f.name for f in fields(MonitorLimits))
+
+
+class Recorder(Protocol):
+    """What the monitor needs of a bag recorder (kick_ros.bag's BagWriter plugs in here)."""
+
+    def close(self) -> None:
+        """Flush and finish the recording."""
+
+
+RecorderFactory = Callable[["MonitorNode"], Recorder]
+
+
+class MonitorNode(LifecycleNode):
+    """The safety monitor (see the module docstring).
+
+    Args:
+        recorder_factory: called with the node on activate to start recording (the
+            recorder creates its own ``raw=True`` subscriptions on the node); closed on
+            deactivate and on destroy. None: no recording.
+        **node_kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``,
+            ``namespace``...).
+    """
+
+    def __init__(self, *, recorder_factory: RecorderFactory | None = None,
+                 **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self._param_errors = declare_parameters(self, PARAMS)
+        self._recorder_factory = recorder_factory
+        self.recorder: Recorder | None = None
+        self.logic: MonitorLogic | None = None
+        self.takeoff = TakeoffObserver()
+        self._throttle = ThrottledLog(self.get_logger())
+        self._active = False
+        self._entities: list[Any] = []
+        self._timers: list[Any] = []
+        self._cmd_pub: Any = None
+        self._diag_pub: Any = None
+        self._check_timer: Any = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Read and check the parameters; create publishers, subscriptions and services."""
+        try:
+            if self._param_errors:
+                for err in self._param_errors[1:]:
+                    self.get_logger().error(err)
+                raise ParameterError(self._param_errors[0])
+            values = read_parameters(self, PARAMS)
+            limits = MonitorLimits(**{k: values[k] for k in _LIMIT_FIELDS})
+        except ParameterError as exc:
+            self.get_logger().error(f"configure failed: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        budget_clock = time.monotonic if limits.budget_clock == "steady" else self._ros_seconds
+        self.logic = MonitorLogic(limits, steady_clock=time.monotonic, budget_clock=budget_clock)
+        self._diag_period = 1.0 / float(values["diagnostics_rate_hz"])
+        self._cmd_pub = self.create_lifecycle_publisher(Float64MultiArray, COMMAND_TOPIC,
+                                                        COMMAND_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               DIAGNOSTICS_QOS)
+        self._entities = [
+            self.create_subscription(JointTrajectory, PLAN_TOPIC, self._on_plan, LATCHED_QOS),
+            self.create_subscription(Float64MultiArray, REQUEST_TOPIC, self._on_request,
+                                     COMMAND_QOS),
+            self.create_subscription(JointState, JOINT_STATE_TOPIC, self._on_joint_state,
+                                     STATE_QOS),
+            self.create_subscription(WrenchStamped, WRENCH_TOPIC, self._on_wrench, STATE_QOS),
+            self.create_service(Trigger, "~/arm", self._srv_arm),
+            self.create_service(Trigger, "~/disarm", self._srv_disarm),
+            self.create_service(Trigger, "~/estop", self._srv_estop),
+        ]
+        self._timers = [self.create_timer(self._diag_period, self.publish_diagnostics,
+                                          clock=steady_clock())]
+        self.get_logger().info(
+            f"configured: budget {limits.budget:.6g} N^2 m^2 s (alpha {limits.alpha_n2m2s:g}, "
+            f"tolerance {limits.budget_tolerance:g}), limits {list(limits.torque_limit_nm)} N m, "
+            f"watchdog {limits.watchdog_timeout_s * 1e3:g} ms, check every "
+            f"{limits.check_period_s * 1e3:g} ms (budget overshoot <= "
+            f"{limits.overshoot_bound:.3g} N^2 m^2 s), budget clock {limits.budget_clock}")
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Enable the command output (zeros first), start the check timer and the recorder."""
+        ret = super().on_activate(state)
+        if ret != TransitionCallbackReturn.SUCCESS:
+            return ret
+        assert self.logic is not None
+        self._active = True
+        self._publish_command((0.0, 0.0, 0.0))
+        # The check timer runs only while armed (an idle 1 kHz rclpy timer costs ~half a core).
+        self._check_timer = self.create_timer(self.logic.limits.tick_period_s, self._on_check,
+                                              clock=steady_clock(), autostart=False)
+        self._timers.append(self._check_timer)
+        self._start_recorder()
+        self.get_logger().info("active: DISARMED, call /monitor/arm to forward commands")
+        self.publish_diagnostics()
+        return ret
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Send zeros, disarm (a fault stays latched), stop the check timer and the recorder."""
+        self._stop_output("deactivate")
+        while len(self._timers) > 1:
+            self.destroy_timer(self._timers.pop())
+        self._check_timer = None
+        self._stop_recorder()
+        self.publish_diagnostics()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy what configure created."""
+        self._destroy_entities()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Send zeros and release everything."""
+        self._stop_output("shutdown")
+        self._stop_recorder()
+        self._destroy_entities()
+        return super().on_shutdown(state)
+
+    def destroy_node(self) -> None:
+        """Send zeros if still active, close the recorder, then destroy the node."""
+        self._stop_output("destroy")
+        self._stop_recorder()
+        super().destroy_node()
+
+    def _destroy_entities(self) -> None:
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
+        self._check_timer = None
+        for entity in self._entities:
+            if hasattr(entity, "srv_type"):
+                self.destroy_service(entity)
+            else:
+                self.destroy_subscription(entity)
+        self._entities = []
+        if self._cmd_pub is not None:
+            self.destroy_lifecycle_publisher(self._cmd_pub)
+        if self._diag_pub is not None:
+            self.destroy_publisher(self._diag_pub)
+        self._cmd_pub = self._diag_pub = None
+        self.logic = None
+
+    def _stop_output(self, why: str) -> None:
+        if self._active and self.logic is not None:
+            self._apply(self.logic.disarm(), why)
+        self._active = False
+
+    # ------------------------------------------------------------------ recorder hook
+    def _start_recorder(self) -> None:
+        """Start the bag recorder (kick_ros.bag) if a factory was given."""
+        if self._recorder_factory is not None and self.recorder is None:
+            self.recorder = self._recorder_factory(self)
+
+    def _stop_recorder(self) -> None:
+        if self.recorder is not None:
+            recorder, self.recorder = self.recorder, None
+            recorder.close()
+
+    # ------------------------------------------------------------------ inputs
+    def _on_plan(self, msg: JointTrajectory) -> None:
+        assert self.logic is not None
+        times = []
+        for k, p in enumerate(msg.points):
+            if p.time_from_start.nanosec >= 1_000_000_000:
+                self._report(self.logic.on_plan_malformed(
+                    f"points[{k}].time_from_start.nanosec = {p.time_from_start.nanosec} "
+                    f"(must be < 1e9)"), PLAN_TOPIC)
+                return
+            times.append(p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
+        action = self.logic.on_plan(
+            list(msg.joint_names), times, [list(p.positions) for p in msg.points],
+            [list(p.velocities) for p in msg.points], [list(p.effort) for p in msg.points],
+            accelerations=[list(p.accelerations) for p in msg.points])
+        if action.ok:
+            self.takeoff.reset()
+            self.get_logger().info(f"{PLAN_TOPIC}: plan accepted ({action.detail})")
+        else:
+            self._report(action, PLAN_TOPIC, "arm will be refused")
+        self.publish_diagnostics()
+
+    def _on_request(self, msg: Float64MultiArray) -> None:
+        assert self.logic is not None
+        if not self._active:
+            self._throttle.warning(f"{REQUEST_TOPIC}:inactive",
+                                   f"{REQUEST_TOPIC}: rejected: node inactive")
+            return
+        dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
+        action = self.logic.on_command(msg.data, dims, msg.layout.data_offset)
+        if action.ok and self._check_timer is not None:
+            # Restart the check from this command: a check then falls on the watchdog
+            # deadline (tick_period_s divides the timeout), and checks stay one period apart.
+            self._check_timer.reset()
+        self._apply(action, REQUEST_TOPIC)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        assert self.logic is not None
+        action = self.logic.on_joint_state(msg.name, msg.position, msg.velocity)
+        if not action.ok:
+            self._report(action, JOINT_STATE_TOPIC)
+            return
+        names = list(msg.name)
+        index = [names.index(j) for j in STATE_JOINTS]
+        velocity = [msg.velocity[i] for i in index] if len(msg.velocity) else []
+        self.takeoff.on_joint_state(_stamp_seconds(msg), [msg.position[i] for i in index],
+                                    velocity)
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        assert self.logic is not None
+        f, t = msg.wrench.force, msg.wrench.torque
+        action = self.logic.on_wrench((f.x, f.y, f.z), (t.x, t.y, t.z))
+        if not action.ok:
+            self._report(action, WRENCH_TOPIC)
+            return
+        self.takeoff.on_wrench(_stamp_seconds(msg), f.x, f.y)
+
+    def _on_check(self) -> None:
+        if self.logic is not None and self._active:
+            self._apply(self.logic.tick(), "watchdog")
+
+    # ------------------------------------------------------------------ services
+    def _srv_arm(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.logic is None or not self._active:
+            response.success, response.message = False, "node inactive: activate it first"
+            return response
+        action = self.logic.arm()
+        self._sync_check_timer()
+        response.success, response.message = action.ok, action.describe()
+        if action.ok:
+            self.get_logger().info(f"arm: {action.detail}")
+        else:
+            self.get_logger().warning(f"arm refused: {action.describe()}")
+        self.publish_diagnostics()
+        return response
+
+    def _srv_disarm(self, request: Trigger.Request,
+                    response: Trigger.Response) -> Trigger.Response:
+        if self.logic is None:
+            response.success, response.message = False, "node not configured"
+            return response
+        action = self.logic.disarm()
+        self._apply(action, "disarm")
+        response.success, response.message = True, action.detail
+        self.get_logger().info(f"disarm: {action.detail}")
+        self.publish_diagnostics()
+        return response
+
+    def _srv_estop(self, request: Trigger.Request,
+                   response: Trigger.Response) -> Trigger.Response:
+        if self.logic is None:
+            response.success, response.message = False, "node not configured"
+            return response
+        action = self.logic.estop("e-stop service called")
+        self._apply(action, "estop")
+        response.success, response.message = True, f"zeros sent, fault latched ({action.detail})"
+        self.publish_diagnostics()
+        return response
+
+    # ------------------------------------------------------------------ outputs
+    def _apply(self, action: Action, source: str) -> None:
+        """Publish what the logic asks for and log why, for one event."""
+        if action.publish is not None:
+            self._publish_command(action.publish)
+        if action.state_changed and self.logic is not None:
+            self._sync_check_timer()
+            if action.reason is not None:
+                self.get_logger().error(f"FAULT latched ({source}): {action.describe()}; "
+                                        "zeros sent")
+            self.publish_diagnostics()
+        elif action.reason is not None:
+            self._report(action, source)
+
+    def _sync_check_timer(self) -> None:
+        """Run the check timer exactly while armed."""
+        if self._check_timer is None or self.logic is None:
+            return
+        armed = self.logic.state is MonitorState.ARMED
+        if armed and self._check_timer.is_canceled():
+            self._check_timer.reset()
+        elif not armed and not self._check_timer.is_canceled():
+            self._check_timer.cancel()
+
+    def _report(self, action: Action, source: str, consequence: str = "") -> None:
+        assert action.reason is not None
+        self._throttle.warning(f"{source}:{action.reason.value}",
+                               f"{source}: rejected: {action.describe()}"
+                               + (f" ({consequence})" if consequence else ""))
+
+    def _publish_command(self, tau: Sequence[float]) -> None:
+        if self._cmd_pub is not None and self._active and self.context.ok():
+            self._cmd_pub.publish(Float64MultiArray(data=[float(v) for v in tau]))
+
+    def publish_diagnostics(self) -> None:
+        """Publish the monitor's status on /diagnostics now."""
+        if self.logic is None or self._diag_pub is None or not self.context.ok():
+            return
+        values: dict[str, Any] = {"lifecycle": "active" if self._active else "inactive"}
+        values.update(self.logic.status_values())
+        report = self.takeoff.report()
+        values.update({"takeoff_predicted_mps": report.predicted_velocity_mps,
+                       "takeoff_realised_mps": report.realised_velocity_mps,
+                       "takeoff_time_s": report.takeoff_time_s,
+                       "toe_in_contact": report.in_contact,
+                       "recording": self.recorder is not None})
+        level = self.logic.level() if self._active or self.logic.level() == "ERROR" else "WARN"
+        message = self.logic.message() if self._active else f"inactive; {self.logic.message()}"
+        status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values)
+        self._diag_pub.publish(diagnostic_array(self, [status]))
+
+    def summary(self) -> dict[str, Any]:
+        """The monitor's part of a run summary (JSON-ready): J applied, faults, take-off."""
+        out: dict[str, Any] = {} if self.logic is None else self.logic.summary()
+        report = self.takeoff.report()
+        out.update(predicted_velocity=report.predicted_velocity_mps,
+                   realised_velocity=report.realised_velocity_mps,
+                   takeoff_time=report.takeoff_time_s)
+        return out
+
+    def _ros_seconds(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+
+def _stamp_seconds(msg: Any) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run kick_ros monitor [--ros-args ...]``: see :func:`common.run_node`."""
+    return run_node(MonitorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,408 @@
+"""The monitor node over real DDS, in-process: plan, joint states, arm, stream, cut.
+
+Each test builds its own rclpy Context, the monitor and a "rig" node standing in for the
+optimiser and the actuators, each spun by its own executor thread. The module uses one
+ROS_DOMAIN_ID of its own (from the pid) and localhost-only discovery. Waiting for a message
+uses a generous deadline (a hang guard, not a timing claim); the one timing claim is the
+watchdog's, measured on the steady clock.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import threading
+import time
+from typing import Any, Callable
+
+DOMAIN_ID = 20 + os.getpid() % 70
+os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from builtin_interfaces.msg import Duration  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from lifecycle_msgs.msg import State, Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS,  # noqa: E402
+                                   autostart, status_values)
+from kick_ros.nodes.monitor_node import DIAGNOSTIC_NAME, MonitorNode  # noqa: E402
+
+POSTURE = (0.6, -1.2, 0.6)
+CONTROL_PERIOD = 0.001      # s, the optimiser's rate
+WAIT = 10.0                 # s, hang guard for anything that should happen
+
+
+def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
+    """Poll until predicate() is truthy; fail naming ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.002)
+    pytest.fail(f"timed out after {timeout} s waiting for {what}")
+
+
+def plan_message(*, J: float = 0.06, t_f: float = 0.1, n: int = 101) -> JointTrajectory:
+    """A sine half-wave on the ankle with int tau^2 dt = J, point 0 at POSTURE."""
+    msg = JointTrajectory(joint_names=["ankle", "knee", "hip"])
+    amp = math.sqrt(2.0 * J / t_f)
+    for k in range(n):
+        t = t_f * k / (n - 1)
+        ns = int(round(t * 1e9))
+        msg.points.append(JointTrajectoryPoint(
+            positions=list(POSTURE), velocities=[0.0, 0.0, 0.0],
+            effort=[amp * math.sin(math.pi * t / t_f), 0.0, 0.0],
+            time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
+    return msg
+
+
+class Rig:
+    """A monitor plus a node that plays optimiser, encoders and actuators."""
+
+    def __init__(self, **overrides: Any) -> None:
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
+        params = [Parameter(k, value=v) for k, v in overrides.items()]
+        self.monitor = MonitorNode(context=self.ctx, parameter_overrides=params)
+        self.node = Node("rig", context=self.ctx)
+        self.lock = threading.Lock()
+        self.commands: list[tuple[float, tuple[float, ...]]] = []
+        self.diags: list[dict[str, str]] = []
+        n = self.node
+        self.plan_pub = n.create_publisher(JointTrajectory, "/kick/plan", LATCHED_QOS)
+        self.js_pub = n.create_publisher(JointState, "/joint_states", STATE_QOS)
+        self.req_pub = n.create_publisher(Float64MultiArray, "/kick/torque_request",
+                                          COMMAND_QOS)
+        n.create_subscription(Float64MultiArray, "/effort_controller/commands",
+                              self._on_command, COMMAND_QOS)
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, DIAGNOSTICS_QOS)
+        self.clients = {name: n.create_client(Trigger, f"/monitor/{name}")
+                        for name in ("arm", "disarm", "estop")}
+        self.executors = []
+        self.threads = []
+        for node in (self.monitor, self.node):
+            ex = SingleThreadedExecutor(context=self.ctx)
+            ex.add_node(node)
+            th = threading.Thread(target=ex.spin, daemon=True)
+            self.executors.append(ex)
+            self.threads.append(th)
+
+    def start(self) -> "Rig":
+        ok = autostart(self.monitor)
+        assert ok, "monitor failed to configure/activate"
+        for th in self.threads:
+            th.start()
+        wait_for(lambda: self.req_pub.get_subscription_count() >= 1
+                 and self.js_pub.get_subscription_count() >= 1
+                 and self.plan_pub.get_subscription_count() >= 1
+                 and self.node.count_publishers("/effort_controller/commands") >= 1
+                 and all(c.service_is_ready() for c in self.clients.values()),
+                 "discovery between the rig and the monitor")
+        return self
+
+    def close(self) -> None:
+        for ex in self.executors:
+            ex.shutdown(timeout_sec=2.0)
+        for th in self.threads:
+            th.join(timeout=2.0)
+        self.monitor.destroy_node()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+    # -- callbacks (executor thread)
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        with self.lock:
+            self.commands.append((time.monotonic(), tuple(msg.data)))
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == DIAGNOSTIC_NAME:
+                values = status_values(status)
+                values["_level"] = int.from_bytes(status.level, "little") \
+                    if isinstance(status.level, bytes) else int(status.level)
+                values["_message"] = status.message
+                with self.lock:
+                    self.diags.append(values)
+
+    # -- helpers (test thread)
+    def received(self) -> list[tuple[float, tuple[float, ...]]]:
+        with self.lock:
+            return list(self.commands)
+
+    def diag_where(self, key: str, value: str) -> dict[str, str]:
+        return self.diag_match(lambda d: d.get(key) == value, f"{key} = {value!r}")
+
+    def diag_match(self, predicate: Callable[[dict], bool], what: str) -> dict[str, str]:
+        def find():
+            with self.lock:
+                return next((d for d in reversed(self.diags) if predicate(d)), None)
+        return wait_for(find, f"/diagnostics with {what}")
+
+    def call(self, name: str) -> Trigger.Response:
+        future = self.clients[name].call_async(Trigger.Request())
+        wait_for(future.done, f"/monitor/{name} response")
+        return future.result()
+
+    def publish_plan(self, **kw: Any) -> None:
+        self.plan_pub.publish(plan_message(**kw))
+
+    def publish_posture(self, posture=POSTURE) -> None:
+        """Publish one joint state and wait until the monitor has taken it."""
+        before = self.monitor.logic._posture_time
+        msg = JointState(name=["ankle", "knee", "hip", "rail"], position=[*posture, 0.55],
+                         velocity=[0.0] * 4, effort=[0.0] * 4)
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.js_pub.publish(msg)
+        wait_for(lambda: self.monitor.logic._posture_time != before, "posture at the monitor")
+
+    def send(self, data, *, dims=None) -> float:
+        msg = Float64MultiArray(data=[float(v) for v in data])
+        self.req_pub.publish(msg)
+        return time.monotonic()
+
+    def stream(self, data, n: int, period: float = CONTROL_PERIOD) -> float:
+        """n commands at the control rate (steady-clock paced, sleeping so that the
+        executor threads get the GIL); time of the last one."""
+        t0 = time.monotonic()
+        last = t0
+        for k in range(n):
+            delay = t0 + k * period - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            last = self.send(data)
+        return last
+
+    def ready_and_arm(self, **plan_kw: Any) -> None:
+        self.publish_plan(**plan_kw)
+        self.diag_where("plan", "ok")
+        self.publish_posture()
+        response = self.call("arm")
+        assert response.success, response.message
+        self.diag_where("state", "ARMED")
+
+
+@pytest.fixture
+def rig_factory():
+    # The monitor, the rig and the test share one interpreter here (separate processes in
+    # use): hand the GIL over every 0.2 ms rather than every 5 ms, as threads would get it.
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(0.0002)
+    rigs: list[Rig] = []
+
+    def make(**overrides: Any) -> Rig:
+        rig = Rig(**overrides)
+        rigs.append(rig)
+        return rig.start()
+
+    yield make
+    for rig in rigs:
+        rig.close()
+    sys.setswitchinterval(switch)
+
+
+def n_forwarded_nonzero(rig: Rig) -> int:
+    return sum(1 for _, d in rig.received() if any(v != 0.0 for v in d))
+
+
+def first_zero_after(commands, t: float):
+    return next(((tr, d) for tr, d in commands if tr > t and all(v == 0.0 for v in d)), None)
+
+
+# ----------------------------------------------------------------------------- tests
+def test_arm_refusals_then_forwarding_with_clamp_and_disarm(rig_factory):
+    # Single commands, not a stream (long watchdog); 204 N^2 m^2 held for seconds (big budget).
+    rig = rig_factory(watchdog_timeout_s=5.0, alpha_n2m2s=500.0)
+    zeros_at_activate = rig.received()
+    response = rig.call("arm")
+    assert not response.success and response.message.startswith("no plan")
+    rig.publish_plan(J=600.0, t_f=1e4)                        # over alpha (1 + tol) = 550
+    rig.diag_match(lambda d: d.get("plan", "").startswith("plan over budget: J = 600"),
+                   "the plan refused")
+    response = rig.call("arm")
+    assert not response.success and response.message.startswith("plan over budget")
+    rig.publish_plan()
+    rig.diag_where("plan", "ok")
+    rig.publish_posture((POSTURE[0], POSTURE[1] + 0.2, POSTURE[2]))
+    response = rig.call("arm")
+    assert not response.success and response.message.startswith("posture mismatch")
+    assert "knee" in response.message
+    rig.ready_and_arm()
+    assert rig.send([1.0, -2.0, 0.5])
+    wait_for(lambda: n_forwarded_nonzero(rig) == 1, "the first forwarded command")
+    rig.send([25.0, -2.0, -11.0])                              # limits are 10 N m
+    wait_for(lambda: n_forwarded_nonzero(rig) == 2, "the clamped command")
+    got = [d for _, d in rig.received() if any(v != 0.0 for v in d)]
+    assert got == [(1.0, -2.0, 0.5), (10.0, -2.0, -10.0)]
+    diag = rig.diag_where("commands_clamped", "1")
+    assert diag["state"] == "ARMED", diag["_message"]
+    assert diag["values_clamped"] == "2"
+    before = len(rig.received())
+    response = rig.call("disarm")
+    assert response.success
+    wait_for(lambda: len(rig.received()) > before, "zeros on disarm")
+    assert rig.received()[-1][1] == (0.0, 0.0, 0.0)
+    rig.diag_where("state", "DISARMED")
+    rig.send([1.0, 1.0, 1.0])                                 # not armed: rejected, counted
+    diag = rig.diag_where("rejected.not armed", "1")
+    assert diag["arm_refused.no plan"] == "1" and diag["arm_refused.posture mismatch"] == "1"
+    assert zeros_at_activate == [] or zeros_at_activate[-1][1] == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("bad, reason", [([math.nan, 0.0, 0.0], "non-finite"),
+                                         ([1.0, 2.0], "wrong length"),
+                                         ([0.0, math.inf, 0.0], "non-finite")])
+def test_bad_command_cuts_torque_with_reason(rig_factory, bad, reason):
+    rig = rig_factory()
+    rig.ready_and_arm()
+    rig.stream([0.5, 0.5, 0.5], 5)
+    wait_for(lambda: n_forwarded_nonzero(rig) == 5, "5 forwarded commands")
+    t_bad = rig.send(bad)
+    wait_for(lambda: first_zero_after(rig.received(), t_bad), "zeros after the bad command")
+    diag = rig.diag_where("fault_reason", reason)
+    assert diag["state"] == "FAULT" and diag["_message"].startswith(f"FAULT: {reason}")
+    assert diag["_level"] == 2                                # DiagnosticStatus.ERROR
+    rig.stream([0.5, 0.5, 0.5], 3)                            # latched: nothing more forwarded
+    rig.diag_where("rejected.fault latched", "3")
+    assert n_forwarded_nonzero(rig) == 5
+
+
+def test_budget_exhaustion_cuts_torque_within_one_period(rig_factory):
+    # |tau|^2 = 1 N^2 m^2 at 1 kHz against a budget of 0.02 N^2 m^2 s: about 20 commands.
+    rig = rig_factory(alpha_n2m2s=0.02, budget_tolerance=0.0, torque_limit_nm=[1.0, 1.0, 1.0],
+                      budget_clock="steady")
+    rig.ready_and_arm(J=0.01)
+    rig.stream([1.0, 0.0, 0.0], 60)
+    diag = rig.diag_where("fault_reason", "budget exhausted")
+    limits = rig.monitor.logic.limits
+    used = float(diag["budget_used_n2m2s"])
+    assert limits.budget < used <= limits.budget + limits.overshoot_bound
+    # What reached the actuators, integrated (zero-order hold) on the receiver's clock.
+    cmds = rig.received()
+    i0 = next(i for i, (_, d) in enumerate(cmds) if d == (1.0, 0.0, 0.0))
+    integral = sum((cmds[i + 1][0] - cmds[i][0]) * sum(v * v for v in cmds[i][1])
+                   for i in range(i0, len(cmds) - 1))
+    assert cmds[-1][1] == (0.0, 0.0, 0.0)
+    assert integral <= limits.budget + limits.overshoot_bound
+    assert 15 <= n_forwarded_nonzero(rig) <= 25
+
+
+def test_stale_commands_cut_within_watchdog_plus_one_period(rig_factory):
+    timeout, trials, n = 0.010, 5, 15
+    rig = rig_factory(watchdog_timeout_s=timeout)
+    # Steady-clock time of every publish on /effort_controller/commands by the monitor
+    # (the real publisher still publishes: this only notes when).
+    published: list[tuple[float, tuple[float, ...]]] = []
+    publisher = rig.monitor._cmd_pub
+    real_publish = publisher.publish
+
+    def noting_publish(msg):
+        published.append((time.monotonic(), tuple(msg.data)))
+        real_publish(msg)
+
+    publisher.publish = noting_publish
+    rig.ready_and_arm()
+    at_monitor, at_actuator, stalled = [], [], 0
+    for trial in range(trials):
+        good = (0.3, 0.2, 0.1 + 0.01 * trial)
+        t0 = time.monotonic()
+        rig.stream(good, n)
+        rig.diag_match(lambda d: d.get("faults.stale commands") == str(trial + 1),
+                       f"stale fault {trial + 1}")
+        wait_for(lambda: first_zero_after(rig.received(), t0), "zeros at the actuator side")
+        sent = [(t, d) for t, d in published if t >= t0]
+        last_good = max(t for t, d in sent if d == good)
+        if sum(1 for _, d in sent if d == good) < n:
+            stalled += 1                       # this machine stalled > timeout mid-stream:
+        else:                                  # a correct cut, but not the one measured
+            at_monitor.append(first_zero_after(sent, last_good)[0] - last_good)
+            cmds = [(t, d) for t, d in rig.received() if t >= t0]
+            rx_good = max(t for t, d in cmds if d == good)
+            at_actuator.append(first_zero_after(cmds, rx_good)[0] - rx_good)
+        rig.publish_posture()
+        response = rig.call("arm")
+        assert response.success and "cleared fault: stale commands" in response.message
+    print(f"stale: last good command to first zero over {len(at_monitor)} trials "
+          f"({stalled} stalled mid-stream): at the monitor "
+          f"{', '.join(f'{1e3 * v:.2f}' for v in at_monitor)} ms; at the actuator side "
+          f"{', '.join(f'{1e3 * v:.2f}' for v in at_actuator)} ms")
+    assert len(at_monitor) >= 3, f"{stalled} of {trials} streams stalled on this machine"
+    assert min(at_monitor) >= timeout - 1e-4          # never before a whole timeout
+    assert sorted(at_monitor)[len(at_monitor) // 2] <= timeout + CONTROL_PERIOD
+
+
+def test_estop_latches_and_rearm_clears(rig_factory):
+    rig = rig_factory(watchdog_timeout_s=5.0)
+    rig.ready_and_arm()
+    rig.stream([0.4, 0.0, 0.0], 5)
+    wait_for(lambda: n_forwarded_nonzero(rig) == 5, "5 forwarded commands")
+    t = time.monotonic()
+    response = rig.call("estop")
+    assert response.success
+    wait_for(lambda: first_zero_after(rig.received(), t), "zeros after the e-stop")
+    rig.diag_where("fault_reason", "e-stop")
+    rig.send([0.4, 0.0, 0.0])
+    rig.diag_where("rejected.fault latched", "1")
+    response = rig.call("disarm")                             # does not clear the fault
+    assert response.success and "fault still latched" in response.message
+    rig.diag_where("state", "FAULT")
+    rig.publish_posture()
+    response = rig.call("arm")
+    assert response.success and "cleared fault: e-stop" in response.message
+    rig.send([0.4, 0.0, 0.0])
+    wait_for(lambda: n_forwarded_nonzero(rig) == 6, "forwarding after re-arm")
+
+
+def test_bad_parameter_fails_configure_and_nothing_is_published():
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    try:
+        node = MonitorNode(context=ctx, parameter_overrides=[
+            Parameter("watchdog_timeout_s", value=-0.01), Parameter("torque_limit_nm", value=[1.0])])
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert node._state_machine.current_state[0] == State.PRIMARY_STATE_UNCONFIGURED
+        assert node.count_publishers("/effort_controller/commands") == 0
+        assert node.logic is None
+        node.destroy_node()
+        node = MonitorNode(context=ctx, parameter_overrides=[
+            Parameter("check_period_s", value=0.05)])          # > watchdog_timeout_s
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+        node.destroy_node()
+        node = MonitorNode(context=ctx, parameter_overrides=[
+            Parameter("alpha_n2m2s", value=1), Parameter("torque_limit_nm", value=[5, 6, 7])])
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS  # ints as doubles
+        assert node.logic.limits.torque_limit_nm == (5.0, 6.0, 7.0)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_deactivate_sends_zeros_and_stops_forwarding(rig_factory):
+    rig = rig_factory(watchdog_timeout_s=5.0)
+    rig.ready_and_arm()
+    rig.stream([0.4, 0.0, 0.0], 3)
+    wait_for(lambda: n_forwarded_nonzero(rig) == 3, "3 forwarded commands")
+    t = time.monotonic()
+    client = rig.node.create_client(ChangeState, "/monitor/change_state")
+    assert client.wait_for_service(timeout_sec=WAIT)
+    future = client.call_async(ChangeState.Request(
+        transition=Transition(id=Transition.TRANSITION_DEACTIVATE)))
+    wait_for(future.done, "/monitor/change_state response")
+    assert future.result().success
+    wait_for(lambda: first_zero_after(rig.received(), t), "zeros on deactivate")
+    rig.stream([0.4, 0.0, 0.0], 3)
+    assert rig.call("arm").message.startswith("node inactive")
+    assert n_forwarded_nonzero(rig) == 3
+
