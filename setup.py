@@ -48,6 +48,10 @@ setup(
     entry_points={
         "console_scripts": [
             "kick = kick_ros.cli.main:main",
+            "sim_node = kick_ros.nodes.sim_node:main",
+            "optimizer = kick_ros.nodes.optimizer_node:main",
+            "playback = kick_ros.nodes.playback_node:main",
+            "bringup = kick_ros.nodes.bringup:main",
             "monitor = kick_ros.nodes.monitor_node:main",
         ],
     },

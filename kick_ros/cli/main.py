@@ -13,6 +13,7 @@ VERBS = (
     "kick_ros.cli.simulate",
     "kick_ros.cli.optimize",
     "kick_ros.cli.bag",
+    "kick_ros.cli.run",
     "kick_ros.cli.plot",
     "kick_ros.cli.report",
 )

@@ -27,3 +27,7 @@ class EvaluatorError(KickError, RuntimeError):
 
 class OptimizeOutputError(KickError, OSError):
     """An optimiser run's files (plan, history, result, cache) cannot be written or read."""
+
+
+class RunError(KickError, RuntimeError):
+    """A kick run on the node stack did not complete (no arm, timeout, node failed to start)."""

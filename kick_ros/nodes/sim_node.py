@@ -1,0 +1,495 @@
+"""``sim_node``: the leg and the wall, integrated in sim time (lifecycle node).
+
+Stands where the physical leg's ros2_control stack would: it listens like an
+``effort_controllers/JointGroupEffortController`` named ``effort_controller`` and publishes
+what ``joint_state_broadcaster`` and a ``force_torque_sensor_broadcaster`` named
+``toe_force`` would (shared/design/architecture.md), plus ``/clock``. The physics is
+:class:`kick_ros.core.simulate.LegStepper` (the core's model and integrator, contact events
+inside every period); :class:`kick_ros.nodes.sim_logic.SimSchedule` decides when to step.
+
+=================================  ==============================  ===========================
+topic                              type                            notes
+=================================  ==============================  ===========================
+sub ``/effort_controller/commands`` std_msgs/Float64MultiArray     [ankle, knee, hip] N m,
+                                                                   held (zero-order hold)
+sub ``/kick/plan``                 trajectory_msgs/JointTrajectory point 0 = initial posture
+pub ``/clock``                     rosgraph_msgs/Clock             after every period
+pub ``/joint_states``              sensor_msgs/JointState          ankle, knee, hip, rail
+pub ``/toe_force/wrench``          geometry_msgs/WrenchStamped     frame wall, x = f_T, y = f_N
+pub ``/sim_node/markers``          visualization_msgs/MarkerArray  links, joints, COG, wall
+pub ``/diagnostics``               diagnostic_msgs/DiagnosticArray status ``kick_ros/sim_node``
+=================================  ==============================  ===========================
+
+Services ``/sim_node/reset`` (std_srvs/Trigger) and ``/sim_node/pause`` (std_srvs/SetBool,
+true = pause). Parameters: :data:`PARAMS` (config/sim_node.yaml); docs/nodes.md.
+
+Stamps are sim time, ``k / publish_rate_hz`` for the state after period k, in integer
+nanoseconds; the toe force is the force at that instant (0 when the toe is free), the
+joint efforts the torque applied over the period that just ended. The node does not use
+sim time itself: it is the source.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from ..core.errors import KickError, ParameterError
+from ..core.params import RobotParams, load_params
+from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
+                     ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
+                     read_parameters, run_node, steady_clock)
+from .messages import (clock_msg, initial_phi_from_plan_msg, joint_state_msg, leg_markers,
+                       time_msg, wrench_msg)
+from .sim_logic import SimMode, SimSchedule, check_command
+
+__all__ = ["PARAMS", "SimNode", "main"]
+
+NODE_NAME = "sim_node"
+DIAGNOSTIC_NAME = "kick_ros/sim_node"
+COMMAND_TOPIC = "/effort_controller/commands"
+PLAN_TOPIC = "/kick/plan"
+JOINT_STATE_TOPIC = "/joint_states"
+WRENCH_TOPIC = "/toe_force/wrench"
+CLOCK_TOPIC = "/clock"
+MARKER_TOPIC = "~/markers"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+#: Wall period of the stepping timer (paced ticks, lockstep timeouts), s.
+TICK_S = 0.001
+#: Wall time one tick may spend integrating while running free, s.
+FREE_RUN_BUDGET_S = 0.004
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("autostart", True, "configure and activate on start; false waits for lifecycle "
+              "transitions"),
+    ParamSpec("publish_rate_hz", 1000.0, "integration period and publishing rate of /clock, "
+              "/joint_states and /toe_force/wrench, per second of sim time", "Hz",
+              (1.0, 100000.0)),
+    ParamSpec("real_time_factor", 1.0, "sim seconds per wall second; 0 = lockstep: each "
+              "period waits for the next command (at most lockstep_timeout_s), as fast as "
+              "possible", "", (0.0, 1000.0)),
+    ParamSpec("lockstep_timeout_s", 0.1, "at real_time_factor 0, longest wall time a period "
+              "waits for a command before the held command is kept and the sim runs free",
+              "s", (1e-4, 10.0)),
+    ParamSpec("hold_until_command", True, "after activation and reset, keep sim time at 0 "
+              "(leg at rest, in equilibrium) until the first non-zero command"),
+    ParamSpec("initial_phi_rad", [1.2, -0.6, 0.6], "absolute initial body angles phi_1..phi_3 "
+              "used until a plan arrives on /kick/plan (its point 0 then wins)", "rad",
+              (-2 * math.pi, 2 * math.pi), length=3),
+    ParamSpec("stop_time_s", 0.0, "sim time at which the sim stops (time stands still until "
+              "a reset); 0 = never", "s", (0.0, 1e6)),
+    ParamSpec("idle_publish_rate_hz", 20.0, "wall rate at which the state (and /clock) is "
+              "republished while held, paused or stopped", "Hz", (0.1, 1000.0)),
+    ParamSpec("marker_rate_hz", 50.0, "rate of /sim_node/markers per second of sim time; 0 = "
+              "off", "Hz", (0.0, 1000.0)),
+    ParamSpec("diagnostics_rate_hz", 2.0, "wall rate of /diagnostics (also sent on every "
+              "mode change)", "Hz", (0.1, 100.0)),
+    ParamSpec("allowed_commanders", ["monitor"], "node names allowed to publish on "
+              "/effort_controller/commands (issue 5: only the monitor)"),
+    ParamSpec("foreign_command_policy", "report", "what to do while another node publishes on "
+              "/effort_controller/commands: report (diagnostics WARN, commands applied) or "
+              "reject (diagnostics ERROR, every command ignored and zero torque held: rclpy "
+              "cannot tell which publisher sent a message)", choices=("report", "reject")),
+    ParamSpec("publisher_check_period_s", 0.5, "wall period of the check for foreign "
+              "publishers on /effort_controller/commands", "s", (0.01, 60.0)),
+    ParamSpec("robot_file", "", "robot parameter YAML (config/robot.yaml format); empty = the "
+              "paper's leg"),
+)
+
+
+class SimNode(LifecycleNode):
+    """The simulated leg (see the module docstring).
+
+    Args:
+        **node_kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``...).
+    """
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self._param_errors = declare_parameters(self, PARAMS)
+        self._throttle = ThrottledLog(self.get_logger())
+        self._entities: list[Any] = []
+        self._timers: list[Any] = []
+        self._pubs: dict[str, Any] = {}
+        self._active = False
+        self.stepper: Any = None
+        self.schedule: SimSchedule | None = None
+        self.params: RobotParams | None = None
+        self.plan_phi: np.ndarray | None = None
+        self.tau = (0.0, 0.0, 0.0)
+        self.commands_received = 0
+        self.commands_rejected: dict[str, int] = {}
+        self.foreign_publishers: list[str] = []
+        self.published = 0
+        self._free_timer: Any = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Check parameters, build the leg, create publishers, subscriptions, services."""
+        try:
+            if self._param_errors:
+                for err in self._param_errors[1:]:
+                    self.get_logger().error(err)
+                raise ParameterError(self._param_errors[0])
+            v = read_parameters(self, PARAMS)
+            self.params = load_params(v["robot_file"] or None)
+            from ..core.simulate import LegStepper  # compiled kernels: import on use
+            self.stepper = LegStepper(self.params, v["initial_phi_rad"])
+        except KickError as exc:
+            self.get_logger().error(f"configure failed: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        self.values = v
+        self.rate = float(v["publish_rate_hz"])
+        self.dt = 1.0 / self.rate
+        self.schedule = SimSchedule(rate_hz=self.rate, real_time_factor=v["real_time_factor"],
+                                    lockstep_timeout_s=v["lockstep_timeout_s"],
+                                    hold_until_command=v["hold_until_command"],
+                                    stop_time_s=v["stop_time_s"])
+        self._marker_every = (max(1, int(round(self.rate / v["marker_rate_hz"])))
+                              if v["marker_rate_hz"] > 0.0 else 0)
+        self._allowed = set(v["allowed_commanders"])
+        self._reject_foreign = v["foreign_command_policy"] == "reject"
+        self._pubs = {
+            "clock": self.create_publisher(Clock, CLOCK_TOPIC, STATE_QOS),
+            "js": self.create_publisher(JointState, JOINT_STATE_TOPIC, STATE_QOS),
+            "wrench": self.create_publisher(WrenchStamped, WRENCH_TOPIC, STATE_QOS),
+            "markers": self.create_publisher(MarkerArray, MARKER_TOPIC, STATE_QOS),
+            "diag": self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS),
+        }
+        self._entities = [
+            self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
+                                     COMMAND_QOS),
+            self.create_subscription(JointTrajectory, PLAN_TOPIC, self._on_plan, LATCHED_QOS),
+            self.create_service(Trigger, "~/reset", self._srv_reset),
+            self.create_service(SetBool, "~/pause", self._srv_pause),
+        ]
+        self.get_logger().info(
+            f"configured: {self.rate:g} Hz, real_time_factor {self.schedule.rtf:g}"
+            f"{' (lockstep)' if self.schedule.lockstep else ''}, hold_until_command "
+            f"{self.schedule.hold_until_command}, stop at "
+            f"{v['stop_time_s']:g} s" + (" (never)" if v["stop_time_s"] == 0 else ""))
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Reset to the initial posture and start the clock."""
+        self._active = True
+        self.reset()
+        wall = steady_clock()
+        v = self.values
+        self._timers = [
+            self.create_timer(TICK_S, self._on_tick, clock=wall),
+            self.create_timer(1.0 / v["idle_publish_rate_hz"], self._on_idle, clock=wall),
+            self.create_timer(1.0 / v["diagnostics_rate_hz"], self.publish_diagnostics,
+                              clock=wall),
+            self.create_timer(v["publisher_check_period_s"], self._check_publishers,
+                              clock=wall),
+        ]
+        self._free_timer = self.create_timer(0.0, self._on_free_run, clock=wall)
+        self._free_timer.cancel()
+        self._timers.append(self._free_timer)
+        self.get_logger().info(f"active: {self._mode_text()}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop stepping (time stands still)."""
+        self._active = False
+        self._destroy_timers()
+        self.publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy what configure created."""
+        self._destroy_entities()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release everything."""
+        self._active = False
+        self._destroy_timers()
+        self._destroy_entities()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _destroy_timers(self) -> None:
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
+        self._free_timer = None
+
+    def _destroy_entities(self) -> None:
+        for entity in self._entities:
+            if hasattr(entity, "srv_type"):
+                self.destroy_service(entity)
+            else:
+                self.destroy_subscription(entity)
+        for pub in self._pubs.values():
+            self.destroy_publisher(pub)
+        self._entities, self._pubs = [], {}
+
+    # ------------------------------------------------------------------ state
+    @property
+    def k(self) -> int:
+        """Periods integrated since the last reset."""
+        return 0 if self.schedule is None else self.schedule.k
+
+    @property
+    def sim_time_ns(self) -> int:
+        """Current sim time in ns (``k / rate``, exact)."""
+        return int(round(self.k * 1e9 / self.rate))
+
+    @property
+    def mode(self) -> SimMode | None:
+        """Current :class:`SimMode` (None before configure)."""
+        return None if self.schedule is None else self.schedule.mode
+
+    def _mode_text(self) -> str:
+        assert self.schedule is not None
+        return (f"{self.schedule.mode.value} at t = {self.sim_time_ns * 1e-9:.6f} s"
+                + (" (waiting for the first non-zero command)"
+                   if self.schedule.mode is SimMode.HELD else ""))
+
+    def reset(self) -> str:
+        """Back to the initial posture (the plan's point 0, else initial_phi_rad), at rest,
+        toe on the wall, sim time 0, zero torque held; publishes that state."""
+        assert self.schedule is not None and self.stepper is not None
+        phi = self.plan_phi if self.plan_phi is not None else np.asarray(
+            self.values["initial_phi_rad"])
+        source = "plan point 0" if self.plan_phi is not None else "initial_phi_rad"
+        self.stepper.reset(phi)
+        self.tau = (0.0, 0.0, 0.0)
+        self.schedule.reset(time.monotonic())
+        self._update_free_timer()
+        self.publish_state()
+        self.publish_diagnostics()
+        return f"reset to {source} phi = {[round(float(p), 6) for p in phi]} rad, t = 0"
+
+    # ------------------------------------------------------------------ stepping
+    def _step(self, n: int) -> None:
+        """Integrate ``n`` periods with the held torque, publishing after each."""
+        assert self.schedule is not None
+        k0, done = self.schedule.k, 0
+        for _ in range(n):
+            try:
+                self.stepper.advance(self.dt, self.tau)
+            except KickError as exc:
+                self.get_logger().error(f"integration failed, pausing: {exc}")
+                self.schedule.stepped(done, time.monotonic())
+                self.schedule.pause(True, time.monotonic())
+                self._update_free_timer()
+                return
+            done += 1
+            self.publish_state(k0 + done)
+        self.schedule.stepped(done, time.monotonic())
+        self._update_free_timer()
+        if self.schedule.mode is SimMode.STOPPED:
+            self.get_logger().info(f"stop_time_s reached: {self._mode_text()}")
+            self.publish_diagnostics()
+
+    def _on_tick(self) -> None:
+        if self._active and self.schedule is not None:
+            n = self.schedule.on_tick(time.monotonic())
+            if n:
+                if self.schedule.free_running:
+                    self._update_free_timer()
+                else:
+                    self._step(n)
+
+    def _on_free_run(self) -> None:
+        """Lockstep without commands: integrate for a wall budget, then let callbacks in."""
+        if not (self._active and self.schedule is not None and self.schedule.free_running):
+            self._update_free_timer()
+            return
+        t_end = time.monotonic() + FREE_RUN_BUDGET_S
+        while self.schedule.free_running and time.monotonic() < t_end:
+            n = self.schedule.on_tick(time.monotonic())
+            if n <= 0:
+                break
+            self._step(min(n, 10))
+
+    def _update_free_timer(self) -> None:
+        if self._free_timer is None or self.schedule is None:
+            return
+        if self._active and self.schedule.free_running:
+            if self._free_timer.is_canceled():
+                self._free_timer.reset()
+        elif not self._free_timer.is_canceled():
+            self._free_timer.cancel()
+
+    # ------------------------------------------------------------------ publishing
+    def publish_state(self, k: int | None = None) -> None:
+        """Joint states, toe wrench, /clock (in that order) after period ``k`` (default: the
+        current one)."""
+        if not self._pubs or not self.context.ok():
+            return
+        k = self.k if k is None else k
+        ns = int(round(k * 1e9 / self.rate))
+        theta, rail = self.stepper.joint_positions()
+        dtheta, drail = self.stepper.joint_velocities()
+        f_t, f_n = self.stepper.toe_force
+        self._pubs["js"].publish(joint_state_msg(ns, theta, rail, dtheta, drail, self.tau))
+        self._pubs["wrench"].publish(wrench_msg(ns, f_t, f_n))
+        self._pubs["clock"].publish(clock_msg(ns))
+        self.published += 1
+        if self._marker_every and k % self._marker_every == 0:
+            self._pubs["markers"].publish(leg_markers(self.params, self.stepper.state[:4], ns,
+                                                      in_contact=self.stepper.in_contact))
+
+    def _on_idle(self) -> None:
+        if self._active and self.schedule is not None and self.schedule.mode is not \
+                SimMode.RUNNING:
+            self.publish_state()
+
+    def publish_diagnostics(self) -> None:
+        """Publish the simulator's status on /diagnostics now."""
+        if "diag" not in self._pubs or self.schedule is None or not self.context.ok():
+            return
+        s = self.schedule
+        now = time.monotonic()
+        values: dict[str, Any] = {
+            "lifecycle": "active" if self._active else "inactive",
+            "mode": s.mode.value,
+            "sim_time_s": self.sim_time_ns * 1e-9,
+            "periods": s.k,
+            "publish_rate_hz": self.rate,
+            "real_time_factor": s.rtf,
+            "measured_real_time_factor": s.measured_rtf(now),
+            "lockstep_timeouts": s.timeouts,
+            "applied_torque_nm": list(self.tau),
+            "commands_received": self.commands_received,
+            "commands_rejected": sum(self.commands_rejected.values()),
+            "in_contact": bool(self.stepper.in_contact),
+            "contacts": int(self.stepper.contacts),
+            "cog_y_m": self.stepper.cog_y,
+            "cog_velocity_y_mps": self.stepper.cog_velocity_y,
+            "initial_posture": "plan point 0" if self.plan_phi is not None
+            else "initial_phi_rad",
+            "foreign_publishers": list(self.foreign_publishers),
+            "foreign_command_policy": self.values["foreign_command_policy"],
+        }
+        for reason, n in sorted(self.commands_rejected.items()):
+            values[f"rejected: {reason}"] = n
+        if self.foreign_publishers:
+            level = "ERROR" if self._reject_foreign else "WARN"
+            message = (f"foreign publisher(s) on {COMMAND_TOPIC}: "
+                       f"{', '.join(self.foreign_publishers)}"
+                       + ("; commands ignored, zero torque" if self._reject_foreign else ""))
+        elif not self._active:
+            level, message = "WARN", "inactive"
+        else:
+            level, message = "OK", self._mode_text()
+        status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values)
+        msg = diagnostic_array(self, [status])
+        msg.header.stamp = time_msg(self.sim_time_ns)
+        self._pubs["diag"].publish(msg)
+
+    # ------------------------------------------------------------------ inputs
+    def _reject(self, reason: str, detail: str) -> None:
+        self.commands_rejected[reason] = self.commands_rejected.get(reason, 0) + 1
+        self._throttle.warning(f"{COMMAND_TOPIC}:{reason}",
+                               f"{COMMAND_TOPIC}: command rejected: {detail}")
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        if not self._active or self.schedule is None:
+            return
+        self.commands_received += 1
+        tau, why = check_command(msg.data)
+        if tau is None:
+            self._reject(why.split(":")[0], why)
+            return
+        if self._reject_foreign and self.foreign_publishers:
+            self.tau = (0.0, 0.0, 0.0)
+            self._reject("foreign publisher", f"ignored while {', '.join(self.foreign_publishers)}"
+                         f" publish(es) on {COMMAND_TOPIC} (zero torque held)")
+            return
+        self.tau = tau
+        was_held = self.schedule.mode is SimMode.HELD
+        n = self.schedule.on_command(tau, time.monotonic())
+        if was_held and self.schedule.mode is SimMode.RUNNING:
+            self.get_logger().info("first non-zero command: the kick starts at sim time 0")
+            self.publish_diagnostics()
+        if n:
+            self._step(n)
+        else:
+            self._update_free_timer()
+
+    def _on_plan(self, msg: JointTrajectory) -> None:
+        try:
+            phi = initial_phi_from_plan_msg(msg)
+        except KickError as exc:
+            self._throttle.warning(f"{PLAN_TOPIC}:bad", f"{PLAN_TOPIC}: ignored: {exc}")
+            return
+        self.plan_phi = phi
+        if self._active and self.schedule is not None and self.schedule.mode is SimMode.HELD \
+                and self.schedule.k == 0:
+            self.get_logger().info(f"{PLAN_TOPIC}: {self.reset()}")
+        else:
+            self.get_logger().info(f"{PLAN_TOPIC}: initial posture stored for the next reset")
+
+    def _check_publishers(self) -> None:
+        infos = self.get_publishers_info_by_topic(COMMAND_TOPIC)
+        foreign = sorted({(i.node_namespace.rstrip("/") + "/" + i.node_name)
+                          for i in infos if i.node_name not in self._allowed})
+        if foreign != self.foreign_publishers:
+            self.foreign_publishers = foreign
+            if foreign:
+                self.get_logger().warning(
+                    f"foreign publisher(s) on {COMMAND_TOPIC}: {', '.join(foreign)} (allowed: "
+                    f"{', '.join(sorted(self._allowed))})"
+                    + ("; ignoring every command while they are there"
+                       if self._reject_foreign else ""))
+            else:
+                self.get_logger().info(f"{COMMAND_TOPIC}: no foreign publisher any more")
+            self.publish_diagnostics()
+
+    # ------------------------------------------------------------------ services
+    def _srv_reset(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        if not self._active:
+            response.success, response.message = False, "node inactive: activate it first"
+            return response
+        response.success, response.message = True, self.reset()
+        self.get_logger().info(f"reset: {response.message}")
+        return response
+
+    def _srv_pause(self, request: SetBool.Request, response: SetBool.Response
+                   ) -> SetBool.Response:
+        if not self._active or self.schedule is None:
+            response.success, response.message = False, "node inactive: activate it first"
+            return response
+        changed = self.schedule.pause(bool(request.data), time.monotonic())
+        self._update_free_timer()
+        response.success = True
+        response.message = (("paused" if request.data else "resumed") if changed else
+                            "unchanged") + f": {self._mode_text()}"
+        self.publish_diagnostics()
+        return response
+
+    def summary(self) -> dict[str, Any]:
+        """The simulator's part of a run summary (JSON-ready)."""
+        s = self.schedule
+        return {"sim_time_s": self.sim_time_ns * 1e-9, "periods": self.k,
+                "mode": None if s is None else s.mode.value,
+                "lockstep_timeouts": None if s is None else s.timeouts,
+                "commands_received": self.commands_received,
+                "commands_rejected": dict(self.commands_rejected),
+                "foreign_publishers": list(self.foreign_publishers),
+                "contacts": None if self.stepper is None else int(self.stepper.contacts)}
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run kick_ros sim_node [--ros-args ...]``: see :func:`common.run_node`."""
+    return run_node(SimNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
