@@ -17,7 +17,7 @@ pytest.importorskip("matplotlib")
 pytest.importorskip("rosbags")
 
 from kick_ros.cli.main import main  # noqa: E402
-from kick_ros.core.model import body_points, joint_from_absolute  # noqa: E402
+from kick_ros.core.model import body_points  # noqa: E402
 from kick_ros.core.params import RobotParams  # noqa: E402
 from kick_ros.core.plan import KickPlan, load_plan, save_plan  # noqa: E402
 from kick_ros.core.simulate import simulate  # noqa: E402
@@ -273,6 +273,28 @@ def test_recorded_takeoff_matches_the_synthetic_run(work):
     assert rec.takeoff_velocity == pytest.approx(kick_info.realised_velocity, rel=1e-9)
     # and the stepped kick is close to the offline prediction (1 kHz zero-order hold)
     assert rec.takeoff_velocity == pytest.approx(kick_info.predicted_velocity, rel=0.02)
+
+
+def test_gaps_in_a_recording_are_shown_not_bridged(work, capsys):
+    t = np.concatenate([np.arange(0, 51) * 1e-3, np.arange(150, 201) * 1e-3])
+    sig = Signal(t, np.column_stack([t, -t, t, 0.5 + t]))
+    assert sig.gaps() == [(pytest.approx(0.05), pytest.approx(0.15))]
+    broken = sig.broken_at_gaps()
+    assert len(broken) == len(sig) + 1 and np.isnan(broken.y).sum() == 4
+    from kick_ros.plots.posture import postures_at
+
+    shown, _ = postures_at(sig, POSTURE_TIMES)
+    assert shown == [0.0, 0.02, 0.04, 0.2]  # 0.06 to 0.1 s fall in the gap
+    # a bag that lost messages: plotted with a warning naming the topics and the gap
+    path = work / "bag_gap"
+    write_synthetic_bag(path, impact_plan(), duration=0.1, drop=(0.07, 0.09))
+    assert run_cli("plot", path, "--out", work / "fig_gap") == 0
+    err = capsys.readouterr().err
+    assert "/joint_states has gaps" in err and "0.0700-0.0900 s" in err
+    assert "/toe_force/wrench has gaps" in err
+    kick = load_source(path)
+    fig = figure_posture([("gap", kick.recording.series, None)], kick.params)
+    assert len(_posture_lines(fig)) == 5  # 0, 0.02, 0.04, 0.06, 0.1 (0.08 is in the gap)
 
 
 def test_animation_frames_follow_the_kick(plan_file, work):

@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,9 +21,6 @@ from .contact import force_scale
 from .data import KickSeries
 from .posture import draw_posture, draw_wall, set_leg_limits, update_posture, whole_cog
 from .style import DPI, new_figure
-
-if TYPE_CHECKING:  # pragma: no cover
-    pass
 
 __all__ = ["animation_times", "write_animation", "animation_bytes"]
 

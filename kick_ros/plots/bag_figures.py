@@ -15,7 +15,7 @@ import numpy as np
 from kick_ros.core.model import joint_from_absolute
 
 from .data import KickData, Signal
-from .style import JOINT_COLORS, JOINT_NAMES, mark_faults, mark_time, new_figure
+from .style import JOINT_COLORS, JOINT_NAMES, mark_faults, mark_gaps, mark_time, new_figure
 from .torques import kick_end
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -64,17 +64,21 @@ def figure_bag_torques(kick: KickData) -> "Figure":
         elif rec.plan_points is not None and np.isfinite(rec.plan_points.effort[:, k]).any():
             ax.plot(rec.plan_points.t, rec.plan_points.effort[:, k], label="/kick/plan effort",
                     **_PLAN_STYLE)
-        if rec.requests is not None:
-            ax.step(rec.requests.t, rec.requests.y[:, k], where="post", color="0.55", lw=2.4,
+        requests = rec.requests.window(0.0, t_end) if rec.requests is not None else None
+        commands = rec.commands.window(0.0, t_end) if rec.commands is not None else None
+        if requests is not None:
+            ax.step(requests.t, requests.y[:, k], where="post", color="0.55", lw=2.4,
                     alpha=0.6, label="/kick/torque_request")
-        if rec.commands is not None:
-            ax.step(rec.commands.t, rec.commands.y[:, k], where="post", color=color, lw=1.3,
+        if commands is not None:
+            ax.step(commands.t, commands.y[:, k], where="post", color=color, lw=1.3,
                     label="/effort_controller/commands")
         if rec.joint_effort is not None:
-            ax.plot(rec.joint_effort.t, rec.joint_effort.y[:, k], ls="none", marker=".", ms=2.5,
+            eff = rec.joint_effort.broken_at_gaps().window(0.0, t_end)
+            ax.plot(eff.t, eff.y[:, k], ls="none", marker=".", ms=2.5,
                     color="k", alpha=0.6, label="/joint_states effort")
         mark_faults(ax, rec.faults, label=k == 0)
-        mark_time(ax, rec.series.takeoff_time, "take-off") if k == 0 else None
+        if k == 0:
+            mark_time(ax, rec.series.takeoff_time, "take-off", at="bottom")
         ax.axhline(0.0, color="0.3", lw=0.5)
         ax.set_ylabel(f"$\\tau_{k + 1}$ {name} (N m)")
         ax.grid(True, lw=0.3, alpha=0.5)
@@ -111,12 +115,13 @@ def figure_bag_angles(kick: KickData) -> "Figure":
     for k, (ax, name, color) in enumerate(zip(axes, names, colors)):
         if planned is not None and np.isfinite(planned[:, k]).any():
             ax.plot(planned_t, planned[:, k], label=source, **_PLAN_STYLE)
-        measured = rec.joint_angles.y[:, k]
-        if np.isfinite(measured).any():
-            ax.plot(rec.joint_angles.t, measured, color=color, lw=1.4, label="/joint_states")
+        angles = rec.joint_angles.broken_at_gaps().window(0.0, t_end)
+        mark_gaps(ax, rec.joint_angles.gaps())
+        if np.isfinite(rec.joint_angles.y[:, k]).any():
+            ax.plot(angles.t, angles.y[:, k], color=color, lw=1.4, label="/joint_states")
         mark_faults(ax, rec.faults, label=k == 0)
         if k == 0:
-            mark_time(ax, rec.series.takeoff_time, "take-off")
+            mark_time(ax, rec.series.takeoff_time, "take-off", at="bottom")
         ax.set_ylabel(name, fontsize=9)
         ax.grid(True, lw=0.3, alpha=0.5)
         ax.set_xlim(0.0, t_end)

@@ -211,6 +211,13 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
                         normal_force=normal, impact=None, reactions=None, cog=cog,
                         takeoff_time=takeoff_time, takeoff_velocity=takeoff_velocity,
                         contact_window=window)
+    for topic, sig in (("/joint_states", joint_angles), ("/toe_force/wrench", force)):
+        gaps = sig.gaps() if sig is not None else []
+        if gaps:
+            spans = ", ".join(f"{a:.4f}-{b:.4f} s" for a, b in gaps[:4])
+            more = f" and {len(gaps) - 4} more" if len(gaps) > 4 else ""
+            warnings.append(f"{path}: {topic} has gaps longer than 3 sample periods: "
+                            f"{spans}{more}; figures show them as breaks")
     rec = Recording(path=path, counts=dict(counts), missing=missing, series=series,
                     joint_angles=joint_angles, joint_effort=joint_effort, commands=commands,
                     requests=requests, plan_points=plan_points, faults=faults,

@@ -8,12 +8,12 @@ sensor at that rate sees of an impact is plain.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .data import Fault, KickData, KickSeries, Signal
-from .style import kick_time_end, mark_faults, mark_time, new_figure
+from .data import KickData, KickSeries, Signal
+from .style import mark_faults, mark_gaps, mark_time, new_figure
 from .torques import kick_end
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -66,6 +66,7 @@ def zoom_window(predicted: KickSeries | None, recorded: KickSeries | None
 def _draw(ax: "Axes", sig: Signal, *, scale: float, tscale: float, recorded: bool,
           label: str) -> None:
     if recorded:
+        sig = sig.broken_at_gaps()
         ax.plot(sig.t * tscale, sig.y * scale, color=_REC_COLOR, lw=0.8, marker="o", ms=3.0,
                 label=label, zorder=4)
     else:
@@ -91,7 +92,9 @@ def figure_normal_force(kick: KickData) -> "Figure":
         sig = s.normal_force.window(0.0, t_end)
         _draw(ax, sig, scale=scale, tscale=1.0, recorded=rec, label=s.label)
     main = recorded if recorded is not None else predicted
-    mark_time(ax, main.takeoff_time, "take-off")
+    if recorded is not None:
+        mark_gaps(ax, recorded.normal_force.gaps())
+    mark_time(ax, main.takeoff_time, "take-off", at="bottom")
     mark_faults(ax, kick.faults)
     ax.set_xlim(0.0, t_end)
     ax.set_xlabel("time (s)")

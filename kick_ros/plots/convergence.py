@@ -67,9 +67,9 @@ def figure_convergence(histories: Sequence[History], *, title: str = "") -> "Fig
     else:
         h = histories[0]
         fin = h.best_velocity[np.isfinite(h.best_velocity)]
-        vax.set_title(f"{title + ': ' if title else ''}{h.label}, final best "
-                      f"{fin[-1]:.4g} m/s" if fin.size else f"{h.label}: no feasible kick",
-                      fontsize=10)
+        who = h.label if not title or title == h.label else f"{title}: {h.label}"
+        vax.set_title(f"{who}, final best {fin[-1]:.4g} m/s" if fin.size else
+                      f"{who}: no feasible kick", fontsize=10)
     beta = [h for h in histories if np.isfinite(h.beta).any()]
     if beta and not many:
         bax = fax.twinx()

@@ -41,6 +41,43 @@ class Signal:
         keep = (self.t >= t0) & (self.t <= t1)
         return Signal(self.t[keep], self.y[keep])
 
+    def period(self) -> float:
+        """Median spacing of the samples in s (0 with fewer than two distinct times)."""
+        dt = np.diff(self.t)
+        dt = dt[dt > 0.0]
+        return float(np.median(dt)) if dt.size else 0.0
+
+    def gaps(self, *, factor: float = 3.0) -> list[tuple[float, float]]:
+        """Intervals (s) between consecutive samples longer than ``factor`` periods."""
+        period = self.period()
+        if period <= 0.0:
+            return []
+        dt = np.diff(self.t)
+        return [(float(self.t[k]), float(self.t[k + 1]))
+                for k in np.nonzero(dt > factor * period)[0]]
+
+    def broken_at_gaps(self, *, factor: float = 3.0) -> "Signal":
+        """A copy with a row of nan inserted in every gap, so that plotted lines break
+        there instead of bridging missing samples."""
+        gaps = self.gaps(factor=factor)
+        if not gaps:
+            return self
+        t, y = list(self.t), list(self.y)
+        nan_row = np.full(self.y.shape[1:], np.nan)
+        for t0, t1 in reversed(gaps):
+            k = int(np.searchsorted(self.t, t1))
+            t.insert(k, 0.5 * (t0 + t1))
+            y.insert(k, nan_row)
+        return Signal(np.array(t), np.array(y))
+
+    def has_sample_near(self, time: float, *, factor: float = 1.5) -> bool:
+        """A sample lies within ``factor`` periods of ``time``."""
+        if len(self) == 0:
+            return False
+        k = int(np.searchsorted(self.t, time))
+        near = min(abs(self.t[j] - time) for j in (k - 1, k) if 0 <= j < len(self))
+        return near <= max(factor * self.period(), 1e-9)
+
     def at(self, times: np.ndarray | float) -> np.ndarray:
         """Linear interpolation at ``times`` (clamped to the first/last sample)."""
         times = np.asarray(times, dtype=float)
@@ -194,6 +231,8 @@ class KickData:
         summary: ``summary.json`` of a run folder (empty otherwise).
         histories: optimiser histories found with the source.
         warnings: one line each: what is missing and which figures are skipped.
+        documents: JSON files found with the source, by file name (``summary.json``,
+            ``result.json`` of ``kick optimize``), for the report's settings.
     """
 
     name: str
@@ -207,6 +246,7 @@ class KickData:
     summary: dict[str, Any] = field(default_factory=dict)
     histories: tuple[History, ...] = ()
     warnings: tuple[str, ...] = ()
+    documents: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def faults(self) -> tuple[Fault, ...]:

@@ -83,9 +83,12 @@ def draw_wall(ax: "Axes") -> None:
 
 
 def postures_at(posture: Signal, times: Sequence[float]) -> tuple[list[float], np.ndarray]:
-    """z at each of ``times`` that lies within the samples (linear interpolation)."""
+    """z at each of ``times`` that lies within the samples and has a sample within 1.5
+    sample periods (linear interpolation; a time inside a gap of the recording is left
+    out rather than bridged)."""
     tol = 1e-9
-    keep = [float(t) for t in times if posture.t[0] - tol <= t <= posture.t[-1] + tol]
+    keep = [float(t) for t in times if posture.t[0] - tol <= t <= posture.t[-1] + tol
+            and posture.has_sample_near(float(t))]
     if not keep:
         return [], np.zeros((0, 4))
     return keep, posture.at(np.clip(keep, posture.t[0], posture.t[-1]))
@@ -119,9 +122,12 @@ def set_leg_limits(ax: "Axes", params: RobotParams, zs: np.ndarray, *,
 
 def posture_panel(ax: "Axes", params: RobotParams, series: KickSeries, *,
                   times: Sequence[float] = POSTURE_TIMES, ghost: KickSeries | None = None,
-                  title: str | None = None) -> list[PostureArtists]:
+                  title: str | None = None, view: np.ndarray | None = None
+                  ) -> list[PostureArtists]:
     """Fig. 6 on one axes: ``series`` at ``times``, ``ghost`` (e.g. the prediction) faint.
 
+    ``view``: postures (n, 4) the axis limits must hold (default: the drawn ones); panels
+    side by side share one view so that they share one scale.
     Returns the artists of ``series``' postures in time order (one per drawn time).
     """
     import matplotlib
@@ -145,7 +151,7 @@ def posture_panel(ax: "Axes", params: RobotParams, series: KickSeries, *,
         artists.append(draw_posture(ax, params, z, color=color, label=f"t = {t:.2f} s"))
     if len(shown):
         ax.plot([], [], ls="none", marker="o", ms=5.0, color="k", label="centre of gravity")
-    set_leg_limits(ax, params, np.concatenate(all_z) if len(all_z) > 1 else zs)
+    set_leg_limits(ax, params, view if view is not None else np.concatenate(all_z))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m), wall at y = 0")
     ax.grid(True, lw=0.3, alpha=0.5)
@@ -162,7 +168,10 @@ def figure_posture(panels: Sequence[tuple[str, KickSeries, KickSeries | None]],
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     fig.subplots_adjust(left=0.14 / len(panels) + 0.02, right=0.97, top=0.91, bottom=0.08,
                         wspace=0.32)
+    drawn = [postures_at(s.posture, times)[1] for _, main, ghost in panels
+             for s in (main, ghost) if s is not None and s.posture is not None]
+    view = np.concatenate(drawn) if drawn else None
     for ax, (title, series, ghost) in zip(axes, panels):
-        posture_panel(ax, params, series, times=times, ghost=ghost, title=title)
+        posture_panel(ax, params, series, times=times, ghost=ghost, title=title, view=view)
     fig.suptitle("Position and posture (black dots: centre of gravity)", fontsize=11)
     return fig

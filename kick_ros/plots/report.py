@@ -69,15 +69,21 @@ def peak_reactions(kick: KickData) -> dict[str, float] | None:
     return out
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and \
+        math.isfinite(value)
+
+
 def _realised(kick: KickData) -> tuple[float | None, str, float | None]:
     """Realised take-off velocity, where it comes from, and take-off time."""
     rec = kick.recording
     t_rec = rec.series.takeoff_time if rec is not None else None
     v = kick.summary.get("realised_velocity")
-    if isinstance(v, (int, float)) and not isinstance(v, bool):
-        t = kick.summary.get("realised_takeoff_time", kick.summary.get("takeoff_time"))
-        t = float(t) if isinstance(t, (int, float)) and not isinstance(t, bool) else t_rec
-        return float(v), "summary.json", t
+    if _is_number(v):
+        t = kick.summary.get("realised_takeoff_time")
+        src = kick.summary.get("realised_velocity_source")
+        return float(v), "summary.json" + (f" ({src})" if isinstance(src, str) else ""), \
+            float(t) if _is_number(t) else t_rec
     if rec is not None:
         dv = rec.diagnostic_float("takeoff_realised_mps")
         if dv is not None:
@@ -99,6 +105,10 @@ def summary_rows(kick: KickData) -> list[tuple[str, str, str]]:
     rows.append(("take-off velocity dG_y/dt", _fmt(v_pred, "m/s"),
                  _fmt(v_real, "m/s") + html.escape(ratio) +
                  (f" <small>from {html.escape(v_src)}</small>" if v_src else "")))
+    zoh = kick.summary.get("predicted_zoh_velocity")
+    if _is_number(zoh):
+        rows.append(("take-off velocity, torques held over each control period",
+                     _fmt(zoh, "m/s"), ""))
     rows.append(("take-off time", _fmt(res.takeoff_time if res else None, "s"),
                  _fmt(t_real, "s")))
     j_applied = kick.summary.get("J_applied")
@@ -153,7 +163,9 @@ def _settings_block(kick: KickData) -> str:
     doc: dict[str, Any] = {}
     if kick.plan is not None:
         doc["plan extra keys"] = {k: v for k, v in kick.plan.extra.items()}
-    if kick.summary:
+    for name, content in kick.documents.items():
+        doc[name] = content
+    if kick.summary and "summary.json" not in doc:
         doc["summary.json"] = kick.summary
     doc["robot"] = kick.params.to_mapping()
     if kick.recording is not None:

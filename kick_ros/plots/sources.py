@@ -46,6 +46,7 @@ _PEAK_HALF_WINDOW_S = 1e-3
 PLAN_FILE = "plan.yaml"
 SUMMARY_FILE = "summary.json"
 HISTORY_FILE = "history.csv"
+RESULT_FILE = "result.json"  # kick optimize's summary of the optimisation
 _PLAN_SUFFIXES = (".yaml", ".yml", ".json")
 
 
@@ -146,6 +147,15 @@ def _read_summary(path: Path) -> dict[str, Any]:
     return doc
 
 
+def _documents(folder: Path) -> dict[str, dict[str, Any]]:
+    """JSON files of a run folder shown in a report's settings (summary, optimiser result)."""
+    docs = {}
+    for name in (SUMMARY_FILE, RESULT_FILE):
+        if (folder / name).is_file():
+            docs[name] = _read_summary(folder / name)
+    return docs
+
+
 def _histories(folder: Path) -> list[History]:
     paths = []
     if (folder / HISTORY_FILE).is_file():
@@ -195,8 +205,11 @@ def _from_plan(path: Path, params: RobotParams, horizon: float) -> KickData:
     warnings = []
     if not result.takeoff:
         warnings.append(f"{path}: the simulated kick does not take off within {horizon:g} s")
-    return KickData(name=path.stem, source=path, kind="plan", params=params, plan=plan,
-                    result=result, predicted=series, warnings=tuple(warnings))
+    name = path.parent.resolve().name if path.stem == "plan" and path.parent.resolve().name \
+        else path.stem  # DIR/plan.yaml of kick optimize / kick run: the folder names it
+    return KickData(name=name, source=path, kind="plan", params=params, plan=plan,
+                    result=result, predicted=series, warnings=tuple(warnings),
+                    documents=_documents(path.parent) if path.stem == "plan" else {})
 
 
 def _from_bag(path: Path, params: RobotParams) -> KickData:
@@ -217,7 +230,7 @@ def _from_run(path: Path, params: RobotParams, horizon: float) -> KickData:
     if not plan_path.is_file() and bag is None:  # a folder of optimiser runs (seeds)
         return KickData(name=path.resolve().name, source=path, kind="history", params=params,
                         summary=_read_summary(summary_path) if summary_path.is_file() else {},
-                        histories=tuple(histories))
+                        histories=tuple(histories), documents=_documents(path))
     warnings: list[str] = []
     plan = result = predicted = None
     if plan_path.is_file():
@@ -234,4 +247,5 @@ def _from_run(path: Path, params: RobotParams, horizon: float) -> KickData:
         warnings += bag_warnings
     return KickData(name=path.resolve().name, source=path, kind="run", params=params, plan=plan,
                     result=result, predicted=predicted, recording=rec, summary=summary,
-                    histories=tuple(histories), warnings=tuple(warnings))
+                    histories=tuple(histories), warnings=tuple(warnings),
+                    documents=_documents(path))

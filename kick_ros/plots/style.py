@@ -23,7 +23,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .data import Fault
 
 __all__ = ["DPI", "SIZES_PX", "JOINT_COLORS", "JOINT_NAMES", "new_figure", "save_png", "kick_time_end",
-           "png_bytes", "mark_faults", "mark_time"]
+           "png_bytes", "mark_faults", "mark_time", "mark_gaps"]
 
 #: Dots per inch of every PNG.
 DPI = 100
@@ -72,14 +72,25 @@ def png_bytes(fig: "Figure") -> bytes:
 
 
 def mark_time(ax: "Axes", t: float | None, text: str, *, color: str = "0.4",
-              style: str = ":") -> None:
-    """A vertical line at time ``t`` (s) labelled ``text`` at the top of the axes."""
+              style: str = ":", at: str = "top") -> None:
+    """A vertical line at time ``t`` (s) labelled ``text`` at the ``top`` or ``bottom`` of
+    the axes (two marks close together: put one at each end)."""
     if t is None:
         return
     ax.axvline(t, color=color, ls=style, lw=1.0, zorder=1)
-    ax.annotate(text, xy=(t, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -2),
-                textcoords="offset points", ha="left", va="top", fontsize=7, color=color,
-                rotation=90, clip_on=True)
+    top = at == "top"
+    ax.annotate(text, xy=(t, 1.0 if top else 0.0), xycoords=("data", "axes fraction"),
+                xytext=(2, -2 if top else 2), textcoords="offset points", ha="left",
+                va="top" if top else "bottom", fontsize=7, color=color, rotation=90,
+                clip_on=True)
+
+
+def mark_gaps(ax: "Axes", gaps: Sequence[tuple[float, float]], *,
+              time_scale: float = 1.0) -> None:
+    """Shade intervals (s) where a recording has no samples."""
+    for k, (t0, t1) in enumerate(gaps):
+        ax.axvspan(t0 * time_scale, t1 * time_scale, facecolor="none", edgecolor="0.7",
+                   hatch="..", lw=0.0, zorder=0, label="no samples" if k == 0 else None)
 
 
 def mark_faults(ax: "Axes", faults: Sequence["Fault"], *, label: bool = True,

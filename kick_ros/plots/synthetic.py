@@ -71,7 +71,8 @@ def write_synthetic_bag(path: str | os.PathLike[str], plan: KickPlan,
                         params: RobotParams | None = None, *, rate_hz: float = 1000.0,
                         duration: float = 0.2, topics: Iterable[str] | None = None,
                         faults: Sequence[SyntheticFault] = (), alpha: float = 0.12,
-                        diagnostics_every: int = 20) -> SyntheticKick:
+                        diagnostics_every: int = 20,
+                        drop: tuple[float, float] | None = None) -> SyntheticKick:
     """Run ``plan`` on a stepped leg at ``rate_hz`` for ``duration`` s and record it.
 
     Args:
@@ -80,6 +81,8 @@ def write_synthetic_bag(path: str | os.PathLike[str], plan: KickPlan,
         faults: faults to inject (commands are zero from each fault's time).
         alpha: torque budget reported on ``/diagnostics``, N^2 m^2 s.
         diagnostics_every: one ``/diagnostics`` message every this many control ticks.
+        drop: ``(t0, t1)`` in s: joint states and wrenches stamped strictly inside are not
+            recorded (a recorder that lost messages).
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -120,6 +123,9 @@ def write_synthetic_bag(path: str | os.PathLike[str], plan: KickPlan,
             bag.add_topic(topic, CONTRACT_TOPICS[topic])
 
         def put(topic: str, msg, t: float) -> None:
+            if drop is not None and drop[0] < t < drop[1] and \
+                    topic in ("/joint_states", "/toe_force/wrench"):
+                return
             if topic in wanted:
                 bag.write(topic, bytes(store.serialize_cdr(msg, CONTRACT_TOPICS[topic])),
                           log_time_ns=_ns(t))

@@ -37,6 +37,8 @@ def draw_torques(ax: "Axes", series: KickSeries, *, t_end: float, ls: str = "-",
     sig = series.torque
     if sig is None:
         return
+    if series.label == "recorded" and not series.torque_is_step:
+        sig = sig.broken_at_gaps()
     keep = sig.t <= t_end + 1e-12
     for k, (name, color) in enumerate(zip(JOINT_NAMES, JOINT_COLORS)):
         label = f"$\\tau_{k + 1}$ {name}{suffix}"
@@ -58,7 +60,7 @@ def torques_panel(ax: "Axes", main: KickSeries, *, t_end: float,
     draw_torques(ax, main, t_end=t_end, suffix=f" ({main.label})" if reference else "")
     ax.axhline(0.0, color="0.3", lw=0.6)
     mark_time(ax, t_f, "$t_f$")
-    mark_time(ax, main.takeoff_time, "take-off")
+    mark_time(ax, main.takeoff_time, "take-off", at="bottom")
     mark_faults(ax, faults)
     ax.set_xlim(0.0, t_end)
     ax.set_xlabel("time (s)")
