@@ -31,7 +31,8 @@ _ARROW_M = 0.15
 def animation_times(series: KickSeries, *, frame_dt: float = 0.002,
                     t_end: float | None = None) -> np.ndarray:
     """Frame times in s: every ``frame_dt`` from 0 to ``t_end`` (default: the last
-    posture sample) and the time of the peak f_N."""
+    posture sample) and the time of the peak f_N; times inside a gap of a recording (no
+    posture sample within 1.5 sample periods) are left out rather than made up."""
     if series.posture is None or len(series.posture) == 0:
         raise ValueError("animation: the series has no posture samples")
     if not frame_dt > 0.0:
@@ -44,7 +45,7 @@ def animation_times(series: KickSeries, *, frame_dt: float = 0.002,
         tp = float(f.t[int(np.nanargmax(f.y))])
         if tp <= end:
             times = np.union1d(times, [tp])
-    return times
+    return np.array([t for t in times if series.posture.has_sample_near(float(t))])
 
 
 def write_animation(series: KickSeries, params: RobotParams, path: str | os.PathLike[str], *,
