@@ -24,12 +24,12 @@ optimizer:
         exact_budget: false        # true: rescale every individual to J == alpha
         bound_coefficients: false  # true: coef_range_nm is a hard bound (half-way rule)
         distinct_from_target: false  # true: also r1, r2 != k
-      quick:                       # demos and tests; N and L are placeholders TO BE TUNED
-        population_size: 40        # from measurements once the simulator exists
-        generations: 40
+      quick:                       # demos and tests (docs/optimizer.md): Case 1 >= 1.2 m/s on 47
+        population_size: 40        # of 48 seeds, median 1.484 m/s at J == alpha; 4,040 kicks,
+        generations: 100           # 1-3 s on 2 cores
         harmonics: 10
         scale_factor: 0.6
-        crossover_rate: 0.9
+        crossover_rate: 0.5        # C = 0.9 at this size: 0.62 to 1.49 m/s (5 of 8 seeds >= 1.2)
         coef_range_nm: [-2.5, 2.5]
         t_f_range_s: [0.02, 0.1]
         phi0_low_rad: [0.0, -1.5707963267948966, 0.0]
@@ -38,6 +38,6 @@ optimizer:
         alpha: 0.12
         eps: 0.012
         rho: 10.0
-        exact_budget: false
+        exact_budget: true         # J == alpha: the tolerance scheme at this size reaches 0.25 m/s
         bound_coefficients: false
         distinct_from_target: false

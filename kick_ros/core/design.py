@@ -274,8 +274,12 @@ def _triple(key: str, value: Any) -> tuple[float, float, float]:
 #: The presets in code; config/optimizer.yaml holds the same values (checked by a test).
 PRESETS: dict[str, OptimizerSettings] = {
     "paper": OptimizerSettings(name="paper"),
-    # Placeholder size, TO BE TUNED from measurements once the simulator exists.
-    "quick": OptimizerSettings(name="quick", population_size=40, generations=40),
+    # Measured (docs/optimizer.md): Case 1 >= 1.2 m/s on 47 of 48 seeds (median 1.484 m/s,
+    # J == alpha), 4,040 simulations, 1-3 s on 2 cores. The paper's tolerance scheme at this
+    # size reaches a median of 0.25 m/s, so the quick preset meets the budget exactly, and
+    # C = 0.5 (C = 0.9: 0.62 to 1.49 m/s over the same seeds).
+    "quick": OptimizerSettings(name="quick", population_size=40, generations=100,
+                               crossover_rate=0.5, exact_budget=True),
 }
 
 
