@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 import os
+import signal
+import subprocess
 import sys
 import threading
 import time
@@ -22,7 +24,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
 from builtin_interfaces.msg import Duration  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from lifecycle_msgs.msg import State, Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState  # noqa: E402
 from rclpy.context import Context  # noqa: E402
@@ -406,3 +408,144 @@ def test_deactivate_sends_zeros_and_stops_forwarding(rig_factory):
     assert rig.call("arm").message.startswith("node inactive")
     assert n_forwarded_nonzero(rig) == 3
 
+
+
+# ----------------------------------------------------------------------------- common.py
+from kick_ros.core.errors import ParameterError  # noqa: E402
+from kick_ros.nodes.common import (ParamSpec, ThrottledLog, declare_parameters,  # noqa: E402
+                                   diagnostic_status, format_value)
+
+
+@pytest.mark.parametrize("spec, value, expected", [
+    (ParamSpec("x", 0.1, "d", range=(0.0, 1.0)), 1, 1.0),
+    (ParamSpec("x", 0.1, "d", range=(0.0, 1.0)), 0.0, 0.0),
+    (ParamSpec("x", [1.0, 2.0, 3.0], "d", length=3), [4, 5, 6], [4.0, 5.0, 6.0]),
+    (ParamSpec("x", 3, "d", range=(1, 5)), 5, 5),
+    (ParamSpec("x", "ros", "d", choices=("ros", "steady")), "steady", "steady"),
+    (ParamSpec("x", True, "d"), False, False),
+])
+def test_param_spec_accepts_and_converts(spec, value, expected):
+    got = spec.coerce(value)
+    assert got == expected and type(got) is type(expected)
+
+
+@pytest.mark.parametrize("spec, value, needle", [
+    (ParamSpec("x", 0.1, "d", range=(0.0, 1.0), low_open=True), 0.0, "outside (0, 1]"),
+    (ParamSpec("x", 0.1, "d", range=(0.0, 1.0)), 1.5, "outside [0, 1]"),
+    (ParamSpec("x", 0.1, "d"), math.nan, "must be finite"),
+    (ParamSpec("x", 0.1, "d"), "0.1", "expected a number"),
+    (ParamSpec("x", 0.1, "d"), True, "expected a number"),
+    (ParamSpec("x", 3, "d"), 3.5, "expected an integer"),
+    (ParamSpec("x", [1.0, 2.0, 3.0], "d", length=3), [1.0], "expected 3 values, got 1"),
+    (ParamSpec("x", [1.0, 2.0, 3.0], "d", range=(0.0, 5.0)), [1.0, 9.0], "x[1]: 9 is outside"),
+    (ParamSpec("x", [1.0, 2.0, 3.0], "d"), 2.0, "expected a list of numbers"),
+    (ParamSpec("x", "ros", "d", choices=("ros", "steady")), "wall", "expected one of ros"),
+    (ParamSpec("x", True, "d"), 1, "expected true or false"),
+])
+def test_param_spec_errors_are_one_line_naming_the_parameter(spec, value, needle):
+    with pytest.raises(ParameterError) as err:
+        spec.coerce(value)
+    text = str(err.value)
+    assert text.startswith("parameter x") and needle in text and "\n" not in text
+
+
+def test_declared_parameters_carry_descriptors_and_unknown_overrides_are_errors():
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    try:
+        node = Node("params_probe", context=ctx, parameter_overrides=[
+            Parameter("a", value=2), Parameter("typo", value=1.0),
+            Parameter("robot.lengths_m", value=[0.1, 0.2, 0.3, 0.4])])
+        specs = [ParamSpec("a", 0.5, "the a", unit="s", range=(0.0, 10.0)),
+                 ParamSpec("b", [1.0, 1.0, 1.0], "the b", unit="N m", range=(0.0, 5.0),
+                           length=3)]
+        errors = declare_parameters(node, specs, ignore_prefixes=("robot.",))
+        assert errors == [f"parameter typo: unknown to node params_probe (known: a, b)"]
+        assert node.get_parameter("a").value == 2.0
+        desc = node.describe_parameter("a")
+        assert desc.read_only and desc.description == "the a [s]"
+        assert desc.floating_point_range[0].to_value == 10.0
+        assert "each element in [0, 5]" in node.describe_parameter("b").additional_constraints
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+class _Lines:
+    """Collects log lines (an rclpy logger's ``warning`` interface)."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def warning(self, text: str) -> None:
+        self.lines.append(text)
+
+
+def test_throttled_log_reports_the_first_then_counts_the_rest():
+    clock, out = [0.0], _Lines()
+    log = ThrottledLog(out, period_s=1.0, clock=lambda: clock[0])
+    assert log.warning("a", "bad a")
+    assert not log.warning("a", "bad a") and not log.warning("a", "bad a")
+    assert log.warning("b", "bad b")                          # keys are independent
+    clock[0] = 1.0
+    assert log.warning("a", "bad a")
+    assert out.lines == ["bad a", "bad b", "bad a (+2 more like it since the last report)"]
+
+
+def test_diagnostic_status_formats_values():
+    status = diagnostic_status("n", "ERROR", "m", {"f": 0.1 + 0.2, "l": [1.0, 2.5], "n": None,
+                                                   "b": True, "i": 3})
+    assert status.level == DiagnosticStatus.ERROR and status.hardware_id == "kick_leg"
+    assert status_values(status) == {"f": "0.3", "l": "[1, 2.5]", "n": "", "b": "true",
+                                     "i": "3"}
+    assert format_value(1e-12) == "1e-12"
+    with pytest.raises(ValueError, match="level"):
+        diagnostic_status("n", "BAD", "m", {})
+
+
+# ----------------------------------------------------------------------------- the executable
+MONITOR_EXE = os.path.join(os.path.dirname(sys.executable), "monitor")
+
+
+def test_executable_exits_with_a_one_line_error_on_a_bad_parameter():
+    proc = subprocess.run([MONITOR_EXE, "--ros-args", "-p", "posture_tolerance_rad:=-0.1"],
+                          capture_output=True, text=True, timeout=60,
+                          env={**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID)})
+    assert proc.returncode == 1
+    errors = [ln for ln in proc.stderr.splitlines() if "[ERROR]" in ln]
+    assert len(errors) == 1 and "parameter posture_tolerance_rad: -0.1 is outside [0, " \
+        in errors[0]
+
+
+def test_executable_sends_zeros_on_sigterm():
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    node = Node("listener", context=ctx)
+    got: list[tuple[float, ...]] = []
+    diags: list[DiagnosticArray] = []
+    node.create_subscription(Float64MultiArray, "/effort_controller/commands",
+                             lambda m: got.append(tuple(m.data)), COMMAND_QOS)
+    node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, DIAGNOSTICS_QOS)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    proc = subprocess.Popen([MONITOR_EXE],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID)})
+    try:
+        # Its diagnostics reaching us means its participant has matched ours (endpoints of a
+        # participant are announced together).
+        wait_for(lambda: diags, "diagnostics of the monitor process")
+        n_before = len(got)                 # the zeros of activation may predate discovery
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=WAIT) == 0
+        wait_for(lambda: len(got) > n_before, "zeros sent on the way out")
+        assert got[-1] == (0.0, 0.0, 0.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        ex.shutdown(timeout_sec=2.0)
+        th.join(timeout=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

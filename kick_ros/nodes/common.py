@@ -39,7 +39,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -206,13 +206,16 @@ class ParamSpec:
         return number
 
 
-def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> list[str]:
+def declare_parameters(node: Node, specs: Sequence[ParamSpec], *,
+                       ignore_prefixes: Sequence[str] = ()) -> list[str]:
     """Declare every spec on ``node``; return one-line errors (empty when all are good).
 
     Each override (``-p``, ``--params-file``, ``parameter_overrides=``) is checked and
     converted by :meth:`ParamSpec.coerce` first; a bad one is reported and the default is
     declared instead, so the node exists and its configure step can fail cleanly.
-    Overrides of names no spec declares are reported as unknown.
+    Overrides of names no spec declares are reported as unknown, except names starting
+    with one of ``ignore_prefixes`` (e.g. ``"robot."`` for a shared ``/**`` file that a
+    node reads by other means) and ``qos_overrides.``.
     """
     overrides: Mapping[str, Any] = getattr(node, "_parameter_overrides", {}) or {}
     errors: list[str] = []
@@ -229,7 +232,8 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> list[str]:
             errors.append(f"parameter {spec.name}: {exc}")
     known = {spec.name for spec in specs}
     for name in overrides:
-        if name in known or name in _BUILTIN_PARAMETERS or name.startswith("qos_overrides."):
+        if (name in known or name in _BUILTIN_PARAMETERS
+                or name.startswith(("qos_overrides.", *ignore_prefixes))):
             continue
         errors.append(f"parameter {name}: unknown to node {node.get_name()} "
                       f"(known: {', '.join(sorted(known))})")
@@ -325,13 +329,15 @@ def _interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] | None = None,
+             *, executor_class: type[Executor] = SingleThreadedExecutor) -> int:
     """The body of every kick_ros ``main()``; returns the process exit code.
 
-    Builds the node with ``factory()`` after ``rclpy.init(args=args)``; a lifecycle node
-    whose ``autostart`` parameter is true is configured and activated (exit code 1 if
-    that fails: the reason is on the log). Spins until Ctrl-C, SIGTERM or an external
-    shutdown, then ``destroy_node()`` and ``rclpy.try_shutdown()``.
+    ``factory()`` (called after ``rclpy.init(args=args)``) builds one node or several
+    (``bringup``: pass ``executor_class=MultiThreadedExecutor``). Each lifecycle node whose
+    ``autostart`` parameter is true is configured and activated (exit code 1 if that
+    fails: the reason is on the log). Spins until Ctrl-C, SIGTERM or an external shutdown,
+    then ``destroy_node()`` each node (last built first) and ``rclpy.try_shutdown()``.
 
     rclpy's own signal handlers are off: they would shut the context down before
     ``destroy_node()`` runs, and a node that drives actuators must still be able to send
@@ -340,16 +346,20 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = signal.signal(signal.SIGTERM, _interrupt)
-    node: Node | None = None
+    nodes: list[Node] = []
     code = 0
     try:
-        node = factory()
-        if (isinstance(node, LifecycleNode) and node.has_parameter("autostart")
-                and node.get_parameter("autostart").value and not autostart(node)):
-            node.get_logger().fatal("could not start: configure or activate failed (see above)")
-            return 1
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        built = factory()
+        nodes = [built] if isinstance(built, Node) else list(built)
+        for node in nodes:
+            if (isinstance(node, LifecycleNode) and node.has_parameter("autostart")
+                    and node.get_parameter("autostart").value and not autostart(node)):
+                node.get_logger().fatal("could not start: configure or activate failed "
+                                        "(see above)")
+                return 1
+        executor = executor_class()
+        for node in nodes:
+            executor.add_node(node)
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -358,7 +368,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         print(f"error: {exc}", file=sys.stderr)
         code = 1
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
         signal.signal(signal.SIGTERM, previous)

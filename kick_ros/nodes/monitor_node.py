@@ -31,6 +31,7 @@ from typing import Any, Callable, Protocol, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -38,7 +39,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import ParameterError
-from ..safety import (STATE_JOINTS, Action, MonitorLimits, MonitorLogic, MonitorState,
+from ..safety import (STATE_JOINTS, Action, MonitorLimits, MonitorLogic, MonitorState, Reason,
                       TakeoffObserver)
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
                      ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
@@ -204,8 +205,12 @@ class MonitorNode(LifecycleNode):
         return super().on_shutdown(state)
 
     def destroy_node(self) -> None:
-        """Send zeros if still active, close the recorder, then destroy the node."""
+        """Send zeros if still active (and wait up to 0.5 s for the subscribers to
+        acknowledge them: DDS sends asynchronously), close the recorder, destroy the node."""
+        was_active = self._active
         self._stop_output("destroy")
+        if was_active and self._cmd_pub is not None and self.context.ok():
+            self._cmd_pub.wait_for_all_acked(Duration(seconds=0.5))
         self._stop_recorder()
         super().destroy_node()
 
@@ -268,8 +273,8 @@ class MonitorNode(LifecycleNode):
     def _on_request(self, msg: Float64MultiArray) -> None:
         assert self.logic is not None
         if not self._active:
-            self._throttle.warning(f"{REQUEST_TOPIC}:inactive",
-                                   f"{REQUEST_TOPIC}: rejected: node inactive")
+            self._report(self.logic.reject(Reason.INACTIVE, "activate the node first",
+                                           command=True), REQUEST_TOPIC)
             return
         dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
         action = self.logic.on_command(msg.data, dims, msg.layout.data_offset)
@@ -307,6 +312,8 @@ class MonitorNode(LifecycleNode):
     # ------------------------------------------------------------------ services
     def _srv_arm(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self.logic is None or not self._active:
+            if self.logic is not None:
+                self.logic.reject(Reason.INACTIVE, arm=True)
             response.success, response.message = False, "node inactive: activate it first"
             return response
         action = self.logic.arm()

@@ -201,6 +201,15 @@ class MonitorLogic:
             self.values_clamped += cut
         return Action(values, None, "", False, cut)
 
+    def reject(self, reason: Reason, detail: str = "", *, command: bool = False,
+               arm: bool = False) -> Action:
+        """Count a rejection decided outside the logic (e.g. the node is inactive): a torque
+        request (``command``), an arm request (``arm``) or another input."""
+        if command:
+            self.commands_received += 1
+        (self.arm_refused if arm else self.rejected)[reason] += 1
+        return Action(None, reason, detail)
+
     def tick(self) -> Action:
         """Periodic check (every ``check_period_s`` on the steady clock): budget, watchdog."""
         if self.state is not MonitorState.ARMED:
