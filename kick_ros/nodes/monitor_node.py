@@ -161,7 +161,7 @@ class MonitorNode(LifecycleNode):
             f"configured: budget {limits.budget:.6g} N^2 m^2 s (alpha {limits.alpha_n2m2s:g}, "
             f"tolerance {limits.budget_tolerance:g}), limits {list(limits.torque_limit_nm)} N m, "
             f"watchdog {limits.watchdog_timeout_s * 1e3:g} ms, check every "
-            f"{limits.check_period_s * 1e3:g} ms (budget overshoot <= "
+            f"{limits.tick_period_s * 1e3:.4g} ms while armed (budget overshoot <= "
             f"{limits.overshoot_bound:.3g} N^2 m^2 s), budget clock {limits.budget_clock}")
         return super().on_configure(state)
 
