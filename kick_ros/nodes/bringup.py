@@ -1,12 +1,16 @@
 """``bringup``: sim_node, optimizer and monitor in one process, for users without launch.
 
-``ros2 run kick_ros bringup [--bag DIR] [--ros-args --params-file FILE ...]`` builds the
+``ros2 run kick_ros bringup [--bag DIR] [--real-time-factor R] [--ros-args --params-file
+FILE ...]`` builds the
 three nodes in one rclpy context, configures and activates the lifecycle ones and spins
 them on a ``MultiThreadedExecutor`` until Ctrl-C. The monitor and the optimiser run on
 sim time (``use_sim_time`` true): the simulator is the clock. Node parameters come from
 ``--ros-args`` (``--params-file`` with ``sim_node:``, ``optimizer:`` and ``monitor:``
 blocks); with ``--bag DIR`` the monitor records the contract's topics into DIR
-(:mod:`kick_ros.nodes.bag_recorder`).
+(:mod:`kick_ros.nodes.bag_recorder`). The simulator runs in lockstep unless
+``--real-time-factor`` says otherwise (this option wins over a params file): one Python
+process cannot close a 1 kHz loop through three nodes within each millisecond of wall
+time, and at real time the leg would get late commands held over extra periods.
 
 :class:`Stack` is the same assembly as a class; ``kick run`` uses it too.
 """
@@ -138,15 +142,20 @@ def main(args: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bringup", description=__doc__.splitlines()[0])
     parser.add_argument("--bag", type=Path, default=None, metavar="DIR",
                         help="record the contract's topics into this new bag folder")
+    parser.add_argument("--real-time-factor", type=float, default=0.0, metavar="R",
+                        help="sim_node's real_time_factor (default 0: lockstep, every control "
+                             "period waits for its command; 1 = wall clock)")
     opts = parser.parse_args(own)
     context = rclpy.Context()
     rclpy.init(args=["bringup", *ros_args], context=context,
                signal_handler_options=SignalHandlerOptions.NO)
     previous = signal.signal(signal.SIGTERM, _interrupt)
     stack: Stack | None = None
+    executor: Any = None
     code = 0
     try:
-        stack = Stack(context, bag_path=opts.bag)
+        stack = Stack(context, bag_path=opts.bag,
+                      sim={"real_time_factor": float(opts.real_time_factor)})
         stack.start()
         executor = MultiThreadedExecutor(context=context)
         for node in stack.nodes:
@@ -159,6 +168,8 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"bringup: error: {exc}", file=sys.stderr)
         code = 1
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=2.0)
         if stack is not None:
             stack.shutdown()
         rclpy.try_shutdown(context=context)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -395,8 +396,13 @@ class OptimizerNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """``ros2 run kick_ros optimizer [--ros-args ...]``: see :func:`common.run_node`."""
-    return run_node(OptimizerNode, args)
+    """``ros2 run kick_ros optimizer [--ros-args ...]``: see :func:`common.run_node`; a plan
+    that cannot be had (unreadable file, bad preset file) is one line on stderr, exit 1."""
+    try:
+        return run_node(OptimizerNode, args)
+    except KickError as exc:
+        print(f"optimizer: error: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -91,6 +91,7 @@ class SimSchedule:
         self.k = 0
         self.mode = SimMode.HELD if self.hold_until_command else SimMode.RUNNING
         self._resume_mode = self.mode
+        self._resume_awaiting = False
         self.flowing = False
         self.awaiting = False
         self.deadline_s = math.inf
@@ -158,14 +159,16 @@ class SimSchedule:
             if self.mode in (SimMode.PAUSED, SimMode.STOPPED):
                 return False
             self._resume_mode = self.mode
+            self._resume_awaiting = self.awaiting
             self.mode = SimMode.PAUSED
             self.awaiting = False
             return True
         if self.mode is not SimMode.PAUSED:
             return False
         if self._resume_mode is SimMode.RUNNING:
-            self.flowing = False
-            self._start(now_s)
+            self._start(now_s)  # a lockstep run waiting for a command waits again, afresh
+            self.awaiting = self._resume_awaiting
+            self.deadline_s = now_s + self.lockstep_timeout_s
         else:
             self.mode = self._resume_mode
         return True

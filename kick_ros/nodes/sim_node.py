@@ -46,6 +46,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from ..core.errors import KickError, ParameterError
+from ..core.model import joint_from_absolute
 from ..core.params import RobotParams, load_params
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
                      ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
@@ -67,7 +68,7 @@ MARKER_TOPIC = "~/markers"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: Wall period of the stepping timer (paced ticks, lockstep timeouts), s.
 TICK_S = 0.001
-#: Wall time one tick may spend integrating while running free, s.
+#: Wall time one tick may spend integrating while running free, s (> TICK_S).
 FREE_RUN_BUDGET_S = 0.004
 
 PARAMS: tuple[ParamSpec, ...] = (
@@ -132,7 +133,6 @@ class SimNode(LifecycleNode):
         self.commands_rejected: dict[str, int] = {}
         self.foreign_publishers: list[str] = []
         self.published = 0
-        self._free_timer: Any = None
 
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -146,6 +146,7 @@ class SimNode(LifecycleNode):
             self.params = load_params(v["robot_file"] or None)
             from ..core.simulate import LegStepper  # compiled kernels: import on use
             self.stepper = LegStepper(self.params, v["initial_phi_rad"])
+            _warm_up(LegStepper(self.params, v["initial_phi_rad"]), 1.0 / v["publish_rate_hz"])
         except KickError as exc:
             self.get_logger().error(f"configure failed: {exc}")
             return TransitionCallbackReturn.FAILURE
@@ -195,9 +196,6 @@ class SimNode(LifecycleNode):
             self.create_timer(v["publisher_check_period_s"], self._check_publishers,
                               clock=wall),
         ]
-        self._free_timer = self.create_timer(0.0, self._on_free_run, clock=wall)
-        self._free_timer.cancel()
-        self._timers.append(self._free_timer)
         self.get_logger().info(f"active: {self._mode_text()}")
         return TransitionCallbackReturn.SUCCESS
 
@@ -224,7 +222,6 @@ class SimNode(LifecycleNode):
         for timer in self._timers:
             self.destroy_timer(timer)
         self._timers = []
-        self._free_timer = None
 
     def _destroy_entities(self) -> None:
         for entity in self._entities:
@@ -268,7 +265,6 @@ class SimNode(LifecycleNode):
         self.stepper.reset(phi)
         self.tau = (0.0, 0.0, 0.0)
         self.schedule.reset(time.monotonic())
-        self._update_free_timer()
         self.publish_state()
         self.publish_diagnostics()
         return f"reset to {source} phi = {[round(float(p), 6) for p in phi]} rad, t = 0"
@@ -285,45 +281,31 @@ class SimNode(LifecycleNode):
                 self.get_logger().error(f"integration failed, pausing: {exc}")
                 self.schedule.stepped(done, time.monotonic())
                 self.schedule.pause(True, time.monotonic())
-                self._update_free_timer()
                 return
             done += 1
             self.publish_state(k0 + done)
         self.schedule.stepped(done, time.monotonic())
-        self._update_free_timer()
         if self.schedule.mode is SimMode.STOPPED:
             self.get_logger().info(f"stop_time_s reached: {self._mode_text()}")
             self.publish_diagnostics()
 
     def _on_tick(self) -> None:
-        if self._active and self.schedule is not None:
-            n = self.schedule.on_tick(time.monotonic())
+        """Wall-clock tick: paced periods, lockstep timeouts, and free running (lockstep
+        without commands: integrate for a wall budget longer than the tick, so the timer is
+        due again at once, then let the other callbacks in)."""
+        if not (self._active and self.schedule is not None):
+            return
+        n = self.schedule.on_tick(time.monotonic())
+        if not self.schedule.free_running:
             if n:
-                if self.schedule.free_running:
-                    self._update_free_timer()
-                else:
-                    self._step(n)
-
-    def _on_free_run(self) -> None:
-        """Lockstep without commands: integrate for a wall budget, then let callbacks in."""
-        if not (self._active and self.schedule is not None and self.schedule.free_running):
-            self._update_free_timer()
+                self._step(n)
             return
         t_end = time.monotonic() + FREE_RUN_BUDGET_S
-        while self.schedule.free_running and time.monotonic() < t_end:
-            n = self.schedule.on_tick(time.monotonic())
-            if n <= 0:
-                break
+        while n > 0:
             self._step(min(n, 10))
-
-    def _update_free_timer(self) -> None:
-        if self._free_timer is None or self.schedule is None:
-            return
-        if self._active and self.schedule.free_running:
-            if self._free_timer.is_canceled():
-                self._free_timer.reset()
-        elif not self._free_timer.is_canceled():
-            self._free_timer.cancel()
+            if not self.schedule.free_running or time.monotonic() > t_end:
+                break
+            n = self.schedule.on_tick(time.monotonic())
 
     # ------------------------------------------------------------------ publishing
     def publish_state(self, k: int | None = None) -> None:
@@ -333,8 +315,8 @@ class SimNode(LifecycleNode):
             return
         k = self.k if k is None else k
         ns = int(round(k * 1e9 / self.rate))
-        theta, rail = self.stepper.joint_positions()
-        dtheta, drail = self.stepper.joint_velocities()
+        x = self.stepper.state
+        theta, rail, dtheta, drail = joint_from_absolute(x[:4], x[4:8])
         f_t, f_n = self.stepper.toe_force
         self._pubs["js"].publish(joint_state_msg(ns, theta, rail, dtheta, drail, self.tau))
         self._pubs["wrench"].publish(wrench_msg(ns, f_t, f_n))
@@ -419,8 +401,6 @@ class SimNode(LifecycleNode):
             self.publish_diagnostics()
         if n:
             self._step(n)
-        else:
-            self._update_free_timer()
 
     def _on_plan(self, msg: JointTrajectory) -> None:
         try:
@@ -467,7 +447,6 @@ class SimNode(LifecycleNode):
             response.success, response.message = False, "node inactive: activate it first"
             return response
         changed = self.schedule.pause(bool(request.data), time.monotonic())
-        self._update_free_timer()
         response.success = True
         response.message = (("paused" if request.data else "resumed") if changed else
                             "unchanged") + f": {self._mode_text()}"
@@ -484,6 +463,15 @@ class SimNode(LifecycleNode):
                 "commands_rejected": dict(self.commands_rejected),
                 "foreign_publishers": list(self.foreign_publishers),
                 "contacts": None if self.stepper is None else int(self.stepper.contacts)}
+
+
+def _warm_up(stepper: Any, dt: float) -> None:
+    """Call every compiled function the stepping path uses once, so that loading them
+    (0.1-0.3 s from numba's cache, longer on a first run) happens at configure and not at
+    the first command, where it would stall the loop past the monitor's watchdog."""
+    stepper.advance(dt, (0.0, 0.0, 0.0))
+    stepper.advance(dt, (-5.0, 0.0, 0.0))  # presses the toe into the wall: contact kernels
+    _ = (stepper.toe_force, stepper.cog_y, stepper.cog_velocity_y, stepper.in_contact)
 
 
 def main(args: Sequence[str] | None = None) -> int:
