@@ -62,9 +62,10 @@ class TorqueStream:
         return 0, self._tau(0)
 
     def period_index(self, now_ns: int) -> int:
-        """Index of the period containing ``now_ns`` (may be >= len, or < 0)."""
+        """Index of the period containing ``now_ns`` (may be >= len, or < 0); a clock
+        stamped to the nanosecond is taken at its nearest period boundary within 0.5 ns."""
         assert self.t0_ns is not None
-        return int(math.floor((int(now_ns) - self.t0_ns) * 1e-9 * self.rate_hz + 1e-6))
+        return int(math.floor((int(now_ns) - self.t0_ns + 0.5) * 1e-9 * self.rate_hz))
 
     def due(self, now_ns: int) -> tuple[int, tuple[float, float, float]] | None:
         """The command to send at ``now_ns`` (index, tau), or None; sets DONE at the end."""
