@@ -190,7 +190,6 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
             context=context)
         for node in stack.nodes:
             executor.add_node(node)
-        stack.monitor.takeoff.set_prediction(stack.optimizer.prediction.takeoff_velocity)
         gc.collect()
         gc.freeze()  # a full collection later would pause the loop for 50-100 ms
         t_kick = time.perf_counter()

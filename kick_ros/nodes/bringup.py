@@ -94,6 +94,9 @@ class Stack:
             self.sim = SimNode(context=context, parameter_overrides=_parameters(
                 {"initial_phi_rad": [float(v) for v in self.optimizer.plan.phi0],
                  **(sim or {})}))
+            # in one process the monitor can be told the prediction directly (over the wire
+            # it is in the optimiser's diagnostics, predicted_takeoff_velocity_mps)
+            self.monitor.takeoff.set_prediction(self.optimizer.prediction.takeoff_velocity)
         except BaseException:
             self.shutdown()
             raise

@@ -34,6 +34,7 @@ from typing import Any, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -42,7 +43,7 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.errors import KickError, ParameterError
 from ..core.params import RobotParams, load_params
 from ..core.plan import KickPlan, load_plan, save_plan
-from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
+from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, ParamSpec,
                      ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
                      read_parameters, run_node, status_values, steady_clock)
 from .messages import command_msg, plan_to_trajectory_msg, stamp_ns
@@ -96,6 +97,12 @@ PARAMS: tuple[ParamSpec, ...] = (
               "paper's leg"),
 )
 _PRESET_PREFIX = "presets."
+#: ``/clock`` for the stream: keep only the newest tick, so that a node that falls behind
+#: acts on the current time (and counts the periods in between as skipped) instead of
+#: working through stale ticks; in lockstep only one tick is ever outstanding.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 
 
 def default_cache_dir() -> Path:
@@ -157,7 +164,7 @@ class OptimizerNode(Node):
         self.create_timer(1.0 / self.values["diagnostics_rate_hz"], self.publish_diagnostics,
                           clock=wall)
         if self.get_parameter("use_sim_time").value:
-            self.create_subscription(Clock, "/clock", self._on_clock, STATE_QOS)
+            self.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
         else:
             self.create_timer(1.0 / self.values["control_rate_hz"], self._on_timer)
         self._plan_pub.publish(self.plan_msg)
