@@ -177,8 +177,10 @@ class MonitorLogic:
             return Action(None, reason, detail)
         now_s = self._steady()
         if self.watchdog.expired(now_s):
-            self.rejected[Reason.STALE] += 1
-            return self._stale(now_s)
+            action = self._stale(now_s)          # stale, or no command at all after arming
+            assert action.reason is not None
+            self.rejected[action.reason] += 1
+            return action
         self.budget.advance(self._budget_clock())
         if self.budget.exceeded:
             self.rejected[Reason.BUDGET_EXHAUSTED] += 1
