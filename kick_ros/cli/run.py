@@ -20,7 +20,17 @@ Timing: the simulator holds sim time at 0 until the first non-zero command, so s
 is the start of the kick and the recorded stamps are times of the kick. By default it
 runs in lockstep (``--real-time-factor 0``): each control period waits for its command,
 so every command is applied over exactly the period it was computed for and the realised
-take-off matches ``predicted_zoh_velocity`` whatever the machine's speed.
+take-off matches ``predicted_zoh_velocity`` whatever the machine's speed; the optimiser
+streams one command per period over the whole horizon (zeros after ``t_f``) so the run
+stays in lockstep to the end. In lockstep the monitor's watchdog is relaxed to
+:data:`LOCKSTEP_WATCHDOG_S` (``--watchdog``), see there.
+
+What differs from the prediction, and why: the optimiser holds the **mean** of the plan's
+torque over each control period; that keeps every joint's torque impulse but not the shape
+within the period, so the work done (and J, slightly lower) differs at second order in
+the period. Measured at 1 kHz: -0.008 % (the shipped plan), -0.03 % and -0.05 % (the
+paper-preset Case 1 and Case 2 plans), -0.04 % / -0.14 % (quick impact / push); the take-off
+time is the first 1 kHz sample after take-off (at most 1 ms late by construction).
 """
 from __future__ import annotations
 
