@@ -185,6 +185,19 @@ def test_kick_run_cli_quick_preset(tmp_path):
     assert list((tmp_path / "cache").rglob("plan.yaml"))  # the DE result is cached
 
 
+def test_monitor_refusal_is_a_one_line_error(tmp_path, monkeypatch):
+    """A plan over the budget: the monitor never arms, kick run says why."""
+    from kick_ros.core.errors import RunError
+    from kick_ros.core.plan import save_plan
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    over = save_plan(PLAN.scaled_to_budget(0.2), tmp_path / "over.yaml")
+    with pytest.raises(RunError, match="did not arm .* plan over budget: J = 0.2") as info:
+        run_kick(tmp_path / "run", plan_file=over, arm_timeout_s=1.0, log=lambda line: None)
+    assert "\n" not in str(info.value)
+
+
 def test_kick_run_refuses_a_used_folder(tmp_path):
     (tmp_path / "old.txt").write_text("x")
     proc = subprocess.run([sys.executable, "-m", "kick_ros.cli.main", "run", "--out",

@@ -11,7 +11,7 @@ from conftest import IMPACT_PLANS, PUSH_PLANS
 from kick_ros.cli.simulate import default_plan_path
 from kick_ros.core.errors import PlanError, SimulationError
 from kick_ros.core.params import RobotParams
-from kick_ros.core.plan import KickPlan, load_plan
+from kick_ros.core.plan import load_plan
 from kick_ros.core.simulate import LegStepper, simulate
 from kick_ros.core.takeoff import (TakeoffDetector, cog_velocity_from_joints, detect_takeoff,
                                    detect_takeoff_trajectory)

@@ -43,7 +43,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Callable
 
-from ..core.errors import KickError, RunError
+from ..core.errors import RunError
 
 __all__ = ["register", "run_kick", "read_takeoff_from_bag"]
 
@@ -54,6 +54,8 @@ PLAN_FILE = "plan.yaml"
 #: cannot let it move unattended, but it would trip the 10 ms real-time watchdog.
 SUMMARY_FILE = "summary.json"
 LOCKSTEP_WATCHDOG_S = 0.5
+#: Wall time the optimiser keeps asking the monitor to arm, s.
+ARM_TIMEOUT_S = 15.0
 
 
 def _positive(text: str) -> float:
@@ -134,7 +136,8 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
              case: str = "impact", seed: int = 1, control_rate_hz: float = 1000.0,
              real_time_factor: float = 0.0, horizon_s: float = 0.2, use_cache: bool = True,
              cache_dir: str | Path | None = None, timeout_s: float = 120.0,
-             multithreaded: bool = False, watchdog_timeout_s: float | None = None,
+             arm_timeout_s: float = ARM_TIMEOUT_S, multithreaded: bool = False,
+             watchdog_timeout_s: float | None = None,
              monitor_overrides: dict[str, Any] | None = None,
              log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run one kick (see the module docstring); returns the summary (also in summary.json).
@@ -147,6 +150,8 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         horizon_s: sim time run and recorded, s.
         use_cache, cache_dir: the optimiser's result cache.
         timeout_s: wall-clock limit of the kick, s (RunError past it).
+        arm_timeout_s: how long the optimiser asks the monitor to arm, s (RunError, with the
+            monitor's reason, if it never does).
         multithreaded: spin on a MultiThreadedExecutor (default: single-threaded).
         watchdog_timeout_s: the monitor's watchdog, s; default :data:`LOCKSTEP_WATCHDOG_S`
             in lockstep (see the module docstring), the monitor's own (10 ms) otherwise.
@@ -174,7 +179,8 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     optimizer: dict[str, Any] = {"output_file": str(out / PLAN_FILE),
                                  "control_rate_hz": float(control_rate_hz),
                                  "use_cache": bool(use_cache),
-                                 "stream_duration_s": float(horizon_s)}
+                                 "stream_duration_s": float(horizon_s),
+                                 "arm_timeout_s": float(arm_timeout_s)}
     if plan_file is not None:
         optimizer["plan_file"] = str(plan_file)
     else:
@@ -216,6 +222,9 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
                                f"{sim_node.mode.value if sim_node.mode else '?'} at "
                                f"{sim_node.sim_time_ns * 1e-9:.4f} s)")
         t_done = time.perf_counter()
+        if opt.stream.t0_ns is None:
+            raise RunError(f"the monitor did not arm within {arm_timeout_s:g} s (its last "
+                           f"reply: {opt.last_arm_reply or 'none'})")
         settle = time.perf_counter() + 0.3  # let the last messages reach the recorder
         while time.perf_counter() < settle:
             executor.spin_once(timeout_sec=0.02)
