@@ -117,6 +117,15 @@ def test_progress_prints_one_line_per_generation_off_a_terminal(tmp_path, capsys
     assert [int(ln.split()[1].split("/")[0]) for ln in lines] == list(range(1, 13))
 
 
+def test_progress_bar_when_asked(tmp_path, capsys):
+    capsys.readouterr()
+    assert kick("optimize", "--case", "impact", "--preset", "paper", "--seed", "3", *TINY,
+                "--out", str(tmp_path), "--progress", "bar") == 0
+    cap = capsys.readouterr()
+    assert "12/12" in cap.err and "gen" in cap.err          # the tqdm bar, on stderr
+    assert not any(ln.startswith("gen ") for ln in cap.out.splitlines())
+
+
 # --- Ctrl-C ----------------------------------------------------------------------------------
 
 def test_ctrl_c_stops_cleanly_and_keeps_the_best_plan(tmp_path, capsys):
