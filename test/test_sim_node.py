@@ -479,3 +479,25 @@ def test_every_parameter_is_documented():
     section = section[:section.index("\n---")]
     for p in PARAMS:
         assert f"| `{p.name}` |" in section, p.name
+
+
+def test_robot_yaml_as_params_file_sets_the_leg():
+    """config/robot.yaml given with --params-file (its empty lists arrive unset) gives the
+    leg; a robot.* value changes it; robot.* together with robot_file is refused."""
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID,
+               args=["test", "--ros-args", "--params-file", str(ROOT / "config" / "robot.yaml"),
+                     "-p", "sim_node:robot.friction_coefficient:=0.3"])
+    try:
+        sim = SimNode(context=ctx, parameter_overrides=[Parameter("autostart", value=False)])
+        assert sim.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert sim.params == RobotParams(friction_coefficient=0.3)
+        sim.destroy_node()
+        both = SimNode(context=ctx, parameter_overrides=[
+            Parameter("autostart", value=False),
+            Parameter("robot_file", value=str(ROOT / "config" / "robot.yaml"))])
+        assert both.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert both.schedule is None
+        both.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

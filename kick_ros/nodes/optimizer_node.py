@@ -41,12 +41,13 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import KickError, ParameterError
-from ..core.params import RobotParams, load_params
+from ..core.params import RobotParams
 from ..core.plan import KickPlan, load_plan, save_plan
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, ParamSpec,
                      ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
                      read_parameters, run_node, status_values, steady_clock)
 from .messages import command_msg, plan_to_trajectory_msg, stamp_ns
+from .robot_params import ROBOT_PREFIX, robot_params_for
 from .stream_logic import StreamState, TorqueStream
 
 __all__ = ["OptimizerNode", "PARAMS", "default_cache_dir", "main"]
@@ -130,14 +131,15 @@ class OptimizerNode(Node):
                       "(config/optimizer.yaml form)")
             for name in sorted(overrides) if name.startswith(_PRESET_PREFIX))
         try:
-            errors = declare_parameters(self, PARAMS + preset_specs)
+            errors = declare_parameters(self, PARAMS + preset_specs,
+                                        ignore_prefixes=(ROBOT_PREFIX,))
             if errors:
                 for err in errors[1:]:
                     self.get_logger().error(err)
                 raise ParameterError(errors[0])
             self.values = read_parameters(self, PARAMS)
             self.preset_overrides = read_parameters(self, preset_specs)
-            self.params: RobotParams = load_params(self.values["robot_file"] or None)
+            self.params: RobotParams = robot_params_for(self, self.values["robot_file"])
             self.plan, self.plan_source = self._obtain_plan(plan)
             self._prepare()
         except KickError:

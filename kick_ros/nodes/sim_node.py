@@ -47,12 +47,13 @@ from visualization_msgs.msg import MarkerArray
 
 from ..core.errors import KickError, ParameterError
 from ..core.model import joint_from_absolute
-from ..core.params import RobotParams, load_params
+from ..core.params import RobotParams
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
                      ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
                      read_parameters, run_node, steady_clock)
 from .messages import (clock_msg, initial_phi_from_plan_msg, joint_state_msg, leg_markers,
                        time_msg, wrench_msg)
+from .robot_params import ROBOT_PREFIX, robot_params_for
 from .sim_logic import SimMode, SimSchedule, check_command
 
 __all__ = ["PARAMS", "SimNode", "main"]
@@ -118,7 +119,7 @@ class SimNode(LifecycleNode):
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
-        self._param_errors = declare_parameters(self, PARAMS)
+        self._param_errors = declare_parameters(self, PARAMS, ignore_prefixes=(ROBOT_PREFIX,))
         self._throttle = ThrottledLog(self.get_logger())
         self._entities: list[Any] = []
         self._timers: list[Any] = []
@@ -143,7 +144,7 @@ class SimNode(LifecycleNode):
                     self.get_logger().error(err)
                 raise ParameterError(self._param_errors[0])
             v = read_parameters(self, PARAMS)
-            self.params = load_params(v["robot_file"] or None)
+            self.params = robot_params_for(self, v["robot_file"])
             from ..core.simulate import LegStepper  # compiled kernels: import on use
             self.stepper = LegStepper(self.params, v["initial_phi_rad"])
             _warm_up(LegStepper(self.params, v["initial_phi_rad"]), 1.0 / v["publish_rate_hz"])
