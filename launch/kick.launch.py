@@ -4,8 +4,8 @@
         [real_time_factor:=0.0] [use_rsp:=false]
 
 The monitor and the optimiser run on sim time (sim_node publishes /clock). Parameters come
-from share/kick_ros/config/{sim_node,optimizer_node,monitor}.yaml; the arguments above
-override a few. With use_rsp:=true a robot_state_publisher publishes the leg's TF from
+from share/kick_ros/config/{sim_node,optimizer_node,monitor}.yaml (and robot.yaml for the
+simulator and the optimiser: the leg); the arguments above override a few. With use_rsp:=true a robot_state_publisher publishes the leg's TF from
 /joint_states and urdf/kick_leg.urdf (needs the robot_state_publisher package).
 For users without launch: ``ros2 run kick_ros bringup`` starts the same three nodes in one
 process, and ``kick run`` executes and records one kick.
@@ -40,12 +40,14 @@ def generate_launch_description() -> LaunchDescription:
                               description="also start robot_state_publisher with the URDF"),
     ]
     sim = Node(package="kick_ros", executable="sim_node", name="sim_node", output="screen",
-               parameters=[os.path.join(config, "sim_node.yaml"), {
+               parameters=[os.path.join(config, "robot.yaml"),
+                           os.path.join(config, "sim_node.yaml"), {
                    "real_time_factor": ParameterValue(LaunchConfiguration("real_time_factor"),
                                                       value_type=float)}])
     optimizer = Node(package="kick_ros", executable="optimizer", name="optimizer",
                      output="screen",
-                     parameters=[os.path.join(config, "optimizer_node.yaml"), {
+                     parameters=[os.path.join(config, "robot.yaml"),
+                                 os.path.join(config, "optimizer_node.yaml"), {
                          "use_sim_time": True,
                          "preset": LaunchConfiguration("preset"),
                          "case": LaunchConfiguration("case"),
