@@ -91,7 +91,7 @@ def _seed(text: str) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="execute one kick on the ROS 2 node stack and record it",
-                       description=__doc__.splitlines()[0])
+                       description=__doc__.splitlines()[0].replace("``", ""))
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run folder (default: runs/kick_YYYYmmdd_HHMMSS); must be new or empty")
     p.add_argument("--preset", default="quick", metavar="NAME",
