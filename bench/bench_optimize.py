@@ -7,6 +7,12 @@ best plan of each case to results/paper_case{1,2}_best.yaml.
 
     .venv/bin/python bench/bench_optimize.py table results/paper [--save]
 
+``seeds``: one preset (with --set overrides) over many seeds, the spread of the best velocity
+(how the quick preset was chosen).
+
+    .venv/bin/python bench/bench_optimize.py seeds --case impact --preset quick --seeds 1-48
+        [--set crossover_rate=0.9 ...] [--threshold 1.2]
+
 ``plot``: convergence of every run (best velocity and feasible fraction per generation) of
 each case, to results/paper_convergence.png.
 
@@ -114,6 +120,41 @@ def table(root: Path, save: bool) -> int:
     return 0
 
 
+def seeds_arg(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    return out
+
+
+def seeds(case: str, preset: str, seed_list: list[int], overrides: list[str], threshold: float,
+          workers: int) -> int:
+    import yaml
+
+    changes = {}
+    for item in overrides:
+        k, _, v = item.partition("=")
+        val = yaml.safe_load(v)
+        changes[k] = tuple(val) if isinstance(val, list) else val
+    s = load_preset(preset, find_config_file()).replace(**changes)
+    vs, walls = [], []
+    for sd in seed_list:
+        o = run_optimize(case, s, seed=sd, workers=workers)
+        v = o.velocity if math.isfinite(o.velocity) else 0.0
+        vs.append(v)
+        walls.append(o.wall_time_s)
+        print(f"  seed {sd}: v {v:.4f} m/s  J {o.J:.4f}  t_f {o.summary['t_f']:.4f}  take-off "
+              f"{o.summary['takeoff_time'] or math.nan:.4f} s  sims {o.result.n_simulations}  "
+              f"{o.wall_time_s:.1f} s", flush=True)
+    print(f"{case}, preset {preset} {changes or ''}: N {s.population_size}, L {s.generations}, "
+          f"C {s.crossover_rate}, exact budget {s.exact_budget}; seeds {seed_list[0]}-{seed_list[-1]}: "
+          f">= {threshold} m/s in {sum(v >= threshold for v in vs)}/{len(vs)}; median "
+          f"{statistics.median(vs):.4f}, min {min(vs):.4f}, max {max(vs):.4f} m/s; wall median "
+          f"{statistics.median(walls):.1f} s, max {max(walls):.1f} s")
+    return 0
+
+
 def plot(root: Path, png: Path) -> int:
     import csv
 
@@ -198,6 +239,13 @@ def main() -> int:
     t = sub.add_parser("table")
     t.add_argument("root", type=Path)
     t.add_argument("--save", action="store_true")
+    se = sub.add_parser("seeds")
+    se.add_argument("--case", default="impact")
+    se.add_argument("--preset", default="quick")
+    se.add_argument("--seeds", type=seeds_arg, default=seeds_arg("1-16"))
+    se.add_argument("--set", dest="overrides", action="append", default=[])
+    se.add_argument("--threshold", type=float, default=1.2)
+    se.add_argument("--workers", type=int, default=2)
     pl = sub.add_parser("plot")
     pl.add_argument("root", type=Path)
     pl.add_argument("--png", type=Path, default=ROOT / "results" / "paper_convergence.png")
@@ -209,6 +257,8 @@ def main() -> int:
     args = ap.parse_args()
     if args.cmd == "table":
         return table(args.root, args.save)
+    if args.cmd == "seeds":
+        return seeds(args.case, args.preset, args.seeds, args.overrides, args.threshold, args.workers)
     if args.cmd == "plot":
         return plot(args.root, args.png)
     return speed(args.seed, args.subset, args.cases.split(","), args.workers)
