@@ -19,7 +19,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).with_name("colcon")
-#: The executables of the architecture (architecture.md, issue 4) once they exist.
+#: The executables of the architecture (architecture.md, issue 4).
 NODE_EXECUTABLES = {"sim_node", "optimizer", "monitor", "playback", "bringup"}
 
 
@@ -90,9 +90,7 @@ def test_every_executable_is_found_the_way_ros2_run_finds_it(install):
 
 
 def test_node_executables_are_declared():
-    missing = NODE_EXECUTABLES - set(_console_scripts())
-    if missing:
-        pytest.xfail(f"node executables not written yet: {sorted(missing)}")
+    assert NODE_EXECUTABLES <= set(_console_scripts())
 
 
 def test_installed_kick_command_runs_from_the_install_tree(install):
