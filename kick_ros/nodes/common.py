@@ -29,6 +29,7 @@ Diagnostics
 from __future__ import annotations
 
 import math
+import re
 import signal
 import sys
 import time
@@ -50,8 +51,8 @@ from ..core.errors import ParameterError
 __all__ = [
     "COMMAND_QOS", "DIAGNOSTICS_QOS", "HARDWARE_ID", "LATCHED_QOS", "LEVELS", "STATE_QOS",
     "ParamSpec", "ThrottledLog", "autostart", "declare_parameters", "diagnostic_array",
-    "diagnostic_status", "format_value", "read_parameters", "run_node", "status_values",
-    "steady_clock",
+    "diagnostic_status", "format_value", "read_parameters", "ros_arguments_error", "run_node",
+    "status_values", "steady_clock",
 ]
 
 #: ``DiagnosticStatus.hardware_id`` of everything about the leg.
@@ -329,6 +330,27 @@ def _interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def ros_arguments_error(exc: BaseException) -> str:
+    """One line from rcl's refusal of the ``--ros-args`` (a ``-p`` rule or a params file it
+    cannot parse: a key without a value, a list of mixed types...): rcl's message without
+    its C source locations, plus the offending line of a params file, so that the line
+    names the parameter (rcl only gives the line number)."""
+    text = str(exc).replace("failed to initialize rcl: ", "")
+    text = re.sub(r", at \S+:\d+", "", text).strip().replace("Error: error not set",
+                                                              "Error: no value")
+    match = re.search(r"--params-file (.+?)'.*?line(?:_num)? (\d+)", text)
+    if match:
+        try:
+            with open(match.group(1)) as fh:
+                lines = fh.read().splitlines()
+            line = lines[int(match.group(2)) - 1].strip()
+        except (OSError, IndexError, ValueError):
+            line = ""
+        if line:
+            text += f" (line {match.group(2)}: {line})"
+    return " ".join(text.split())
+
+
 def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] | None = None,
              *, executor_class: type[Executor] = SingleThreadedExecutor) -> int:
     """The body of every kick_ros ``main()``; returns the process exit code.
@@ -343,8 +365,17 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
     ``destroy_node()`` runs, and a node that drives actuators must still be able to send
     its last (zero) command there. SIGINT and SIGTERM raise KeyboardInterrupt instead; the
     executor returns to Python at least every 0.1 s so that it is seen.
+
+    ``--ros-args`` that rcl cannot parse (e.g. ``-p name:=`` or a params file with a key
+    and no value) are one line on stderr (:func:`ros_arguments_error`) and exit code 1.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
+
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except _impl.RCLError as exc:
+        print(f"error: {ros_arguments_error(exc)}", file=sys.stderr)
+        return 1
     previous = signal.signal(signal.SIGTERM, _interrupt)
     nodes: list[Node] = []
     code = 0
