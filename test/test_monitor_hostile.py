@@ -460,6 +460,48 @@ def test_a_request_after_the_arm_timeout_is_counted_under_the_fault_it_latches()
     assert logic.status_values()["rejected.no command after arm"] == 1
 
 
+def test_the_budget_deadline_is_known_and_a_check_there_cuts_with_no_overshoot():
+    # Found by bench/stress_monitor.py: the node checked the budget only every check
+    # period, and its timer fires a little after each period (0.1-0.3 ms here), so a
+    # command at the limit overshot "budget + one period at the limit". The logic now says
+    # when the held command will have spent the budget, and a check at that instant cuts
+    # (before: not until the integral was strictly past the budget).
+    steady, sim = Clock(0.0), Clock(0.0)
+    logic = MonitorLogic(LIMITS, steady_clock=steady, budget_clock=sim)
+    assert logic.on_plan(**PLANS["good"]).ok
+    assert logic.on_joint_state(STATE_NAMES, [*POSTURE, 0.5]).ok
+    assert logic.arm().ok and logic.budget_check_in() is None          # nothing held yet
+    steady.t = sim.t = 0.01
+    assert logic.on_command([2.0, 1.0, 0.5]).ok                         # 5.25 N^2 m^2
+    expected = LIMITS.budget / 5.25
+    assert logic.budget_check_in() == pytest.approx(expected, rel=1e-12)
+    steady.t += 0.5 * expected
+    sim.t += 0.5 * expected
+    assert logic.budget_check_in() == pytest.approx(0.5 * expected, rel=1e-9)
+    sim.t = 0.01 + expected                                             # the deadline itself
+    logic.budget.advance(sim.t)
+    assert logic.budget.used == pytest.approx(LIMITS.budget, rel=1e-12)
+    logic.budget.used = LIMITS.budget                                   # exactly spent
+    action = logic.tick()
+    assert action.reason is Reason.BUDGET_EXHAUSTED and action.publish == ZERO
+    assert logic.budget.used == LIMITS.budget and logic.budget_check_in() is None
+
+
+def test_zeros_held_at_the_budget_are_not_a_fault():
+    steady = Clock(0.0)
+    logic = MonitorLogic(MonitorLimits(alpha_n2m2s=0.005, budget_tolerance=0.0),
+                         steady_clock=steady)
+    assert logic.on_plan(**sine_plan(J=0.004)).ok
+    assert logic.on_joint_state(STATE_NAMES, [*POSTURE, 0.5]).ok
+    assert logic.arm().ok
+    assert logic.on_command([1.0, 0.0, 0.0]).ok
+    steady.t = 0.005                                                    # exactly spent
+    assert logic.on_command([0.0, -0.0, 0.0]).ok                        # zeros still pass
+    assert logic.budget_check_in() is None
+    steady.t = 0.006
+    assert logic.tick().ok and logic.state is MonitorState.ARMED
+
+
 # ----------------------------------------------------------------------------- input checks
 @settings(max_examples=400, deadline=None, derandomize=True)
 @given(data=st.lists(_floats, max_size=8), dims=_dims,

@@ -28,6 +28,7 @@ Diagnostics
 """
 from __future__ import annotations
 
+import gc
 import math
 import re
 import signal
@@ -391,6 +392,12 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
         executor = executor_class()
         for node in nodes:
             executor.add_node(node)
+        # Everything built so far lives as long as the process: keep it out of the garbage
+        # collector's scans. A full collection over it pauses the process for 15-30 ms
+        # (measured on the monitor), longer than the monitor's 10 ms watchdog and far
+        # longer than its 1 ms check.
+        gc.collect()
+        gc.freeze()
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):

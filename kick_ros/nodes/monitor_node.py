@@ -123,6 +123,7 @@ class MonitorNode(LifecycleNode):
         self._cmd_pub: Any = None
         self._diag_pub: Any = None
         self._check_timer: Any = None
+        self._budget_timer: Any = None
 
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -176,7 +177,14 @@ class MonitorNode(LifecycleNode):
         # The check timer runs only while armed (an idle 1 kHz rclpy timer costs ~half a core).
         self._check_timer = self.create_timer(self.logic.limits.tick_period_s, self._on_check,
                                               clock=steady_clock(), autostart=False)
-        self._timers.append(self._check_timer)
+        # One-shot check at the instant the held command spends the budget, when that comes
+        # before the next periodic check; on the budget's clock (sim time under sim).
+        budget_clock = (steady_clock() if self.logic.limits.budget_clock == "steady"
+                        else self.get_clock())
+        self._budget_timer = self.create_timer(self.logic.limits.tick_period_s,
+                                               self._on_budget_deadline, clock=budget_clock,
+                                               autostart=False)
+        self._timers += [self._check_timer, self._budget_timer]
         self._start_recorder()
         self.get_logger().info("active: DISARMED, call /monitor/arm to forward commands")
         self.publish_diagnostics()
@@ -187,7 +195,7 @@ class MonitorNode(LifecycleNode):
         self._stop_output("deactivate")
         while len(self._timers) > 1:
             self.destroy_timer(self._timers.pop())
-        self._check_timer = None
+        self._check_timer = self._budget_timer = None
         self._stop_recorder()
         self.publish_diagnostics()
         return super().on_deactivate(state)
@@ -218,7 +226,7 @@ class MonitorNode(LifecycleNode):
         for timer in self._timers:
             self.destroy_timer(timer)
         self._timers = []
-        self._check_timer = None
+        self._check_timer = self._budget_timer = None
         for entity in self._entities:
             if hasattr(entity, "srv_type"):
                 self.destroy_service(entity)
@@ -283,6 +291,8 @@ class MonitorNode(LifecycleNode):
             # deadline (tick_period_s divides the timeout), and checks stay one period apart.
             self._check_timer.reset()
         self._apply(action, REQUEST_TOPIC)
+        if action.ok:
+            self._schedule_budget_check()
 
     def _on_joint_state(self, msg: JointState) -> None:
         assert self.logic is not None
@@ -308,6 +318,28 @@ class MonitorNode(LifecycleNode):
     def _on_check(self) -> None:
         if self.logic is not None and self._active:
             self._apply(self.logic.tick(), "watchdog")
+            self._schedule_budget_check()
+
+    def _on_budget_deadline(self) -> None:
+        if self._budget_timer is not None:
+            self._budget_timer.cancel()                  # one-shot
+        self._on_check()
+
+    def _schedule_budget_check(self) -> None:
+        """Check again when the held command will have spent the budget, if that comes
+        before the next periodic check (so the overshoot is the timer's lateness times the
+        held power, not up to a whole check period at the limit)."""
+        timer = self._budget_timer
+        if timer is None or self.logic is None:
+            return
+        delay = self.logic.budget_check_in()
+        if delay is None or delay >= self.logic.limits.tick_period_s:
+            if not timer.is_canceled():
+                timer.cancel()
+            return
+        # 1 us after the instant: the integral is then past the budget, not a rounding short.
+        timer.timer_period_ns = max(1, math.ceil(delay * 1e9) + 1000)
+        timer.reset()
 
     # ------------------------------------------------------------------ services
     def _srv_arm(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -372,6 +404,9 @@ class MonitorNode(LifecycleNode):
             self._check_timer.reset()
         elif not armed and not self._check_timer.is_canceled():
             self._check_timer.cancel()
+        if not armed and self._budget_timer is not None and \
+                not self._budget_timer.is_canceled():
+            self._budget_timer.cancel()
 
     def _report(self, action: Action, source: str, consequence: str = "") -> None:
         assert action.reason is not None

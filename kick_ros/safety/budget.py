@@ -8,7 +8,10 @@ exactly up to each update, and the monitor compares with the budget there. Whate
 spent before an update at which ``J <= budget`` was within budget; at the first update
 where ``J > budget`` the monitor forwards zeros. Hence the forwarded integral never
 exceeds ``budget + max_gap * sum_i limit_i^2``, where ``max_gap`` is the longest time
-between updates: one check period (the monitor checks every control period).
+between updates: one check period (the monitor checks every control period). The
+monitor node also checks at the instant the held command would reach the budget
+(:meth:`BudgetIntegrator.exhaustion_time`) when that comes before the next periodic check, so
+that the bound holds even though a timer fires somewhat after its period.
 """
 from __future__ import annotations
 
@@ -83,6 +86,15 @@ class BudgetIntegrator:
         """From time ``t`` (s) the actuators hold ``tau`` (N m); call :meth:`advance` first."""
         self.advance(t)
         self._held_power = squared_norm(tau)
+
+    def exhaustion_time(self) -> float | None:
+        """Time (s, on this integrator's clock) at which the held command will have spent
+        the rest of the budget; None when no torque is held. A monitor that checks again
+        at that instant (not only every check period) cuts the torque on the budget with
+        an overshoot of only its own lateness times the held power."""
+        if self._held_power <= 0.0 or self._t_held is None:
+            return None
+        return self._t_held + max(0.0, self.budget - self.used) / self._held_power
 
     @property
     def held_power(self) -> float:

@@ -217,12 +217,21 @@ class MonitorLogic:
         if self.state is not MonitorState.ARMED:
             return Action()
         self.budget.advance(self._budget_clock())
-        if self.budget.exceeded:
-            return self._exhausted()
+        if self.budget.exceeded or (self.budget.spent and self.budget.held_power > 0.0):
+            return self._exhausted()             # spent, and torque still held: cut now
         now_s = self._steady()
         if self.watchdog.expired(now_s):
             return self._stale(now_s)
         return Action()
+
+    def budget_check_in(self) -> float | None:
+        """Seconds on the budget clock from now until the held command spends the rest of
+        the budget, while armed with torque held (else None): when this is shorter than
+        the check period, the node checks again then (see :mod:`kick_ros.safety.budget`)."""
+        if self.state is not MonitorState.ARMED:
+            return None
+        t = self.budget.exhaustion_time()
+        return None if t is None else max(0.0, t - self._budget_clock())
 
     # ------------------------------------------------------------------ services
     def arm_check(self) -> tuple[Reason, str] | None:
