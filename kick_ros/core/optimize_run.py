@@ -268,7 +268,9 @@ def kick_motion(plan: KickPlan, params: RobotParams | None = None, *, horizon: f
         return out
     t_to = float(base.takeoff_time)
     rate = samples_to_takeoff / t_to
-    full = simulate(plan, params, horizon=horizon, sample_rate_hz=rate)
+    # sample a little past the take-off only (a take-off at 3 ms would otherwise mean 3e5
+    # samples up to the horizon); the scalars above come from the run to the horizon
+    full = simulate(plan, params, horizon=min(horizon, 1.05 * t_to + 1e-4), sample_rate_hz=rate)
     tr = full.trajectory
     assert tr is not None
     i_to = int(np.argmin(np.abs(tr.t - t_to)))
