@@ -158,7 +158,17 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         monitor_overrides: extra monitor parameters (name -> value).
         log: where progress lines go.
     """
-    from ..nodes.bringup import isolate_ros_environment
+    try:  # before anything is written: without ROS there is nothing to run the kick on
+        import rclpy
+        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        from ..nodes.bringup import Stack, isolate_ros_environment
+        from ..nodes.sim_logic import SimMode
+        from ..nodes.stream_logic import StreamState
+    except ImportError as exc:
+        raise RunError(f"kick run needs the ROS 2 wheels and the bag writer ({exc}); "
+                       "pip install 'kick_ros[ros,bag]'") from None
 
     out = Path(out)
     _check_out(out)
@@ -167,14 +177,6 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     bag_path = out / out.resolve().name
     log(f"kick run: {out} (ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']})")
-
-    import rclpy
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from ..nodes.bringup import Stack
-    from ..nodes.sim_logic import SimMode
-    from ..nodes.stream_logic import StreamState
 
     optimizer: dict[str, Any] = {"output_file": str(out / PLAN_FILE),
                                  "control_rate_hz": float(control_rate_hz),
