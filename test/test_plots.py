@@ -374,3 +374,64 @@ def test_nothing_there_and_bad_history_are_errors(work, capsys):
     empty.mkdir()
     assert run_cli("plot", empty) == 2
     _one_line_error(capsys, "plan.yaml", "history.csv")
+
+
+# ------------------------------------------------------------------ optimiser runs
+def test_seed_folders_sort_naturally_and_many_seeds_keep_the_legend_short(work):
+    from kick_ros.plots.convergence import MAX_SEED_LABELS, figure_convergence
+
+    folder = work / "twelve_seeds"
+    for seed in range(1, 13):
+        write_history(folder / f"seed{seed}" / "history.csv", seed=seed)
+    kick = load_source(folder)
+    assert [h.label for h in kick.histories] == [f"seed{s}" for s in range(1, 13)]
+    fig = figure_convergence(kick.histories, title="twelve")
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert len(labels) <= MAX_SEED_LABELS and not any(lb.startswith("seed") for lb in labels)
+    assert "12 seeds" in fig.axes[0].get_title()
+    # few seeds: each one named in the legend
+    few = figure_convergence(kick.histories[:3])
+    assert [t.get_text() for t in few.axes[0].get_legend().get_texts()][:3] == \
+        ["seed1", "seed2", "seed3"]
+
+
+def test_spread_over_seeds_of_several_sources_is_not_pooled(work):
+    from kick_ros.plots.convergence import figure_convergence_groups, seed_spread
+
+    a = [load_source(write_history(work / "grpA" / f"s{k}" / "history.csv", seed=k))
+         .histories[0] for k in (1, 2, 3)]
+    b = [load_source(write_history(work / "grpB" / f"s{k}" / "history.csv", seed=10 + k))
+         .histories[0] for k in (1, 2)]
+    fig = figure_convergence_groups([("A", a), ("B", b)])
+    vax = fig.axes[0]
+    medians = [ln for ln in vax.get_lines() if ln.get_linewidth() > 2.0]
+    assert len(medians) == 2 and medians[0].get_color() != medians[1].get_color()
+    for line, hs in zip(medians, (a, b)):  # each median is over its own group only
+        _, _, med, _ = seed_spread(hs, "best_velocity")
+        np.testing.assert_allclose(line.get_ydata(), med, equal_nan=True)
+    assert "A: 3 seeds" in vax.get_title() and "B: 2 seeds" in vax.get_title()
+    # kick plot over the two folders writes that figure
+    assert run_cli("plot", work / "grpA", work / "grpB", "--out", work / "fig_grp") == 0
+    assert png_size(work / "fig_grp" / "convergence_seeds.png") == SIZES["convergence_seeds.png"]
+
+
+def test_kick_run_folder_borrows_the_optimiser_history(work, capsys):
+    import json
+
+    run = work / "run_cached"
+    write_synthetic_run(run, impact_plan(), duration=0.05)
+    assert not (run / "history.csv").exists()
+    cache = work / "cache_entry"
+    write_history(cache / "history.csv", seed=7)
+    summary = json.loads((run / "summary.json").read_text())
+    summary["optimizer"] = {"plan_source": f"cache {cache}"}
+    (run / "summary.json").write_text(json.dumps(summary))
+    kick = load_source(run)
+    assert len(kick.histories) == 1 and kick.histories[0].path == cache / "history.csv"
+    assert any("optimiser's folder" in w for w in kick.warnings)
+    out = work / "fig_cached"
+    assert run_cli("plot", run, "--out", out) == 0
+    assert png_size(out / "convergence.png") == SIZES["convergence.png"]
+    # the cache entry gone: no convergence, the other figures still drawn
+    (cache / "history.csv").unlink()
+    assert load_source(run).histories == ()

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Callable, Sequence
 
 from .bag_figures import figure_bag_angles, figure_bag_torques, figure_budget
 from .contact import figure_normal_force
-from .convergence import figure_convergence
+from .convergence import figure_convergence, figure_convergence_groups
 from .data import History, KickData, KickSeries
 from .posture import figure_posture
 from .style import save_png
@@ -135,8 +135,9 @@ def render_figures(kick: KickData, out_dir: str | os.PathLike[str]) -> RenderRes
 
 
 def render_comparison(kicks: Sequence[KickData], out_dir: str | os.PathLike[str]) -> RenderResult:
-    """Figures across several sources: Fig. 6 side by side (the paper's (a), (b)) and the
-    spread of every optimiser history given."""
+    """Figures across several sources: Fig. 6 side by side (the paper's (a), (b)) and,
+    when two or more sources hold optimiser histories, each source's spread over its
+    seeds on one figure (one colour per source)."""
     out = Path(out_dir)
     result = RenderResult()
     panels = []
@@ -148,8 +149,9 @@ def render_comparison(kicks: Sequence[KickData], out_dir: str | os.PathLike[str]
         params = kicks[0].params
         result.written.append(save_png(figure_posture(panels, params),
                                        out / "posture_compare.png"))
-    histories: list[History] = [h for k in kicks for h in k.histories]
-    if len(histories) >= 2 and sum(1 for k in kicks if k.histories) >= 2:
-        result.written.append(save_png(figure_convergence(histories, title="all sources"),
+    groups: list[tuple[str, Sequence[History]]] = [(k.name, k.histories) for k in kicks
+                                                    if k.histories]
+    if len(groups) >= 2:  # one spread per source: seeds of different runs are not pooled
+        result.written.append(save_png(figure_convergence_groups(groups),
                                        out / "convergence_seeds.png"))
     return result

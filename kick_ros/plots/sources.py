@@ -7,7 +7,9 @@ What a SOURCE is, by what is at the path:
 * a ``.csv`` file: one optimiser history;
 * a ``.mcap`` file, a bag's ``metadata.yaml``, or a folder holding either: a bag;
 * any other folder: a run folder, read for ``plan.yaml``, ``summary.json``, a bag
-  subfolder and ``history.csv`` (also ``*/history.csv``, one per seed).
+  subfolder and ``history.csv`` (also ``*/history.csv``, one per seed); a ``kick run``
+  folder without a history borrows the one of the optimiser folder its summary names
+  (``optimizer.plan_source``), so its report shows the convergence too.
 
 A plan is simulated at 200 kHz from 0 to the horizon, and once more, densely, over the
 impact (an impact lasts well under a millisecond), so Fig. 8 resolves it.
@@ -17,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +32,7 @@ from kick_ros.core.simulate import KickResult, Trajectory, simulate
 from .bag_source import load_recording
 from .data import History, KickData, KickSeries, Signal
 from .errors import MissingDataError, SourceError
+from .convergence import natural_key
 from .history import load_history
 
 __all__ = ["load_source", "simulate_series", "is_bag", "find_bag", "SAMPLE_RATE_HZ",
@@ -160,8 +164,36 @@ def _histories(folder: Path) -> list[History]:
     paths = []
     if (folder / HISTORY_FILE).is_file():
         paths.append(folder / HISTORY_FILE)
-    paths += sorted(p for p in folder.glob(f"*/{HISTORY_FILE}") if p.is_file())
+    paths += sorted((p for p in folder.glob(f"*/{HISTORY_FILE}") if p.is_file()),
+                    key=lambda p: natural_key(p.parent.name))  # seed2 before seed10
     return [load_history(p) for p in paths]
+
+
+def optimiser_folder(summary: dict[str, Any]) -> Path | None:
+    """The optimiser's result folder a ``kick run`` summary names
+    (``optimizer.plan_source`` is ``"DE run <dir>"`` or ``"cache <dir>"``), if it exists."""
+    opt = summary.get("optimizer")
+    source = opt.get("plan_source") if isinstance(opt, dict) else None
+    if not isinstance(source, str):
+        return None
+    m = re.fullmatch(r"(?:DE run|cache) (.+)", source.strip())
+    if m is None:
+        return None
+    folder = Path(m.group(1))
+    return folder if folder.is_dir() else None
+
+
+def _run_histories(folder: Path, summary: dict[str, Any]) -> tuple[list[History], list[str]]:
+    """A run folder's histories; without one of its own, the history of the optimiser
+    cache entry its plan came from (``kick run`` leaves it there), with a note saying so."""
+    histories = _histories(folder)
+    if histories:
+        return histories, []
+    cached = optimiser_folder(summary)
+    if cached is not None and (cached / HISTORY_FILE).is_file():
+        hist = load_history(cached / HISTORY_FILE, label="optimiser (cache)")
+        return [hist], [f"{folder}: convergence from the optimiser's folder {cached}"]
+    return [], []
 
 
 def load_source(path: str | os.PathLike[str], *, params: RobotParams | None = None,
@@ -239,6 +271,9 @@ def _from_run(path: Path, params: RobotParams, horizon: float) -> KickData:
     else:
         warnings.append(f"{path}: no {PLAN_FILE}; no prediction to compare with")
     summary = _read_summary(summary_path) if summary_path.is_file() else {}
+    if not histories:
+        histories, notes = _run_histories(path, summary)
+        warnings += notes
     rec = None
     if bag is not None:
         if len(bags) > 1:
