@@ -23,7 +23,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["budget_curve", "figure_bag_torques", "figure_bag_angles", "figure_budget"]
 
-_PLAN_STYLE = {"color": "k", "ls": "--", "lw": 1.0}
+_PLAN_STYLE = {"color": "k", "ls": "--", "lw": 1.0, "zorder": 5}  # above the realised lines
 
 
 def budget_curve(commands: Signal) -> Signal:
