@@ -6,6 +6,7 @@ they exist, else the shipped default kick and a hand-made push), each simulated 
 
 * the fast core, single thread: ``simulate()`` per call (Python overhead included) and
   ``evaluate_batch(workers=1)`` on a batch of copies (the optimiser's per-kick cost);
+  measured in interleaved rounds so that all three see the same machine load;
 * ``reference_simulate`` (numpy right-hand side, scipy ``solve_ivp`` RK45, rtol 1e-8,
   contact events), in the same process,
 
@@ -48,33 +49,41 @@ def default_plans() -> dict[str, tuple[str, KickPlan]]:
     return out
 
 
-def rate(fn, seconds: float, min_runs: int) -> tuple[float, int]:
-    """Calls per second of fn() over at least ``seconds`` and ``min_runs`` calls."""
-    fn()  # warm-up (compilation / caches)
-    n, t0 = 0, time.perf_counter()
-    while True:
-        fn()
-        n += 1
-        dt = time.perf_counter() - t0
-        if dt >= seconds and n >= min_runs:
-            return n / dt, n
+def rates(fns: dict, seconds: float, min_runs: dict, rounds: int = 4) -> dict:
+    """(calls per second, calls) of each fn, measured in interleaved rounds (``seconds`` in
+    all per fn, at least ``min_runs`` calls each), so that every method sees the same load."""
+    for fn in fns.values():
+        fn()  # warm-up (compilation / caches)
+    n = dict.fromkeys(fns, 0)
+    busy = dict.fromkeys(fns, 0.0)
+    for _ in range(rounds):
+        for key, fn in fns.items():
+            calls, t0 = 0, time.perf_counter()
+            while calls < -(-min_runs[key] // rounds) or time.perf_counter() - t0 < seconds / rounds:
+                fn()
+                calls += 1
+            busy[key] += time.perf_counter() - t0
+            n[key] += calls
+    return {key: (n[key] / busy[key], n[key]) for key in fns}
 
 
 def bench(name: str, label: str, plan: KickPlan, seconds: float) -> dict[str, float]:
     tight = simulate(plan, rtol=1e-11, atol=1e-13, hmax=1e-4)
     fast = simulate(plan)
     ref = reference_simulate(plan, rtol=1e-8)
-    r_sim, _ = rate(lambda: simulate(plan), seconds, 20)
-    batch = np.repeat(design_vector(plan)[None, :], 200, axis=0)
-    r_batch, n_b = rate(lambda: evaluate_batch(batch, h=plan.h, workers=1), seconds, 2)
+    batch = np.repeat(design_vector(plan)[None, :], 50, axis=0)
+    r = rates({"sim": lambda: simulate(plan),
+               "batch": lambda: evaluate_batch(batch, h=plan.h, workers=1),
+               "ref": lambda: reference_simulate(plan, rtol=1e-8)},
+              seconds, {"sim": 20, "batch": 4, "ref": 4})
+    (r_sim, _), (r_batch, _), (r_ref, n_ref) = r["sim"], r["batch"], r["ref"]
     r_batch *= batch.shape[0]
-    r_ref, n_ref = rate(lambda: reference_simulate(plan, rtol=1e-8), seconds, 3)
     v_t = tight.takeoff_velocity
     print(f"\n{name}: {label}")
     print(f"  take-off t = {fast.takeoff_time:.6f} s, v = {fast.takeoff_velocity:.9f} m/s "
           f"(contact from {fast.contact_start:.6f} s, {fast.n_steps} steps)")
     print(f"  tight core (rtol 1e-11)      v = {v_t:.12f} m/s")
-    print(f"  fast core  (rtol 1e-8)       v = {fast.takeoff_velocity:.12f}   rel. diff {abs(fast.takeoff_velocity - v_t) / v_t:.1e}")
+    print(f"  fast core  (default rtol)    v = {fast.takeoff_velocity:.12f}   rel. diff {abs(fast.takeoff_velocity - v_t) / v_t:.1e}")
     print(f"  scipy RK45 (rtol 1e-8)       v = {ref.takeoff_velocity:.12f}   rel. diff {abs(ref.takeoff_velocity - v_t) / v_t:.1e}")
     print(f"  fast vs scipy                rel. diff {abs(fast.takeoff_velocity - ref.takeoff_velocity) / abs(ref.takeoff_velocity):.1e}")
     print(f"  kicks/s, one thread: simulate() {r_sim:9.0f}   evaluate_batch {r_batch:9.0f}   "
