@@ -23,7 +23,8 @@ so every command is applied over exactly the period it was computed for and the 
 take-off matches ``predicted_zoh_velocity`` whatever the machine's speed; the optimiser
 streams one command per period over the whole horizon (zeros after ``t_f``) so the run
 stays in lockstep to the end. In lockstep the monitor's watchdog is relaxed to
-:data:`LOCKSTEP_WATCHDOG_S` (``--watchdog``), see there.
+:data:`LOCKSTEP_WATCHDOG_S` (``--watchdog``), see there, and a period waits up to twice the
+watchdog for its command, so a stall ends in the monitor's zeros, not in a free-running sim.
 
 What differs from the prediction, and why: the optimiser holds the **mean** of the plan's
 torque over each control period; that keeps every joint's torque impulse but not the shape
@@ -196,6 +197,12 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         monitor.setdefault("watchdog_timeout_s", LOCKSTEP_WATCHDOG_S)
     sim = {"publish_rate_hz": float(control_rate_hz), "real_time_factor": float(real_time_factor),
            "stop_time_s": float(horizon_s), "hold_until_command": True}
+    if real_time_factor == 0.0:
+        # a period waits longer than the watchdog: a stalled stream then ends in the monitor's
+        # zeros, never in a free-running sim that holds the last torque (a loaded machine
+        # stalled the loop > 0.1 s, the sim_node default, and the kick ran off the plan)
+        sim["lockstep_timeout_s"] = min(10.0, 2.0 * float(monitor.get("watchdog_timeout_s",
+                                                                      LOCKSTEP_WATCHDOG_S)))
     context = rclpy.Context()
     rclpy.init(args=["kick_run"], context=context, signal_handler_options=SignalHandlerOptions.NO)
     stack: Stack | None = None
