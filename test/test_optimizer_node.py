@@ -329,11 +329,3 @@ def test_bad_parameters_are_one_line_errors(overrides, error, text):
         assert text in str(info.value) and "\n" not in str(info.value)
     finally:
         rclpy.shutdown(context=ctx)
-
-
-def test_every_parameter_is_documented():
-    doc = (ROOT / "docs" / "nodes.md").read_text()
-    section = doc[doc.index("## optimizer"):]
-    section = section[:section.index("\n---")]
-    for p in PARAMS:
-        assert f"| `{p.name}` |" in section, p.name

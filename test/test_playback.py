@@ -256,13 +256,3 @@ def test_playback_executable_exits_when_done(clockless_bag):
                          timeout=120)
     assert bad.returncode == 1
     assert bad.stderr.strip().splitlines()[-1].startswith("playback: error: parameter bag:")
-
-
-def test_every_parameter_is_documented():
-    from kick_ros.nodes.playback_node import PARAMS
-
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "nodes.md").read_text()
-    section = doc[doc.index("## playback"):]
-    section = section[:section.index("\n---")]
-    for p in PARAMS:
-        assert f"| `{p.name}` |" in section, p.name

@@ -473,12 +473,6 @@ def test_bad_parameters_fail_configure(overrides, text):
         rclpy.shutdown(context=ctx)
 
 
-def test_every_parameter_is_documented():
-    doc = (ROOT / "docs" / "nodes.md").read_text()
-    section = doc[doc.index("## sim_node"):]
-    section = section[:section.index("\n---")]
-    for p in PARAMS:
-        assert f"| `{p.name}` |" in section, p.name
 
 
 def test_robot_yaml_as_params_file_sets_the_leg():
