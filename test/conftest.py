@@ -50,3 +50,15 @@ def impact_plan(request) -> KickPlan:
 @pytest.fixture(params=range(len(PUSH_PLANS)), ids=lambda i: f"push{i}")
 def push_plan(request) -> KickPlan:
     return PUSH_PLANS[request.param]
+
+
+def kick_of_the_default_plan(out, *, domain_id: int, **kwargs):
+    """``run_kick`` of the shipped plan on its own ``ROS_DOMAIN_ID`` with localhost
+    discovery (the process environment restored afterwards); returns the summary."""
+    from kick_ros.cli.run import run_kick
+    from kick_ros.cli.simulate import default_plan_path
+
+    with pytest.MonkeyPatch.context() as env:
+        env.setenv("ROS_DOMAIN_ID", str(domain_id))
+        env.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        return run_kick(out, plan_file=default_plan_path(), log=lambda line: None, **kwargs)

@@ -20,6 +20,7 @@ DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 2
 
 from kick_ros.cli.run import PLAN_FILE, SUMMARY_FILE, read_takeoff_from_bag, run_kick  # noqa: E402
 from kick_ros.cli.simulate import default_plan_path  # noqa: E402
+from conftest import kick_of_the_default_plan  # noqa: E402
 from kick_ros.core.model import joint_from_absolute  # noqa: E402
 from kick_ros.core.params import RobotParams  # noqa: E402
 from kick_ros.core.plan import load_plan  # noqa: E402
@@ -34,19 +35,8 @@ CONTRACT = ("/kick/plan", "/kick/torque_request", "/effort_controller/commands",
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     """One kick of the shipped plan, lockstep at 1 kHz, 0.2 s."""
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     out = tmp_path_factory.mktemp("kick") / "run1"
-    try:
-        summary = run_kick(out, plan_file=default_plan_path(), timeout_s=120.0,
-                           log=lambda line: None)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    summary = kick_of_the_default_plan(out, domain_id=DOMAIN_ID, timeout_s=120.0)
     return out, summary
 
 

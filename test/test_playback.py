@@ -12,7 +12,6 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -32,7 +31,6 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from kick_ros.bag import BagWriter, count_messages  # noqa: E402
-from kick_ros.cli.run import run_kick  # noqa: E402
 from kick_ros.cli.simulate import default_plan_path  # noqa: E402
 from kick_ros.core.errors import ParameterError  # noqa: E402
 from kick_ros.core.plan import load_plan  # noqa: E402
@@ -42,6 +40,7 @@ from kick_ros.nodes.common import STATE_QOS, autostart  # noqa: E402
 from kick_ros.nodes.messages import joint_state_msg, stamp_ns, wrench_msg  # noqa: E402
 from kick_ros.nodes.monitor_node import MonitorNode  # noqa: E402
 from kick_ros.nodes.playback_node import PlaybackNode  # noqa: E402
+from conftest import kick_of_the_default_plan  # noqa: E402
 
 WAIT = 30.0
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -60,18 +59,8 @@ def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> 
 @pytest.fixture(scope="module")
 def kick(tmp_path_factory):
     """A recorded kick of the shipped plan (the live run's summary and bag)."""
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    try:
-        summary = run_kick(tmp_path_factory.mktemp("pb") / "live", plan_file=default_plan_path(),
-                           log=lambda line: None)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    summary = kick_of_the_default_plan(tmp_path_factory.mktemp("pb") / "live",
+                                       domain_id=DOMAIN_ID)
     return summary
 
 

@@ -25,8 +25,7 @@ pytest.importorskip("rclpy")
 DOMAIN_ID = 90 + os.getpid() % 10
 
 from kick_ros.cli.main import main  # noqa: E402
-from kick_ros.cli.run import run_kick  # noqa: E402
-from kick_ros.cli.simulate import default_plan_path  # noqa: E402
+from conftest import kick_of_the_default_plan  # noqa: E402
 from kick_ros.plots import load_source  # noqa: E402
 from kick_ros.plots.posture import figure_posture  # noqa: E402
 
@@ -35,18 +34,8 @@ from test_plots import BAG_FIGURES, KICK_FIGURES, SIZES, png_size  # noqa: E402
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> Path:
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     out = tmp_path_factory.mktemp("live") / "run"
-    try:
-        run_kick(out, plan_file=default_plan_path(), timeout_s=120.0, log=lambda line: None)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    kick_of_the_default_plan(out, domain_id=DOMAIN_ID, timeout_s=120.0)
     return out
 
 
