@@ -172,7 +172,9 @@ def test_kick_run_cli_quick_preset(tmp_path):
     assert abs(s["realised_velocity"] / s["predicted_velocity"] - 1.0) < 0.02
     assert s["realised_velocity"] == pytest.approx(
         simulate_zoh(plan, rate_hz=1000.0).takeoff_velocity, rel=1e-12)
-    assert list((tmp_path / "cache").rglob("plan.yaml"))  # the DE result is cached
+    cached = list((tmp_path / "cache").rglob("history.csv"))  # the DE result is cached
+    assert len(cached) == 1
+    assert (out / "history.csv").read_bytes() == cached[0].read_bytes()  # and in the run folder
 
 
 def test_monitor_refusal_is_a_one_line_error(tmp_path, monkeypatch):

@@ -9,6 +9,7 @@ domain, executes the kick in simulation and records the bag. DIR then holds:
 * ``DIR/<name of DIR>/``: the rosbag2 bag (MCAP + metadata.yaml), recorded by the
   monitor through its recorder hook with ``raw=True`` subscriptions and
   :class:`kick_ros.bag.BagWriter`, log times in sim time;
+* ``history.csv``: the optimiser's convergence, when the plan came from a DE run;
 * ``summary.json``: ``predicted_velocity`` (the plan's continuous torques, offline),
   ``predicted_zoh_velocity`` (the same torques held over each control period, offline),
   ``realised_velocity`` (what the run did: from the monitor's take-off report when it has
@@ -39,6 +40,8 @@ import argparse
 import gc
 import json
 import math
+import re
+import shutil
 import time
 from datetime import datetime
 from pathlib import Path
@@ -54,6 +57,7 @@ PLAN_FILE = "plan.yaml"
 #: 57-107 ms pauses and 9-13 ms gaps between 1 kHz commands on a loaded 2-core machine)
 #: cannot let it move unattended, but it would trip the 10 ms real-time watchdog.
 SUMMARY_FILE = "summary.json"
+HISTORY_FILE = "history.csv"
 LOCKSTEP_WATCHDOG_S = 0.5
 #: Wall time the optimiser keeps asking the monitor to arm, s.
 ARM_TIMEOUT_S = 15.0
@@ -250,11 +254,22 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     summary = _summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
                          wall_total_s=time.perf_counter() - t_wall, env=env,
                          control_rate_hz=control_rate_hz, real_time_factor=real_time_factor)
+    _copy_history(out, parts["optimizer"].get("plan_source"))
     path = out / SUMMARY_FILE
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     tmp.replace(path)
     return summary
+
+
+def _copy_history(out: Path, plan_source: Any) -> None:
+    """Put the optimiser's convergence history (``history.csv`` of the DE run or cache entry
+    the plan came from) into the run folder, so that the folder stands on its own."""
+    m = re.fullmatch(r"(?:DE run|cache) (.+)", plan_source.strip()) \
+        if isinstance(plan_source, str) else None
+    history = Path(m.group(1)) / HISTORY_FILE if m else None
+    if history is not None and history.is_file():
+        shutil.copyfile(history, out / HISTORY_FILE)
 
 
 def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dict[str, Any]]:
