@@ -24,6 +24,7 @@ subset of the kicks that run simulated, side by side with the fast core on the s
 (one thread each), and the whole run's estimated time with the baseline.
 
     .venv/bin/python bench/bench_optimize.py speed [--seed 1] [--subset 40] [--cases impact,push]
+        [--set exact_budget=true --set crossover_rate=0.5]   # every trial simulated: 40,200 kicks
 
 A benchmark, not a test: the numbers depend on the machine and its load (other engineers
 share this one), which is printed.
@@ -128,8 +129,7 @@ def seeds_arg(text: str) -> list[int]:
     return out
 
 
-def seeds(case: str, preset: str, seed_list: list[int], overrides: list[str], threshold: float,
-          workers: int) -> int:
+def parse_overrides(overrides: list[str]) -> dict:
     import yaml
 
     changes = {}
@@ -137,6 +137,12 @@ def seeds(case: str, preset: str, seed_list: list[int], overrides: list[str], th
         k, _, v = item.partition("=")
         val = yaml.safe_load(v)
         changes[k] = tuple(val) if isinstance(val, list) else val
+    return changes
+
+
+def seeds(case: str, preset: str, seed_list: list[int], overrides: list[str], threshold: float,
+          workers: int) -> int:
+    changes = parse_overrides(overrides)
     s = load_preset(preset, find_config_file()).replace(**changes)
     vs, walls = [], []
     for sd in seed_list:
@@ -185,9 +191,12 @@ def plot(root: Path, png: Path) -> int:
     return 0
 
 
-def speed(seed: int, subset: int, cases: list[str], workers: int) -> int:
+def speed(seed: int, subset: int, cases: list[str], workers: int, overrides: list[str]) -> int:
     print(f"load average before: {os.getloadavg()}")
-    s = load_preset("paper", find_config_file())
+    changes = parse_overrides(overrides)
+    s = load_preset("paper", find_config_file()).replace(**changes)
+    print(f"paper preset {changes or ''}: N {s.population_size}, L {s.generations}, C {s.crossover_rate}, "
+          f"exact budget {s.exact_budget}")
     rng = np.random.default_rng(12345)
     for case in cases:
         seen: list[np.ndarray] = []
@@ -254,6 +263,7 @@ def main() -> int:
     sp.add_argument("--subset", type=int, default=40)
     sp.add_argument("--cases", default="impact,push")
     sp.add_argument("--workers", type=int, default=2)
+    sp.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
     if args.cmd == "table":
         return table(args.root, args.save)
@@ -261,7 +271,7 @@ def main() -> int:
         return seeds(args.case, args.preset, args.seeds, args.overrides, args.threshold, args.workers)
     if args.cmd == "plot":
         return plot(args.root, args.png)
-    return speed(args.seed, args.subset, args.cases.split(","), args.workers)
+    return speed(args.seed, args.subset, args.cases.split(","), args.workers, args.overrides)
 
 
 if __name__ == "__main__":

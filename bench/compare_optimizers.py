@@ -15,7 +15,10 @@ stopped after the same number of kick simulations. Methods:
     .venv/bin/python bench/compare_optimizers.py --cases impact,push --seeds 1-5 \\
         --budget 9060 --population 60 [--alpha 0.12] [--csv results/compare.csv]
 
-Prints one line per run and a table per case (median, min, max of the best velocity).
+Prints one line per run and a table per case (median, min, max of the best velocity; a run
+whose best fails the tight re-check counts as 0). The tables again from a saved CSV:
+
+    .venv/bin/python bench/compare_optimizers.py --from-csv results/compare_9060.csv
 """
 from __future__ import annotations
 
@@ -76,7 +79,21 @@ def main() -> int:
     ap.add_argument("--methods", default=",".join(ALL))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--csv", type=Path, default=None)
+    ap.add_argument("--from-csv", type=Path, default=None, help="print the tables of a saved CSV")
     args = ap.parse_args()
+    if args.from_csv:
+        with args.from_csv.open() as fh:
+            rows = list(csv.DictReader(fh))
+        for r in rows:
+            r.update(seed=int(r["seed"]), velocity=float(r["velocity"]), J=float(r["J"]),
+                     simulations=int(r["simulations"]), wall_s=float(r["wall_s"]), recheck=r["recheck"] == "True")
+        cases = list(dict.fromkeys(r["case"] for r in rows))
+        methods = list(dict.fromkeys(r["method"] for r in rows))
+        seeds = sorted({r["seed"] for r in rows})
+        sims = max(r["simulations"] for r in rows)
+        J = min(r["J"] for r in rows)
+        tables(rows, cases, methods, seeds, sims, J)
+        return 0
     rows = []
     for case in args.cases.split(","):
         for method in args.methods.split(","):
@@ -93,20 +110,7 @@ def main() -> int:
                       f"t_f {r['x'][30]:.4f}  sims {r['n']:6d}  {r['wall']:6.1f} s  recheck "
                       f"{'ok' if ok else 'FAILED'}", flush=True)
     print()
-    for case in args.cases.split(","):
-        print(f"\n{case}: budget {args.budget} simulations, J = {args.alpha} (de-paper-tol: J <= alpha + beta), "
-              f"seeds {args.seeds[0]}-{args.seeds[-1]}")
-        print("| method | median v (m/s) | min | max | J | simulations | median wall (s) |")
-        print("|---|---:|---:|---:|---:|---:|---:|")
-        for method in args.methods.split(","):
-            rs = [r for r in rows if r["case"] == case and r["method"] == method]
-            if not rs:
-                continue
-            v = [r["velocity"] if r["recheck"] else 0.0 for r in rs]
-            J = [r["J"] for r in rs]
-            print(f"| {method} | {statistics.median(v):.4f} | {min(v):.4f} | {max(v):.4f} | "
-                  f"{min(J):.4f}-{max(J):.4f} | {int(statistics.median(r['simulations'] for r in rs))} | "
-                  f"{statistics.median(r['wall_s'] for r in rs):.1f} |")
+    tables(rows, args.cases.split(","), args.methods.split(","), args.seeds, args.budget, args.alpha)
     if args.csv:
         args.csv.parent.mkdir(parents=True, exist_ok=True)
         with args.csv.open("w", newline="") as fh:
@@ -115,6 +119,24 @@ def main() -> int:
             w.writerows(rows)
         print(f"\nwrote {args.csv}")
     return 0
+
+
+def tables(rows: list[dict], cases: list[str], methods: list[str], seeds: list[int], budget: int,
+           alpha: float) -> None:
+    for case in cases:
+        print(f"\n{case}: budget {budget} simulations, J = {alpha:g} (de-paper-tol: J <= alpha + beta), "
+              f"seeds {seeds[0]}-{seeds[-1]}")
+        print("| method | median v (m/s) | min | max | J | simulations | median wall (s) |")
+        print("|---|---:|---:|---:|---:|---:|---:|")
+        for method in methods:
+            rs = [r for r in rows if r["case"] == case and r["method"] == method]
+            if not rs:
+                continue
+            v = [r["velocity"] if r["recheck"] else 0.0 for r in rs]
+            J = [r["J"] for r in rs]
+            print(f"| {method} | {statistics.median(v):.4f} | {min(v):.4f} | {max(v):.4f} | "
+                  f"{min(J):.4f}-{max(J):.4f} | {int(statistics.median(r['simulations'] for r in rs))} | "
+                  f"{statistics.median(r['wall_s'] for r in rs):.1f} |")
 
 
 if __name__ == "__main__":
