@@ -29,7 +29,7 @@ from kick_ros.core.simulate import design_vector, evaluate_batch, simulate
 
 from conftest import IMPACT_PLANS
 
-#: The quick preset's stated Case 1 velocity (docs/optimizer.md: measured over 24 seeds).
+#: The quick preset's stated Case 1 velocity (docs/optimizer.md: 47 of 48 seeds reach it).
 QUICK_CASE1_VELOCITY = 1.2
 #: The seed the test runs (any seed of the measured set would do; the run is deterministic).
 QUICK_TEST_SEED = 1
