@@ -1,0 +1,745 @@
+"""Crash trials: SIGKILL the optimiser, the simulator or the monitor at random points of a kick.
+
+``python bench/crash_trials.py [--trials N] [--seed S] [--which optimizer,sim,monitor]
+[--rt-priority P] [--watchdog-ms MS] [--keep DIR] [--out FILE]``
+
+The real executables run in separate processes on an isolated ``ROS_DOMAIN_ID``
+(localhost discovery): ``sim_node`` (real-time factor 1, 1 kHz), ``optimizer``
+(``plan_file`` = the package's default plan, sim time, arms the monitor itself) and the
+monitor -- the real :class:`~kick_ros.nodes.monitor_node.MonitorNode` under
+:func:`~kick_ros.nodes.common.run_node`, recording the contract's topics with the
+package's recorder (:mod:`kick_ros.nodes.bag_recorder`) into a bag, started as
+``python bench/crash_trials.py _monitor --bag DIR --ros-args ...`` because the
+``monitor`` executable has no recording option. This process watches, as the actuators
+and a second recorder would: ``/effort_controller/commands`` (with DDS source times),
+``/joint_states`` (the applied effort), ``/diagnostics`` and every recorded topic raw.
+
+Each trial waits for the kick to start (the first non-zero command at the actuators),
+sleeps a random time within the plan's torque (0 to t_f), and SIGKILLs one process:
+
+* optimizer: the motors must see zero torque within the watchdog time: measured from the
+  last good command to the first zero on the monitor's publish times (DDS source
+  timestamps; also at this process and from the kill), against ``watchdog_timeout_s`` +
+  one check period; the simulator's applied effort must be zero after that; the monitor
+  must report ``stale commands``. A trial that misses is a loss.
+* sim: ``/clock`` stops, so the optimiser (on sim time) stops streaming; the monitor must
+  cut (zeros within the watchdog time + one check period) and stay up.
+* monitor: nothing sends zeros any more (inherent: the process that would is gone). What
+  the simulator then applies is recorded (it holds the last command it got, as a motor
+  driver holds its set-point: a real leg's driver needs its own command timeout). The bag
+  must be readable as it is (rosbags and the mcap reader agreeing), or after ``kick bag
+  recover``; every message this process published more than the writer's bound before
+  the kill (1.25 x the 0.2 s flush period, + 0.1 s for scheduling) must be in it: a
+  *probe*, a ``crash_watcher/probe`` status on ``/diagnostics`` with a sequence number
+  every 10 ms (unique messages; the contract's idle messages repeat byte for byte), and
+  every contract message seen here once from the simulator or the monitor itself; every
+  message in it must decode, and no probe may be in it that was not sent (nothing
+  corrupted). Messages are compared decoded and re-serialised: the same message comes
+  with different trailing CDR padding on different paths (1169 bytes in the monitor's own
+  bag, 1172 here). A missing or altered message is a loss.
+
+A trial in which the monitor had already cut before the kill (the live 10 ms watchdog
+tripped on a stall of this loaded machine, or the arm reply reached the optimiser after
+the monitor's ``arm_timeout_s``) measures nothing about the kill: it is *void*, counted
+and repeated (up to 20 times; then the trial is counted as abandoned). ``--rt-priority P``
+runs the monitor under ``chrt -f P``; ``--watchdog-ms`` sets its timeout; ``--keep DIR``
+keeps the node logs and the failed bags.
+
+Prints one line per trial and the totals; writes ``results/reliability/crash_trials.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import shutil
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any, Sequence
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from stress_monitor import ROOT, NodeProcess, Received, isolate, wait_for  # noqa: E402
+
+DEFAULT_PLAN = ROOT / "kick_ros" / "data" / "default_plan.yaml"
+WRITER_BOUND_S = 0.25 + 0.1        # BagWriter: 1.25 x flush period (0.2 s), + scheduling
+WATCHDOG_S = 0.010                 # the monitor's default watchdog_timeout_s (--watchdog-ms)
+CHECK_PERIOD_S = 0.001             # the monitor's default check_period_s
+PROBE_PERIOD_S = 0.01              # the watcher's unique probe messages on /diagnostics
+KEEP = False                       # keep failed bags (--keep)
+RT_PRIORITY = 0                    # chrt -f for the monitor (--rt-priority); 0 = normal
+SETTLE_S = 2.0                     # discovery settling before a monitor trial's window
+MAX_ATTEMPTS = 20                  # tries per trial while the monitor cuts before the kill
+
+
+def _monitor_child(bag: Path, args: Sequence[str]) -> int:
+    """The monitor with the package's recorder: ``run_node`` over ``MonitorNode``."""
+    from kick_ros.nodes.bag_recorder import recorder_factory
+    from kick_ros.nodes.common import run_node
+    from kick_ros.nodes.monitor_node import MonitorNode
+
+    return run_node(lambda: MonitorNode(recorder_factory=recorder_factory(bag)),
+                    ["crash_monitor", *args])
+
+
+class Harness:
+    """Actuator-side observer and independent raw recorder (one context, one thread)."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from std_srvs.srv import Trigger
+
+        from kick_ros.nodes.bag_recorder import CONTRACT_TOPICS
+        from kick_ros.nodes.common import status_values
+
+        self._status_values = status_values
+        self._Trigger = Trigger
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+        self.node = Node("crash_watcher", context=self.ctx)
+        self.lock = threading.Lock()
+        self.commands: list[Received] = []
+        self.efforts: list[tuple[float, int, tuple[float, ...]]] = []   # t_rx, stamp ns, effort
+        self.diags: list[tuple[float, str, str, dict]] = []
+        self.raw: list[tuple[float, str, bytes]] = []
+        deep = lambda durability: QoSProfile(  # noqa: E731
+            history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+            durability=durability)
+        n = self.node
+        n.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_cmd,
+                              deep(DurabilityPolicy.VOLATILE))
+        n.create_subscription(JointState, "/joint_states", self._on_js,
+                              deep(DurabilityPolicy.VOLATILE))
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
+                              deep(DurabilityPolicy.VOLATILE))
+        for topic in CONTRACT_TOPICS:
+            n.create_subscription(topic.msg_class, topic.name, self._raw_cb(topic.name),
+                                  deep(topic.qos.durability), raw=True)
+        self.reset_client = n.create_client(Trigger, "/sim_node/reset")
+        # A probe of unique messages for the recorder's bound: /diagnostics status
+        # "crash_watcher/probe" with a sequence number, every PROBE_PERIOD_S (wall).
+        self.probes: list[tuple[float, int]] = []         # publish time, sequence number
+        self._probe_pub = n.create_publisher(DiagnosticArray, "/diagnostics",
+                                             deep(DurabilityPolicy.VOLATILE))
+        self._probe_seq = 0
+        self._DiagnosticArray = DiagnosticArray
+        n.create_timer(PROBE_PERIOD_S, self._probe)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(n)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        # spin_once until told to stop: Executor.shutdown() from another thread while
+        # spin() runs can hit the executor's destroyed guard condition (rclpy 7).
+        while not self._stop.is_set() and self.ctx.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _probe(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+        self._probe_seq += 1
+        msg = self._DiagnosticArray(status=[DiagnosticStatus(
+            name="crash_watcher/probe", message=str(self._probe_seq),
+            values=[KeyValue(key="seq", value=str(self._probe_seq))])])
+        t = time.monotonic()
+        self._probe_pub.publish(msg)
+        with self.lock:
+            self.probes.append((t, self._probe_seq))
+
+    def _on_cmd(self, msg: Any, info: dict) -> None:
+        rec = Received(time.monotonic(), (info.get("source_timestamp") or 0) * 1e-9,
+                       tuple(msg.data))
+        with self.lock:
+            self.commands.append(rec)
+
+    def _on_js(self, msg: Any) -> None:
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        with self.lock:
+            self.efforts.append((time.monotonic(), ns, tuple(msg.effort[:3])))
+
+    def _on_diag(self, msg: Any) -> None:
+        t = time.monotonic()
+        with self.lock:
+            for s in msg.status:
+                self.diags.append((t, s.name, s.message, self._status_values(s)))
+
+    def _raw_cb(self, name: str):
+        def cb(data: bytes) -> None:
+            with self.lock:
+                self.raw.append((time.monotonic(), name, bytes(data)))
+        return cb
+
+    def since(self, attr: str, t0: float) -> list:
+        with self.lock:
+            return [x for x in getattr(self, attr) if _t(x) >= t0]
+
+    def diag(self, name: str, t0: float, predicate=lambda v: True):
+        with self.lock:
+            return next((d for d in reversed(self.diags) if d[1] == name and d[0] >= t0
+                         and predicate(d[3])), None)
+
+    def reset_sim(self, timeout: float = 90.0) -> None:
+        """Reset the simulator, re-sending the request every 3 s: after a SIGKILL the dead
+        sim_node's service stays in the DDS graph until its lease ends, so a first
+        request may go to it (or before the new one is up) and never be answered."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if not self.reset_client.wait_for_service(timeout_sec=1.0):
+                continue
+            future = self.reset_client.call_async(self._Trigger.Request())
+            t = time.monotonic() + 3.0
+            while time.monotonic() < t and not future.done():
+                time.sleep(0.005)
+            if future.done() and future.result() is not None and future.result().success:
+                return
+        raise RuntimeError(f"timed out after {timeout:g} s waiting for /sim_node/reset")
+
+    def close(self) -> None:
+        import rclpy
+
+        self._stop.set()
+        self.thread.join(timeout=2.0)
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def _t(x: Any) -> float:
+    """Arrival time of a record: a :class:`Received` or a tuple whose first item it is."""
+    return x.t_rx if isinstance(x, Received) else x[0]
+
+
+# ---------------------------------------------------------------------------- processes
+SIM_PARAMS = {"real_time_factor": 1.0, "hold_until_command": True}
+MONITOR_PARAMS = {"use_sim_time": True, "watchdog_timeout_s": WATCHDOG_S}
+
+
+def optimizer_params(plan: Path) -> dict:
+    return {"plan_file": str(plan), "use_sim_time": True, "stream_duration_s": 0.2,
+            "arm_retry_period_s": 0.05, "diagnostics_rate_hz": 5.0}
+
+
+def start_monitor(bag: Path, log: Path) -> NodeProcess:
+    return NodeProcess(str(Path(__file__).resolve()), MONITOR_PARAMS, log=log,
+                       extra_args=["_monitor", "--bag", str(bag)], python=True,
+                       rt_priority=RT_PRIORITY)
+
+
+def wait_kick_start(h: Harness, t0: float, timeout: float = 30.0) -> Received:
+    """The first non-zero command since ``t0``; Void if the monitor faults after arming
+    and before it (the arm reply reached the optimiser after ``arm_timeout_s``: seen on
+    this loaded machine, 1.2 s)."""
+    t_give_up = time.monotonic() + timeout
+
+    def started() -> Received | None:
+        if time.monotonic() > t_give_up:
+            # Seen once after a monitor was SIGKILLed: the next monitor got no
+            # /joint_states at all (arm refused "no joint state" for 60 s; Fast DDS shared
+            # memory after a killed peer). Counted as void, with the monitor's log kept.
+            raise Void(f"the kick did not start within {timeout:g} s")
+        first = next((r for r in h.since("commands", t0) if not r.is_zero
+                      and any(v != 0.0 for v in r.data)), None)
+        if first is not None:
+            return first
+        with h.lock:
+            states = [d[3].get("state") for d in h.diags
+                      if d[0] >= t0 and d[1] == "kick_ros/monitor"]
+        if "ARMED" in states and "FAULT" in states[states.index("ARMED"):]:
+            raise Void("the monitor faulted after arming, before the first command")
+        return None
+    return wait_for(started, "the first non-zero command (the kick starting)", timeout + 5.0)
+
+
+def first_zero_after(h: Harness, t: float) -> Received | None:
+    return next((r for r in h.since("commands", t) if r.is_zero), None)
+
+
+class Void(Exception):
+    """The monitor had already cut (its watchdog saw a stall of the live stream) before
+    the kill: the trial measures nothing about the kill and is repeated."""
+
+
+def kill_at_random(h: Harness, rng: random.Random, t_f: float, start: Received,
+                   victim: NodeProcess) -> tuple[float, float]:
+    """Sleep a random time within the plan's torque and SIGKILL ``victim``; Void if the
+    monitor sent zeros first. Returns the kill's (steady, wall) times."""
+    time.sleep(rng.uniform(0.0, t_f))
+    if first_zero_after(h, start.t_rx) is not None:
+        raise Void("the monitor cut before the kill")
+    t_kill, t_kill_wall = time.monotonic(), time.time()
+    victim.kill()
+    return t_kill, t_kill_wall
+
+
+def zero_after_kill(h: Harness, start: Received, t_kill_wall: float) -> Received:
+    zero = wait_for(lambda: first_zero_after(h, start.t_rx), "zeros after the kill", 5.0)
+    if zero.t_src < t_kill_wall:                      # published before the kill, seen after
+        raise Void("the monitor cut before the kill (zeros in flight)")
+    return zero
+
+
+# ---------------------------------------------------------------------------- the trials
+def trial_optimizer(h: Harness, rng: random.Random, t_f: float, work: Path, i: int) -> dict:
+    h.reset_sim()
+    t0 = time.monotonic()
+    opt = NodeProcess("optimizer", optimizer_params(DEFAULT_PLAN), log=work / f"opt_{i}.log")
+    try:
+        start = wait_kick_start(h, t0)
+        t_kill, t_kill_wall = kill_at_random(h, rng, t_f, start, opt)
+        zero = zero_after_kill(h, start, t_kill_wall)
+    finally:
+        opt.kill()
+    cmds = [r for r in h.since("commands", start.t_rx) if r.t_rx <= zero.t_rx]
+    good = [r for r in cmds if not r.is_zero]
+    last = good[-1]
+    diag = wait_for(lambda: h.diag("kick_ros/monitor", zero.t_rx - 0.05,
+                                   lambda v: v.get("state") == "FAULT"), "the monitor's fault", 5.0)
+    # The simulator's applied effort: the first joint state after the zeros with 0 effort
+    # (its arrival here includes this process's own scheduling delay).
+    try:
+        js_zero = wait_for(lambda: next((e for e in h.since("efforts", zero.t_rx)
+                                         if all(v == 0.0 for v in e[2])), None),
+                           "a joint state with zero effort", 2.0)
+    except RuntimeError:
+        js_zero = None
+    reason = diag[3].get("fault_reason", "")
+    out = {"killed": "optimizer", "kill_after_start_ms": 1e3 * (t_kill - start.t_rx),
+           "commands_before_kill": len(good),
+           "last_good_to_zero_ms": 1e3 * (zero.t_src - last.t_src),
+           "last_good_to_zero_at_actuators_ms": 1e3 * (zero.t_rx - last.t_rx),
+           "kill_to_zero_ms": 1e3 * (zero.t_rx - t_kill),
+           "sim_effort_zero_after_last_good_ms":
+               None if js_zero is None else 1e3 * (js_zero[0] - last.t_rx),
+           "fault_reason": reason}
+    limit = 1e3 * (WATCHDOG_S + CHECK_PERIOD_S)
+    out["within_watchdog_plus_period"] = out["last_good_to_zero_ms"] <= limit
+    out["sim_effort_zero"] = js_zero is not None
+    out["loss"] = loss_of(out)
+    return out
+
+
+def trial_sim(h: Harness, rng: random.Random, t_f: float, work: Path, i: int,
+              procs: dict) -> dict:
+    h.reset_sim()                                        # the plan's posture, at rest
+    t0 = time.monotonic()
+    opt = NodeProcess("optimizer", optimizer_params(DEFAULT_PLAN), log=work / f"opt_s{i}.log")
+    killed = False
+    try:
+        start = wait_kick_start(h, t0)
+        t_kill, t_kill_wall = kill_at_random(h, rng, t_f, start, procs["sim"])
+        killed = True
+        zero = zero_after_kill(h, start, t_kill_wall)
+        diag = wait_for(lambda: h.diag("kick_ros/monitor", zero.t_rx - 0.05,
+                                       lambda v: v.get("state") == "FAULT"),
+                        "the monitor's fault", 5.0)
+        good = [r for r in h.since("commands", start.t_rx) if r.t_rx <= zero.t_rx
+                and not r.is_zero]
+        last = good[-1]
+        time.sleep(0.2)
+        monitor_alive = procs["monitor"].alive()
+        optimizer_alive = opt.alive()
+    finally:
+        opt.kill()
+        if killed:
+            procs["sim"] = NodeProcess("sim_node", SIM_PARAMS, log=work / f"sim_{i + 1}.log")
+    reason = diag[3].get("fault_reason", "")
+    out = {"killed": "sim", "kill_after_start_ms": 1e3 * (t_kill - start.t_rx),
+           "last_good_to_zero_ms": 1e3 * (zero.t_src - last.t_src),
+           "kill_to_zero_ms": 1e3 * (zero.t_rx - t_kill), "fault_reason": reason,
+           "monitor_alive": monitor_alive, "optimizer_alive": optimizer_alive}
+    out["within_watchdog_plus_period"] = \
+        out["last_good_to_zero_ms"] <= 1e3 * (WATCHDOG_S + CHECK_PERIOD_S)
+    out["loss"] = loss_of(out)
+    return out
+
+
+#: The monitor's cuts that answer a dead optimiser or simulator: the watchdog, or the
+#: budget when the held command spends it first (its clock is sim time: the simulator
+#: keeps integrating the held torque after the optimiser dies).
+CUT_REASONS = ("stale commands", "budget exhausted")
+
+
+def loss_of(r: dict) -> bool:
+    """A trial's verdict from its record (also used by ``--resummarize``)."""
+    if r["killed"] == "monitor":
+        return bool(r["problems"])
+    late = r["last_good_to_zero_ms"] > 1e3 * (WATCHDOG_S + CHECK_PERIOD_S)
+    bad = r["fault_reason"] not in CUT_REASONS or late
+    if r["killed"] == "optimizer":
+        return bad or not r.get("sim_effort_zero", r.get("sim_effort_zero_after_last_good_ms")
+                                is not None)
+    return bad or not r["monitor_alive"]
+
+
+def _read_bag_both(bag: Path) -> list[tuple[str, bytes]]:
+    """Messages via the mcap reader and via rosbags; ValueError if they disagree."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    mcap_path = next(bag.glob("*.mcap"))
+    with open(mcap_path, "rb") as fh:
+        direct = [(ch.topic, bytes(m.data)) for _, ch, m in
+                  make_reader(fh).iter_messages(log_time_order=False)]
+    with AnyReader([bag]) as reader:
+        via = [(c.topic, bytes(raw)) for c, _, raw in reader.messages()]
+    if Counter(direct) != Counter(via):
+        raise ValueError("rosbags and the mcap reader disagree")
+    return direct
+
+
+def _describe(topic: str, data: bytes) -> str:
+    """``topic``, and for /diagnostics the status names (who sent it)."""
+    if topic != "/diagnostics":
+        return topic
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    msg = deserialize_message(data, DiagnosticArray)
+    return f"{topic} {'+'.join(st.name for st in msg.status)}"
+
+
+def _probe_seqs(msgs: Sequence[tuple[str, bytes]]) -> list[int]:
+    """Sequence numbers of the watcher's probe messages among ``msgs``."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    out = []
+    for topic, data in msgs:
+        if topic == "/diagnostics" and b"crash_watcher/probe" in data:
+            for st in deserialize_message(data, DiagnosticArray).status:
+                if st.name == "crash_watcher/probe":
+                    out.append(int(st.message))
+    return out
+
+
+def _from_matched_publisher(topic: str, data: bytes | None) -> bool:
+    """A message of the simulator or the monitor (not of a freshly started optimiser)."""
+    if topic in ("/kick/plan", "/kick/torque_request"):
+        return False
+    if topic == "/diagnostics":
+        return data is not None and (b"kick_ros/monitor" in data or b"kick_ros/sim_node" in data)
+    return True
+
+
+def _canonical(topic: str, data: bytes) -> bytes | None:
+    """``data`` deserialised as the contract type of ``topic`` and serialised again (None
+    if it does not decode). The same message can come with different trailing CDR
+    padding (seen: 1169 bytes in the monitor's own bag, 1172 at this watcher), so copies
+    are compared in this form."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from kick_ros.nodes.bag_recorder import CONTRACT_TOPICS
+
+    cls = next(t.msg_class for t in CONTRACT_TOPICS if t.name == topic)
+    try:
+        return bytes(serialize_message(deserialize_message(data, cls)))
+    except Exception:                                    # noqa: BLE001 - any decoder failure
+        return None
+
+
+def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int,
+                  procs: dict) -> dict:
+    from kick_ros.bag import recover_bag
+
+    bag = work / f"bag_{i}"
+    h.reset_sim()
+    mon = start_monitor(bag, work / f"mon_{i}.log")
+    t0 = time.monotonic()
+    wait_for(lambda: h.diag("kick_ros/monitor", t0), "the monitor's diagnostics", 60.0)
+    # Let discovery settle: the recorder's new subscriptions must match every publisher
+    # (and this watcher the new monitor's publishers) before the compared window opens.
+    time.sleep(SETTLE_S)
+    t_up = time.monotonic()
+    opt = NodeProcess("optimizer", optimizer_params(DEFAULT_PLAN), log=work / f"opt_m{i}.log")
+    try:
+        start = wait_kick_start(h, t0)
+        time.sleep(rng.uniform(0.0, t_f))
+        cut_before_kill = first_zero_after(h, start.t_rx) is not None
+        t_kill = time.monotonic()
+        mon.kill()
+        time.sleep(0.5)                                  # what does the leg do now?
+    except BaseException as exc:
+        mon.kill()
+        shutil.rmtree(bag, ignore_errors=True)
+        if isinstance(exc, Void) and "did not start" in str(exc):
+            # The new monitor got nothing from the running simulator (see wait_kick_start):
+            # a fresh simulator for the next attempt.
+            procs["sim"].stop()
+            procs["sim"] = NodeProcess("sim_node", SIM_PARAMS, log=work / f"sim_m{i}.log")
+        raise
+    finally:
+        opt.kill()
+    # The simulator without its monitor.
+    cmds = [r for r in h.since("commands", start.t_rx) if r.t_rx <= t_kill]
+    last_cmd = cmds[-1].data if cmds else None
+    after = [e for e in h.since("efforts", t_kill + 0.05)]
+    sim_holds = bool(after) and len({e[2] for e in after}) == 1      # one constant effort
+    held_effort = list(after[-1][2]) if after else None
+    # The bag.
+    problems: list[str] = []
+    try:
+        msgs = _read_bag_both(bag)
+        readable_as_is = True
+    except Exception as exc:                             # noqa: BLE001 - any reader failure
+        readable_as_is = False
+        problems_before = f"not readable as is: {type(exc).__name__}: {exc}"
+        try:
+            recover_bag(bag)
+            msgs = _read_bag_both(bag)
+        except Exception as exc2:                        # noqa: BLE001
+            problems.append(f"{problems_before}; after recover: {exc2}")
+            msgs = []
+    report = None
+    if readable_as_is:
+        report = recover_bag(bag)                        # completes the summary; no change
+        if Counter(_read_bag_both(bag)) != Counter(msgs):
+            problems.append("recover changed the messages")
+    canon: dict[tuple[str, bytes], bytes | None] = {}
+
+    def c(topic: str, data: bytes) -> tuple[str, bytes | None]:
+        key = (topic, data)
+        if key not in canon:
+            canon[key] = _canonical(topic, data)
+        return topic, canon[key]
+
+    undecodable = [topic for topic, data in msgs if c(topic, data)[1] is None]
+    in_bag = Counter(c(topic, data) for topic, data in msgs)
+    # 1. The probe (unique messages from a publisher matched long before): every one
+    # published more than the bound before the kill must be in the bag.
+    with h.lock:
+        probes = list(h.probes)
+    in_bag_seqs = Counter(_probe_seqs(msgs))
+    checked = [(t, q) for t, q in probes if t_up <= t < t_kill - WRITER_BOUND_S]
+    missing_probes = [t for t, q in checked if in_bag_seqs[q] == 0]
+    newest_ok = max((t for t, q in probes if in_bag_seqs[q] > 0), default=t_up)
+    if missing_probes:
+        problems.append(f"{len(missing_probes)} of {len(checked)} probe messages older than "
+                        f"{WRITER_BOUND_S:g} s missing (oldest {t_kill - min(missing_probes):.3f}"
+                        " s before the kill)")
+    sent = {q for _, q in probes}
+    fake = [q for q in in_bag_seqs if q not in sent or in_bag_seqs[q] > 1]
+    if fake:
+        problems.append(f"{len(fake)} probe messages in the bag not sent (or twice)")
+    # 2. The contract's messages seen here once (unique) more than the bound before the
+    # kill, from publishers matched before the window (the simulator's, the monitor's
+    # own): each in the bag. (The optimiser's are left out: a new participant is
+    # discovered by the monitor up to ~1 s after this watcher, measured.)
+    seen = [(t, *c(topic, data)) for t, topic, data in h.since("raw", t_up)]
+    once = Counter((topic, data) for _, topic, data in seen)
+    old = [(t, topic, data) for t, topic, data in seen if t < t_kill - WRITER_BOUND_S
+           and once[(topic, data)] == 1 and _from_matched_publisher(topic, data)]
+    missing = [(t, topic, data) for t, topic, data in old if in_bag[(topic, data)] == 0]
+    if missing:
+        problems.append(f"{len(missing)} of {len(old)} unique contract messages older than "
+                        f"{WRITER_BOUND_S:g} s missing "
+                        f"({dict(Counter(_describe(tp, d) for _, tp, d in missing))})")
+    if undecodable:
+        problems.append(f"{len(undecodable)} messages in the bag that do not decode "
+                        f"({dict(Counter(undecodable))})")
+    # 3. Nothing in the bag that was not published (compared decoded; the watcher misses
+    # what the new monitor sent before their match: its activation zeros, diagnostics).
+    published = Counter(c(topic, data) for _, topic, data in h.since("raw", 0.0))
+    unseen = sum((in_bag - published).values())
+    out = {"killed": "monitor", "kill_after_start_ms": 1e3 * (t_kill - start.t_rx),
+           "bag_messages": len(msgs), "readable_as_is": readable_as_is,
+           "recovered": not readable_as_is and not problems,
+           "checked_probes": len(checked), "checked_unique_messages": len(old),
+           "loss_window_ms": 1e3 * (t_kill - newest_ok),
+           "in_bag_not_seen_by_watcher": unseen,
+           "sim_holds_constant_effort": sim_holds, "sim_held_effort": held_effort,
+           "last_command_seen": last_cmd,
+           "monitor_cut_before_kill": cut_before_kill,
+           "problems": problems, "loss": bool(problems)}
+    if report is not None:
+        out["recover_status"] = report.status
+    if not (problems and KEEP):
+        shutil.rmtree(bag, ignore_errors=True)
+    return out
+
+
+# ---------------------------------------------------------------------------- main
+def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
+        watchdog_s: float = WATCHDOG_S, rt_priority: int = 0, keep: Path | None = None,
+        checkpoint=None, progress=print) -> dict[str, Any]:
+    from kick_ros.core.plan import load_plan
+
+    global WATCHDOG_S, RT_PRIORITY, KEEP
+    WATCHDOG_S, RT_PRIORITY, KEEP = watchdog_s, rt_priority, keep is not None
+    MONITOR_PARAMS["watchdog_timeout_s"] = watchdog_s
+    isolate(domain_id)
+    rng = random.Random(seed)
+    t_f = float(load_plan(DEFAULT_PLAN).t_f)
+    if keep is not None:
+        keep.mkdir(parents=True, exist_ok=True)
+    work = keep if keep is not None else Path(tempfile.mkdtemp(prefix="kick_crash_trials_"))
+    h = Harness()
+    procs: dict[str, NodeProcess] = {}
+    results: list[dict] = []
+    voids: Counter = Counter()
+    abandoned: Counter = Counter()
+    void_reasons: dict[str, Counter] = {k: Counter() for k in which}
+    t_start = time.monotonic()
+    try:
+        procs["sim"] = NodeProcess("sim_node", SIM_PARAMS, log=work / "sim_0.log")
+        for kind in which:
+            if kind in ("optimizer", "sim"):
+                procs["monitor"] = start_monitor(work / f"bag_{kind}", work / f"mon_{kind}.log")
+            for i in range(trials):
+                for attempt in range(MAX_ATTEMPTS):
+                    try:
+                        if kind == "optimizer":
+                            r = trial_optimizer(h, rng, t_f, work, i)
+                        elif kind == "sim":
+                            r = trial_sim(h, rng, t_f, work, i, procs)
+                        else:
+                            r = trial_monitor(h, rng, t_f, work, i, procs)
+                        break
+                    except Void as exc:
+                        voids[kind] += 1
+                        void_reasons[kind][str(exc)] += 1
+                        progress(f"{kind} trial {i + 1}: void ({exc}), again")
+                else:
+                    # Every attempt stalled before the kill (a very loaded machine): no
+                    # measurement; counted, and the campaign goes on.
+                    abandoned[kind] += 1
+                    progress(f"{kind} trial {i + 1}: void {MAX_ATTEMPTS} times, abandoned")
+                    continue
+                r["attempts"] = attempt + 1
+                results.append(r)
+                if checkpoint is not None:               # a partial file after every trial
+                    part = {"partial": True, "which": list(which), "trials": list(results),
+                            "watchdog_timeout_ms": 1e3 * WATCHDOG_S,
+                            "check_period_ms": 1e3 * CHECK_PERIOD_S}
+                    for k in which:
+                        part[k] = {"void_attempts": voids[k], "abandoned_trials": abandoned[k],
+                                   "void_reasons": dict(void_reasons[k])}
+                    checkpoint(summarize(part))
+                progress(f"{kind} trial {i + 1}/{trials}: " + ", ".join(
+                    f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}"
+                    for k, v in r.items() if k != "killed"))
+            if "monitor" in procs and kind in ("optimizer", "sim"):
+                procs.pop("monitor").stop()
+    finally:
+        for p in procs.values():
+            p.stop()
+        h.close()
+        if keep is None:
+            shutil.rmtree(work, ignore_errors=True)
+    out: dict[str, Any] = {"command": "python bench/crash_trials.py " + " ".join(sys.argv[1:]),
+                           "seed": seed, "watchdog_timeout_ms": 1e3 * WATCHDOG_S,
+                           "check_period_ms": 1e3 * CHECK_PERIOD_S,
+                           "writer_bound_s": WRITER_BOUND_S,
+                           "monitor_rt_priority": rt_priority,
+                           "wall_time_s": time.monotonic() - t_start,
+                           "load_average_1_5_15": list(os.getloadavg()),
+                           "which": list(which)}
+    for kind in which:
+        out[kind] = {"void_attempts": voids[kind], "abandoned_trials": abandoned[kind],
+                     "void_reasons": dict(void_reasons[kind])}
+    out["trials"] = results
+    return summarize(out)
+
+
+def summarize(out: dict[str, Any]) -> dict[str, Any]:
+    """(Re)compute every trial's verdict and the per-kind summaries of ``out``."""
+    global WATCHDOG_S, CHECK_PERIOD_S
+    WATCHDOG_S = 1e-3 * out["watchdog_timeout_ms"]
+    CHECK_PERIOD_S = 1e-3 * out.get("check_period_ms", 1.0)
+    results = out["trials"]
+    for r in results:
+        r["loss"] = loss_of(r)
+    for kind in out.get("which", [k for k in ("optimizer", "sim", "monitor") if k in out]):
+        rs = [r for r in results if r["killed"] == kind]
+        summary: dict[str, Any] = {"trials": len(rs), "losses": sum(r["loss"] for r in rs),
+                                   "void_attempts": out[kind]["void_attempts"],
+                                   "abandoned_trials": out[kind].get("abandoned_trials", 0),
+                                   "void_reasons": out[kind].get("void_reasons", {})}
+        for key in ("last_good_to_zero_ms", "kill_to_zero_ms", "last_good_to_zero_at_actuators_ms",
+                    "sim_effort_zero_after_last_good_ms", "loss_window_ms"):
+            vals = [r[key] for r in rs if r.get(key) is not None]
+            if vals:
+                summary[key] = {"median": percentile(vals, 0.5), "p99": percentile(vals, 0.99),
+                                "max": max(vals), "min": min(vals)}
+        if kind in ("optimizer", "sim"):
+            summary["within_watchdog_plus_period"] = sum(r["within_watchdog_plus_period"]
+                                                         for r in rs)
+            summary["fault_reasons"] = dict(Counter(r["fault_reason"] for r in rs))
+        if kind == "monitor":
+            summary["readable_as_is"] = sum(r["readable_as_is"] for r in rs)
+            summary["readable_after_recover"] = sum(r["recovered"] for r in rs)
+            summary["checked_probes"] = sum(r["checked_probes"] for r in rs)
+            summary["checked_unique_messages"] = sum(r["checked_unique_messages"] for r in rs)
+            summary["sim_holds_constant_effort"] = sum(r["sim_holds_constant_effort"] for r in rs)
+            summary["monitor_cut_before_kill"] = sum(r["monitor_cut_before_kill"] for r in rs)
+            summary["problems"] = [p for r in rs for p in r["problems"]]
+        out[kind] = summary
+    out.pop("trials")
+    out["trials"] = results                              # last in the file
+    return out
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    v = sorted(values)
+    x = q * (len(v) - 1)
+    i = int(x)
+    return v[i] if i + 1 >= len(v) else v[i] + (x - i) * (v[i + 1] - v[i])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["_monitor"]:
+        split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+        own, rest = argv[1:split], argv[split:]
+        return _monitor_child(Path(own[own.index("--bag") + 1]), rest)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=20, help="trials per process killed")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--which", default="optimizer,sim,monitor")
+    parser.add_argument("--domain-id", type=int, default=40 + (os.getpid() + 31) % 50)
+    parser.add_argument("--out", type=Path,
+                        default=ROOT / "results" / "reliability" / "crash_trials.json")
+    parser.add_argument("--watchdog-ms", type=float, default=1e3 * WATCHDOG_S,
+                        help="the monitor's watchdog_timeout_s, in ms (default 10)")
+    parser.add_argument("--rt-priority", type=int, default=0, metavar="P",
+                        help="run the monitor under chrt -f P (SCHED_FIFO; 0 = normal)")
+    parser.add_argument("--keep", type=Path, default=None,
+                        help="keep the node logs (and failed bags) in this folder")
+    parser.add_argument("--resummarize", type=Path, default=None, metavar="FILE",
+                        help="recompute the verdicts and summaries of a results file in place")
+    args = parser.parse_args(argv)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if args.resummarize is not None:
+        out = summarize(json.loads(args.resummarize.read_text()))
+        args.resummarize.write_text(json.dumps(out, indent=2) + "\n")
+        print(f"rewrote {args.resummarize}")
+        return 1 if any(out[k]["losses"] for k in out["which"]) else 0
+    sys.setswitchinterval(0.0002)
+    out = run(trials=args.trials, seed=args.seed, which=args.which.split(","),
+              domain_id=args.domain_id, watchdog_s=1e-3 * args.watchdog_ms,
+              rt_priority=args.rt_priority, keep=args.keep,
+              checkpoint=lambda part: args.out.write_text(json.dumps(part, indent=2) + "\n"))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=2) + "\n")
+    for kind in args.which.split(","):
+        s = out[kind]
+        print(f"{kind}: {s['trials']} trials, {s['losses']} losses; "
+              + "; ".join(f"{k} {v}" for k, v in s.items() if k not in ("trials", "losses")))
+    print(f"wrote {args.out}")
+    return 1 if any(out[k]["losses"] for k in args.which.split(",")) else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
