@@ -526,7 +526,17 @@ def test_executable_exits_with_a_one_line_error_on_a_bad_parameter():
         in errors[0]
 
 
-def test_executable_sends_zeros_on_sigterm():
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("sig, preexec", [
+    (signal.SIGTERM, None),
+    # Started with SIGINT ignored (a background job of a non-interactive shell, nohup):
+    # Python would keep ignoring it and the monitor could only be SIGKILLed, sending no
+    # zeros (found by bench/recorder_load.py). run_node installs its own handler.
+    (signal.SIGINT, _ignore_sigint)], ids=["sigterm", "sigint-ignored-at-start"])
+def test_executable_sends_zeros_on_sigterm_and_sigint(sig, preexec):
     ctx = Context()
     rclpy.init(context=ctx, domain_id=DOMAIN_ID)
     node = Node("listener", context=ctx)
@@ -541,13 +551,14 @@ def test_executable_sends_zeros_on_sigterm():
     th.start()
     proc = subprocess.Popen([MONITOR_EXE],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env={**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID)})
+                            env={**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID)},
+                            preexec_fn=preexec)
     try:
         # Its diagnostics reaching us means its participant has matched ours (endpoints of a
         # participant are announced together).
         wait_for(lambda: diags, "diagnostics of the monitor process")
         n_before = len(got)                 # the zeros of activation may predate discovery
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         assert proc.wait(timeout=WAIT) == 0
         wait_for(lambda: len(got) > n_before, "zeros sent on the way out")
         assert got[-1] == (0.0, 0.0, 0.0)

@@ -378,6 +378,10 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
         print(f"error: {ros_arguments_error(exc)}", file=sys.stderr)
         return 1
     previous = signal.signal(signal.SIGTERM, _interrupt)
+    # SIGINT too, explicitly: a process started with SIGINT ignored (a background job of a
+    # non-interactive shell, nohup) would otherwise keep ignoring it, and could then only
+    # be SIGKILLed -- no zeros on the way out.
+    previous_int = signal.signal(signal.SIGINT, _interrupt)
     nodes: list[Node] = []
     code = 0
     try:
@@ -410,4 +414,5 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
             node.destroy_node()
         rclpy.try_shutdown()
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
     return code
