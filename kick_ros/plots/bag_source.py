@@ -46,6 +46,17 @@ def _stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
+def _sample_ns(log_ns: int, msg: Any) -> int:
+    """When a stamped sample was taken: its header stamp when that is on the log times'
+    clock (both sim time, or both wall time), else its log time. A recorder logs the
+    reception (a state arrives just before the /clock of its own instant), the stamp is
+    the sample's own time."""
+    stamp = _stamp_ns(msg.header.stamp)
+    if stamp and (stamp < _SIM_TIME_LIMIT_NS) == (log_ns < _SIM_TIME_LIMIT_NS):
+        return stamp
+    return log_ns
+
+
 def _level(value: Any) -> int:
     if isinstance(value, (bytes, bytearray)):
         return int.from_bytes(value, "little") if value else 0
@@ -163,7 +174,7 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
                             f"{list(JOINTS)}; joint figures skipped")
         else:
             cols = [index[j] for j in JOINTS] + ([index[RAIL]] if RAIL in index else [])
-            t = np.array([to_s(ns) for ns, _ in js])
+            t = np.array([to_s(_sample_ns(ns, m)) for ns, m in js])
             pos = np.array([_rows(m.position, len(names))[cols] if len(m.position) else
                             np.full(len(cols), math.nan) for _, m in js])
             vel = np.array([_rows(m.velocity, len(names))[cols] if len(m.velocity) else
@@ -184,7 +195,7 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
     force = None
     wr = raw.get("/toe_force/wrench", [])
     if wr:
-        t = np.array([to_s(ns) for ns, _ in wr])
+        t = np.array([to_s(_sample_ns(ns, m)) for ns, m in wr])
         order = np.argsort(t, kind="stable")
         f = np.array([[m.wrench.force.y, m.wrench.force.x] for _, m in wr], dtype=float)
         force = Signal(t[order], f[order])
