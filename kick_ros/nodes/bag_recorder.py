@@ -12,6 +12,7 @@ from __future__ import annotations
 import bisect
 import struct
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -92,12 +93,16 @@ class BagRecorder:
         path: bag folder to create (must not exist or be empty).
         topics: what to record (default :data:`CONTRACT_TOPICS`).
         poll_period_s: how long the thread sleeps when every queue is empty, s.
+        match_timeout_s: how long to wait, at most, for every subscription to be matched
+            with the publishers already in the graph, s (what they publish before the match
+            -- the owner's own diagnostics at activation -- would not be recorded).
         **writer_options: passed to :class:`kick_ros.bag.BagWriter`.
     """
 
     def __init__(self, node: Node, path: str | Path, *,
                  topics: Sequence[RecordedTopic] = CONTRACT_TOPICS,
-                 poll_period_s: float = 0.001, **writer_options: Any) -> None:
+                 poll_period_s: float = 0.001, match_timeout_s: float = 1.0,
+                 **writer_options: Any) -> None:
         self.node = node
         self.path = Path(path)
         self.poll_period_s = float(poll_period_s)
@@ -116,6 +121,7 @@ class BagRecorder:
             self._subs.append((topic.name, self._taker.create_subscription(
                 topic.msg_class, topic.name, _never_called, _subscription_qos(topic),
                 raw=True)))
+        self._await_matches(match_timeout_s)
         self._clock_sub = dict(self._subs).get(CLOCK_TOPIC)
         # reception time -> sim time of each /clock received (ns), for the log times; a
         # second of history at 1 kHz is far more than the take thread ever lags
@@ -124,6 +130,20 @@ class BagRecorder:
         self._thread = threading.Thread(target=self._run, name="bag_recorder", daemon=True)
         self._thread.start()
         node.get_logger().info(f"recording {len(topics)} topics to {self.path}")
+
+    def _await_matches(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            late = [name for name, sub in self._subs
+                    if sub.get_publisher_count() < self.node.count_publishers(name)]
+            if not late:
+                return
+            if time.monotonic() >= deadline:
+                self.node.get_logger().warning(
+                    f"bag {self.path}: not yet matched with every publisher of "
+                    f"{', '.join(late)} after {timeout_s:g} s; recording anyway")
+                return
+            time.sleep(0.002)
 
     def _drain(self) -> int:
         """Take and write every message waiting on every subscription; how many."""
