@@ -63,7 +63,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stress_monitor import ROOT, NodeProcess, Received, isolate, wait_for  # noqa: E402
+from stress_monitor import ROOT, NodeProcess, Spinner, Received, isolate, wait_for  # noqa: E402
 
 DEFAULT_PLAN = ROOT / "kick_ros" / "data" / "default_plan.yaml"
 WRITER_BOUND_S = 0.25 + 0.1        # BagWriter: 1.25 x flush period (0.2 s), + scheduling
@@ -93,7 +93,6 @@ class Harness:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
@@ -135,17 +134,7 @@ class Harness:
         self._probe_seq = 0
         self._DiagnosticArray = DiagnosticArray
         n.create_timer(PROBE_PERIOD_S, self._probe)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(n)
-        self._stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        # spin_once until told to stop: Executor.shutdown() from another thread while
-        # spin() runs can hit the executor's destroyed guard condition (rclpy 7).
-        while not self._stop.is_set() and self.ctx.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+        self.spinner = Spinner(self.ctx, n)
 
     def _probe(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -210,9 +199,7 @@ class Harness:
     def close(self) -> None:
         import rclpy
 
-        self._stop.set()
-        self.thread.join(timeout=2.0)
-        self.executor.shutdown(timeout_sec=2.0)
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
 

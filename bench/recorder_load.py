@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stress_monitor import ROOT, NodeProcess, isolate, plan_message, wait_for  # noqa: E402
+from stress_monitor import ROOT, NodeProcess, Spinner, isolate, plan_message, wait_for  # noqa: E402
 
 JOINTS = ("ankle", "knee", "hip")
 MARKER_RATE_HZ = 50.0
@@ -59,7 +59,6 @@ class Driver:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
@@ -92,15 +91,7 @@ class Driver:
         n.create_subscription(JointState, "/joint_states", self._on_js, qos)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 100)
         self.arm_client = n.create_client(Trigger, "/monitor/arm")
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(n)
-        self._stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set() and self.ctx.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+        self.spinner = Spinner(self.ctx, n)
 
     def _on_clock(self, msg: Any) -> None:
         self.clock_ticks += 1
@@ -144,9 +135,7 @@ class Driver:
         import rclpy
 
         self.streaming = False
-        self._stop.set()
-        self.thread.join(timeout=2.0)
-        self.executor.shutdown(timeout_sec=2.0)
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
 

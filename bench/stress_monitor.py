@@ -182,6 +182,32 @@ class Received:
                                            for v in self.data)
 
 
+class Spinner:
+    """A SingleThreadedExecutor over ``nodes`` in a daemon thread, spun with spin_once until
+    :meth:`stop` (Executor.shutdown() from another thread while spin() runs can hit the
+    executor's destroyed guard condition, rclpy 7)."""
+
+    def __init__(self, context: Any, *nodes: Any) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.context = context
+        self.executor = SingleThreadedExecutor(context=context)
+        for node in nodes:
+            self.executor.add_node(node)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=2.0)
+        self.executor.shutdown(timeout_sec=2.0)
+
+
 class Rig:
     """Plays optimiser, encoders and actuators for a monitor running elsewhere.
 
