@@ -1,5 +1,5 @@
 """The bag recorder over real DDS: a burst far above the control rate is recorded whole,
-byte for byte and in order, while nobody spins the recording node (the recorder takes
+in order, while nobody spins the recording node (the recorder takes
 from its subscriptions in its own thread); log times are reception times; close drains."""
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from kick_ros.bag import read_bag, read_bag_raw  # noqa: E402
@@ -68,7 +68,10 @@ def test_a_burst_is_recorded_whole_without_an_executor(context, tmp_path):
     decoded = list(read_bag(tmp_path / "bag"))
     assert len(decoded) == BURST
     assert [m.message.position[0] for m in decoded] == [k * 1e-3 for k in range(BURST)]
-    assert [m.data for m in read_bag_raw(tmp_path / "bag")] == sent
+    # the bytes as they came, decoded, are the messages sent (the same message can arrive
+    # with other trailing CDR padding depending on the transport path, so not byte for byte)
+    raw = [deserialize_message(m.data, JointState) for m in read_bag_raw(tmp_path / "bag")]
+    assert [serialize_message(m) for m in raw] == sent
     # log times: the reception (wall clock here: no sim time), within the burst's window
     stamps = [m.timestamp_ns for m in decoded]
     assert t0 <= stamps[0] and stamps[-1] <= t1 + 5 * 10**9

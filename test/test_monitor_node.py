@@ -321,13 +321,14 @@ def test_stale_commands_cut_never_before_the_watchdog_timeout(rig_factory):
 
     publisher.publish = noting_publish
     rig.ready_and_arm()
-    at_monitor, at_actuator, stalled = [], [], 0
+    at_monitor, at_actuator, own_age_ms, stalled = [], [], [], 0
     for trial in range(trials):
         good = (0.3, 0.2, 0.1 + 0.01 * trial)
         t0 = time.monotonic()
         rig.stream(good, n)
-        rig.diag_match(lambda d: d.get("faults.stale commands") == str(trial + 1),
-                       f"stale fault {trial + 1}")
+        diag = rig.diag_match(lambda d: d.get("faults.stale commands") == str(trial + 1),
+                              f"stale fault {trial + 1}")
+        own_age_ms.append(float(diag["stale_after_ms"]))
         wait_for(lambda: first_zero_after(rig.received(), t0), "zeros at the actuator side")
         sent = [(t, d) for t, d in published if t >= t0]
         last_good = max(t for t, d in sent if d == good)
@@ -346,7 +347,12 @@ def test_stale_commands_cut_never_before_the_watchdog_timeout(rig_factory):
           f"{', '.join(f'{1e3 * v:.2f}' for v in at_monitor)} ms; at the actuator side "
           f"{', '.join(f'{1e3 * v:.2f}' for v in at_actuator)} ms")
     assert at_monitor, f"{stalled} of {trials} streams stalled on this machine"
-    assert min(at_monitor) >= timeout - 1e-4          # never before a whole timeout
+    # never before a whole timeout, on the monitor's own steady clock: from the reception of
+    # the last valid command to the cut
+    assert min(own_age_ms) >= 1e3 * timeout, own_age_ms
+    # the same seen from its publishes: the last good command is forwarded a callback's
+    # processing after its reception (measured up to 0.14 ms on a loaded machine)
+    assert min(at_monitor) >= timeout - 1e-3
     # Latency is a benchmark's figure (bench/watchdog_trials.py, docs/reliability.md): on
     # a loaded CI machine the timer is late by scheduling, so only a generous bound here;
     # the exact rule (cut at the first check at or after the deadline) is asserted with an
