@@ -68,10 +68,10 @@ def test_a_burst_is_recorded_whole_without_an_executor(context, tmp_path):
     decoded = list(read_bag(tmp_path / "bag"))
     assert len(decoded) == BURST
     assert [m.message.position[0] for m in decoded] == [k * 1e-3 for k in range(BURST)]
-    # the bytes as they came, decoded, are the messages sent (the same message can arrive
-    # with other trailing CDR padding depending on the transport path, so not byte for byte)
+    # the bytes as they came, decoded, are the messages sent (compared decoded: CDR padding
+    # bytes are not defined -- serialize_message itself was seen to leave a 0x01 in one)
     raw = [deserialize_message(m.data, JointState) for m in read_bag_raw(tmp_path / "bag")]
-    assert [serialize_message(m) for m in raw] == sent
+    assert raw == [deserialize_message(data, JointState) for data in sent]
     # log times: the reception (wall clock here: no sim time), within the burst's window
     stamps = [m.timestamp_ns for m in decoded]
     assert t0 <= stamps[0] and stamps[-1] <= t1 + 5 * 10**9
