@@ -40,7 +40,6 @@ import argparse
 import gc
 import json
 import math
-import re
 import shutil
 import time
 from datetime import datetime
@@ -57,7 +56,6 @@ PLAN_FILE = "plan.yaml"
 #: 57-107 ms pauses and 9-13 ms gaps between 1 kHz commands on a loaded 2-core machine)
 #: cannot let it move unattended, but it would trip the 10 ms real-time watchdog.
 SUMMARY_FILE = "summary.json"
-HISTORY_FILE = "history.csv"
 LOCKSTEP_WATCHDOG_S = 0.5
 #: Wall time the optimiser keeps asking the monitor to arm, s.
 ARM_TIMEOUT_S = 15.0
@@ -262,14 +260,14 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     return summary
 
 
-def _copy_history(out: Path, plan_source: Any) -> None:
+def _copy_history(out: Path, source: Any) -> None:
     """Put the optimiser's convergence history (``history.csv`` of the DE run or cache entry
     the plan came from) into the run folder, so that the folder stands on its own."""
-    m = re.fullmatch(r"(?:DE run|cache) (.+)", plan_source.strip()) \
-        if isinstance(plan_source, str) else None
-    history = Path(m.group(1)) / HISTORY_FILE if m else None
-    if history is not None and history.is_file():
-        shutil.copyfile(history, out / HISTORY_FILE)
+    from ..core.optimize_run import HISTORY_FILE, plan_source_folder
+
+    folder = plan_source_folder(source)
+    if folder is not None and (folder / HISTORY_FILE).is_file():
+        shutil.copyfile(folder / HISTORY_FILE, out / HISTORY_FILE)
 
 
 def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dict[str, Any]]:

@@ -21,6 +21,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -41,7 +42,8 @@ from .simulate import (BATCH_ATOL, BATCH_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S, DEF
 __all__ = ["TIGHT_RTOL", "TIGHT_ATOL", "TIGHT_HMAX_S", "RECHECK_AGREEMENT", "RECHECK_TOP",
            "PLAN_FILE", "HISTORY_FILE", "RESULT_FILE", "KickEvaluator", "RecheckedCandidate",
            "RecheckReport", "recheck_candidates", "recheck_result", "kick_motion",
-           "RunOutcome", "run_optimize", "write_run", "ResultCache", "cache_key"]
+           "RunOutcome", "run_optimize", "write_run", "ResultCache", "cache_key",
+           "plan_source", "plan_source_folder"]
 
 #: Tolerances of the re-check (the simulator's defaults are rtol 1e-8, atol 1e-10, hmax 1 ms).
 TIGHT_RTOL = 1e-11
@@ -516,6 +518,20 @@ class ResultCache:
                                progress=progress)
         self.store(key, outcome)
         return outcome.plan, False
+
+
+def plan_source(folder: str | os.PathLike[str], *, cached: bool) -> str:
+    """How the optimiser node reports where its plan came from (``plan_source`` of its
+    summary): ``"cache <folder>"`` or ``"DE run <folder>"``, the run's result folder."""
+    return f"{'cache' if cached else 'DE run'} {folder}"
+
+
+def plan_source_folder(source: Any) -> Path | None:
+    """The result folder a :func:`plan_source` text names, if it names one that exists."""
+    m = re.fullmatch(r"(?:DE run|cache) (.+)", source.strip()) if isinstance(source, str) \
+        else None
+    folder = Path(m.group(1)) if m else None
+    return folder if folder is not None and folder.is_dir() else None
 
 
 def read_result(out_dir: str | Path) -> dict[str, Any]:

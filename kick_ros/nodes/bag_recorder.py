@@ -123,8 +123,8 @@ class BagRecorder:
                 raw=True)))
         self._await_matches(match_timeout_s)
         self._clock_sub = dict(self._subs).get(CLOCK_TOPIC)
-        # reception time -> sim time of each /clock received (ns), for the log times; a
-        # second of history at 1 kHz is far more than the take thread ever lags
+        # reception time -> sim time of each /clock received (ns), for the log times; ten
+        # seconds of history at 1 kHz are far more than the take thread ever lags
         self._clock_received: deque[int] = deque(maxlen=CLOCK_HISTORY)
         self._clock_sim: deque[int] = deque(maxlen=CLOCK_HISTORY)
         self._thread = threading.Thread(target=self._run, name="bag_recorder", daemon=True)

@@ -217,7 +217,7 @@ class OptimizerNode(Node):
         return presets[v["preset"]]
 
     def _optimise(self) -> tuple[KickPlan, str]:
-        from ..core.optimize_run import ResultCache, cache_key, run_optimize
+        from ..core.optimize_run import ResultCache, cache_key, plan_source, run_optimize
 
         v = self.values
         settings = self._settings()
@@ -239,7 +239,7 @@ class OptimizerNode(Node):
             plan, hit = cache.get_or_run(v["case"], settings, seed=v["seed"], params=self.params,
                                          workers=workers, progress=progress)
             where = cache.path(key)
-            source = f"{'cache' if hit else 'DE run'} {where}"
+            source = plan_source(where, cached=hit)
         else:
             plan = run_optimize(v["case"], settings, seed=v["seed"], workers=workers,
                                 params=self.params, progress=progress, describe=False).plan

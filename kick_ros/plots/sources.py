@@ -19,12 +19,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from kick_ros.core.optimize_run import plan_source_folder
 from kick_ros.core.params import RobotParams
 from kick_ros.core.plan import KickPlan, load_plan
 from kick_ros.core.simulate import KickResult, Trajectory, simulate
@@ -171,16 +171,9 @@ def _histories(folder: Path) -> list[History]:
 
 def optimiser_folder(summary: dict[str, Any]) -> Path | None:
     """The optimiser's result folder a ``kick run`` summary names
-    (``optimizer.plan_source`` is ``"DE run <dir>"`` or ``"cache <dir>"``), if it exists."""
+    (``optimizer.plan_source``, :func:`kick_ros.core.optimize_run.plan_source`), if it exists."""
     opt = summary.get("optimizer")
-    source = opt.get("plan_source") if isinstance(opt, dict) else None
-    if not isinstance(source, str):
-        return None
-    m = re.fullmatch(r"(?:DE run|cache) (.+)", source.strip())
-    if m is None:
-        return None
-    folder = Path(m.group(1))
-    return folder if folder.is_dir() else None
+    return plan_source_folder(opt.get("plan_source") if isinstance(opt, dict) else None)
 
 
 def _run_histories(folder: Path, summary: dict[str, Any]) -> tuple[list[History], list[str]]:
