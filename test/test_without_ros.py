@@ -13,10 +13,13 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-BLOCKED = ("rclpy", "rosidl_runtime_py", "rosidl_parser", "rclpy_message_converter",
-           "std_msgs", "sensor_msgs", "geometry_msgs", "trajectory_msgs", "diagnostic_msgs",
-           "std_srvs", "rosgraph_msgs", "visualization_msgs", "builtin_interfaces",
-           "lifecycle_msgs", "rosbags", "mcap", "mcap_ros2", "matplotlib")
+#: What the core and the safety logic must never import.
+ROS = ("rclpy", "rosidl_runtime_py", "rosidl_parser", "rclpy_message_converter",
+       "std_msgs", "sensor_msgs", "geometry_msgs", "trajectory_msgs", "diagnostic_msgs",
+       "std_srvs", "rosgraph_msgs", "visualization_msgs", "builtin_interfaces",
+       "lifecycle_msgs", "rosbags")
+#: Made unimportable for the CLI runs: ROS, and the optional bag and plot packages.
+BLOCKED = ROS + ("mcap", "mcap_ros2", "matplotlib")
 
 SITECUSTOMIZE = f'''
 import sys
@@ -90,4 +93,4 @@ def test_no_module_of_the_core_imports_ros(package):
             else:
                 continue
             for name in names:
-                assert name.split(".")[0] not in BLOCKED[:-3], f"{path.name} imports {name}"
+                assert name.split(".")[0] not in ROS, f"{path.name} imports {name}"
