@@ -7,6 +7,7 @@ sim_node:
     publish_rate_hz: 1000.0            # integration period and rate of /clock, /joint_states, /toe_force/wrench (Hz of sim time)
     real_time_factor: 1.0              # sim s per wall s; 0 = lockstep (each period waits for its command)
     lockstep_timeout_s: 0.1            # at RTF 0: longest wall wait for a command before running free
+    command_timeout_s: 0.05            # held non-zero torque drops to zero after this long without a command (s of wall time; 0 = never)
     hold_until_command: true           # sim time stays 0 (leg at rest) until the first non-zero command
     initial_phi_rad: [1.2, -0.6, 0.6]  # absolute initial angles phi_1..3 until /kick/plan gives point 0
     stop_time_s: 0.0                   # stop at this sim time (0 = never)

@@ -46,7 +46,8 @@ from kick_ros.core.simulate import LegStepper  # noqa: E402
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  # noqa: E402
                                    STATE_QOS, autostart, status_values)
 from kick_ros.nodes.messages import plan_to_trajectory_msg, stamp_ns  # noqa: E402
-from kick_ros.nodes.sim_logic import SimMode, SimSchedule, check_command  # noqa: E402
+from kick_ros.nodes.sim_logic import (CommandTimeout, SimMode, SimSchedule,  # noqa: E402
+                                      check_command)
 from kick_ros.nodes.sim_node import DIAGNOSTIC_NAME, PARAMS, SimNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -111,6 +112,27 @@ def test_schedule_paced_and_pause():
     assert s.pause(False, 20.0) and s.mode is SimMode.RUNNING
     assert s.on_tick(20.005) == 10                      # re-anchored at resume
     assert s.on_command((1.0, 0.0, 0.0), 20.005) == 0   # paced: commands only change torque
+
+
+def test_command_timeout_drops_a_held_torque_after_two_late_ticks():
+    c = CommandTimeout(0.05)
+    assert not c.tick(0.0)                               # nothing held yet
+    c.command((0.5, 0.0, 0.0), 1.0)
+    assert not c.tick(1.049)                             # within the timeout
+    assert not c.tick(1.051)                             # first late tick: commands may wait
+    c.command((0.5, 0.0, 0.0), 1.052)                    # ... and one did: the clock restarts
+    assert not c.tick(1.1)
+    assert not c.tick(1.103) and c.tick(1.104)           # second late tick in a row: dropped
+    assert c.tripped and c.timeouts == 1
+    assert not c.tick(5.0) and not c.tick(5.001)         # once
+    c.command((0.0, 0.0, 0.0), 6.0)                      # zeros: nothing to time out
+    assert not c.tick(7.0) and not c.tick(7.001) and not c.tripped
+    c.command((0.0, 1.0, 0.0), 8.0)
+    c.clear()                                            # reset / rejection hold zero
+    assert not c.tick(9.0) and not c.tick(9.001)
+    off = CommandTimeout(0.0)
+    off.command((1.0, 0.0, 0.0), 0.0)
+    assert not off.tick(100.0) and not off.tick(100.001) and off.timeouts == 0
 
 
 def test_config_file_matches_the_defaults():
@@ -443,6 +465,38 @@ def test_foreign_publisher_rejected_by_policy():
         with r.lock:
             assert any(level == DiagnosticStatus.ERROR for level, _ in r.diag_levels)
         assert r.sim.mode is SimMode.HELD and r.last_diag()["applied_torque_nm"] == "[0, 0, 0]"
+    finally:
+        r.close()
+
+
+def test_command_timeout_zeroes_the_torque_of_a_silent_commander():
+    """A paced run with one command and then silence: the held torque drops to zero on the
+    node's own timeout (the monitor died), it says so, and the next command applies again.
+    With the timeout off (0) the command is held."""
+    r = Rig(real_time_factor=1.0, command_timeout_s=0.05)
+    try:
+        r.start()
+        r.send([-0.4, 0.0, 0.0])
+        wait_for(lambda: any(m.effort[0] == -0.4 for m in r.moving_states()), "the torque on")
+        wait_for(lambda: r.last_diag().get("command_timeouts") == "1", "the command timeout")
+        efforts = [m.effort[0] for m in r.moving_states()]
+        first_zero = efforts.index(0.0)
+        assert set(efforts[:first_zero]) == {-0.4} and first_zero >= 40  # >= 40 ms of sim
+        wait_for(lambda: r.moving_states()[-1].effort[0] == 0.0, "zero torque held")
+        with r.lock:
+            assert any(level == DiagnosticStatus.WARN and "command timeout" in text
+                       for level, text in r.diag_levels)
+        r.send([-0.2, 0.0, 0.0])
+        wait_for(lambda: r.moving_states()[-1].effort[0] == -0.2, "the next command applied")
+    finally:
+        r.close()
+    r = Rig(real_time_factor=1.0, command_timeout_s=0.0)
+    try:
+        r.start()
+        r.send([-0.4, 0.0, 0.0])
+        wait_for(lambda: len(r.moving_states()) >= 300, "0.3 s of sim time")
+        assert {m.effort[0] for m in r.moving_states()} == {-0.4}
+        assert r.last_diag().get("command_timeouts") == "0"
     finally:
         r.close()
 

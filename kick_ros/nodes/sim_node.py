@@ -54,7 +54,7 @@ from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, Param
 from .messages import (clock_msg, initial_phi_from_plan_msg, joint_state_msg, leg_markers,
                        time_msg, wrench_msg)
 from .robot_params import ROBOT_PREFIX, robot_params_for
-from .sim_logic import SimMode, SimSchedule, check_command
+from .sim_logic import CommandTimeout, SimMode, SimSchedule, check_command
 
 __all__ = ["PARAMS", "SimNode", "main"]
 
@@ -84,6 +84,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("lockstep_timeout_s", 0.1, "at real_time_factor 0, longest wall time a period "
               "waits for a command before the held command is kept and the sim runs free",
               "s", (1e-4, 10.0)),
+    ParamSpec("command_timeout_s", 0.05, "wall time without a command after which a held "
+              "non-zero torque drops to zero, as a motor driver's own command timeout does "
+              "(the monitor's watchdog cuts first; this covers a dead or silent monitor); "
+              "0 = hold forever", "s", (0.0, 10.0)),
     ParamSpec("hold_until_command", True, "after activation and reset, keep sim time at 0 "
               "(leg at rest, in equilibrium) until the first non-zero command"),
     ParamSpec("initial_phi_rad", [1.2, -0.6, 0.6], "absolute initial body angles phi_1..phi_3 "
@@ -130,6 +134,7 @@ class SimNode(LifecycleNode):
         self.params: RobotParams | None = None
         self.plan_phi: np.ndarray | None = None
         self.tau = (0.0, 0.0, 0.0)
+        self.command_timeout = CommandTimeout(0.0)  # the parameter's, from configure on
         self.commands_received = 0
         self.commands_rejected: dict[str, int] = {}
         self.foreign_publishers: list[str] = []
@@ -158,6 +163,7 @@ class SimNode(LifecycleNode):
                                     lockstep_timeout_s=v["lockstep_timeout_s"],
                                     hold_until_command=v["hold_until_command"],
                                     stop_time_s=v["stop_time_s"])
+        self.command_timeout = CommandTimeout(v["command_timeout_s"])
         self._marker_every = (max(1, int(round(self.rate / v["marker_rate_hz"])))
                               if v["marker_rate_hz"] > 0.0 else 0)
         self._allowed = set(v["allowed_commanders"])
@@ -265,6 +271,7 @@ class SimNode(LifecycleNode):
         source = "plan point 0" if self.plan_phi is not None else "initial_phi_rad"
         self.stepper.reset(phi)
         self.tau = (0.0, 0.0, 0.0)
+        self.command_timeout.clear()
         self.schedule.reset(time.monotonic())
         self.publish_state()
         self.publish_diagnostics()
@@ -296,6 +303,12 @@ class SimNode(LifecycleNode):
         due again at once, then let the other callbacks in)."""
         if not (self._active and self.schedule is not None):
             return
+        if self.command_timeout.tick(time.monotonic()):
+            self.tau = (0.0, 0.0, 0.0)
+            self.get_logger().warning(
+                f"{COMMAND_TOPIC}: no command for {self.command_timeout.timeout_s * 1e3:g} ms: "
+                "zero torque held until the next command")
+            self.publish_diagnostics()
         n = self.schedule.on_tick(time.monotonic())
         if not self.schedule.free_running:
             if n:
@@ -348,6 +361,8 @@ class SimNode(LifecycleNode):
             "measured_real_time_factor": s.measured_rtf(now),
             "lockstep_timeouts": s.timeouts,
             "applied_torque_nm": list(self.tau),
+            "command_timeout_s": self.command_timeout.timeout_s,
+            "command_timeouts": self.command_timeout.timeouts,
             "commands_received": self.commands_received,
             "commands_rejected": sum(self.commands_rejected.values()),
             "in_contact": bool(self.stepper.in_contact),
@@ -368,6 +383,9 @@ class SimNode(LifecycleNode):
                        + ("; commands ignored, zero torque" if self._reject_foreign else ""))
         elif not self._active:
             level, message = "WARN", "inactive"
+        elif self.command_timeout.tripped:
+            level, message = "WARN", (f"{self._mode_text()}; command timeout: zero torque held "
+                                      "until the next command")
         else:
             level, message = "OK", self._mode_text()
         status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values)
@@ -391,10 +409,12 @@ class SimNode(LifecycleNode):
             return
         if self._reject_foreign and self.foreign_publishers:
             self.tau = (0.0, 0.0, 0.0)
+            self.command_timeout.clear()
             self._reject("foreign publisher", f"ignored while {', '.join(self.foreign_publishers)}"
                          f" publish(es) on {COMMAND_TOPIC} (zero torque held)")
             return
         self.tau = tau
+        self.command_timeout.command(tau, time.monotonic())
         was_held = self.schedule.mode is SimMode.HELD
         n = self.schedule.on_command(tau, time.monotonic())
         if was_held and self.schedule.mode is SimMode.RUNNING:
@@ -460,6 +480,7 @@ class SimNode(LifecycleNode):
         return {"sim_time_s": self.sim_time_ns * 1e-9, "periods": self.k,
                 "mode": None if s is None else s.mode.value,
                 "lockstep_timeouts": None if s is None else s.timeouts,
+                "command_timeouts": self.command_timeout.timeouts,
                 "commands_received": self.commands_received,
                 "commands_rejected": dict(self.commands_rejected),
                 "foreign_publishers": list(self.foreign_publishers),
