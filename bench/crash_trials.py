@@ -24,26 +24,33 @@ sleeps a random time within the plan's torque (0 to t_f), and SIGKILLs one proce
   must report ``stale commands``. A trial that misses is a loss.
 * sim: ``/clock`` stops, so the optimiser (on sim time) stops streaming; the monitor must
   cut (zeros within the watchdog time + one check period) and stay up.
-* monitor: nothing sends zeros any more (inherent: the process that would is gone). What
-  the simulator then applies is recorded (it holds the last command it got, as a motor
-  driver holds its set-point: a real leg's driver needs its own command timeout). The bag
+* monitor: nothing sends zeros any more (the process that would is gone): the simulator's
+  own command timeout (``command_timeout_s``, 50 ms, as a motor driver's) must drop a
+  held non-zero torque; measured from the last command to the first zero effort in
+  ``/joint_states``, both at this watcher; a torque still on 0.4 s after the kill is a
+  loss. The bag
   must be readable as it is (rosbags and the mcap reader agreeing), or after ``kick bag
   recover``; every message this process published more than the writer's bound before
   the kill (1.25 x the 0.2 s flush period, + 0.1 s for scheduling) must be in it: a
   *probe*, a ``crash_watcher/probe`` status on ``/diagnostics`` with a sequence number
   every 10 ms (unique messages; the contract's idle messages repeat byte for byte), and
-  every contract message seen here once from the simulator or the monitor itself; every
+  and every contract message seen here from the simulator or the monitor itself, as many
+  times as seen (the bag, opened earlier, may hold more copies, never fewer); every
   message in it must decode, and no probe may be in it that was not sent (nothing
-  corrupted). Messages are compared decoded and re-serialised: the same message comes
-  with different trailing CDR padding on different paths (1169 bytes in the monitor's own
-  bag, 1172 here). A missing or altered message is a loss.
+  corrupted). Messages are compared decoded (by ``repr`` of the message): the CDR bytes
+  of one message differ by path (1169 bytes in the monitor's own bag, 1172-1176 here) and
+  their alignment padding is not initialised (the same status re-sent carries different
+  padding bytes, and so does ``serialize_message`` of one decoded message twice; a
+  comparison of bytes, even re-serialised, found 9 diagnostics "missing" in 40 bags that
+  were all there). A missing or altered message is a loss.
 
 A trial in which the monitor had already cut before the kill (the live 10 ms watchdog
 tripped on a stall of this loaded machine, or the arm reply reached the optimiser after
 the monitor's ``arm_timeout_s``) measures nothing about the kill: it is *void*, counted
 and repeated (up to 20 times; then the trial is counted as abandoned). ``--rt-priority P``
-runs the monitor under ``chrt -f P``; ``--watchdog-ms`` sets its timeout; ``--keep DIR``
-keeps the node logs and the failed bags.
+runs the monitor under ``chrt -f P``; ``--watchdog-ms`` sets its timeout; ``--transport udp``
+runs every process on Fast DDS's UDP transport only (no shared memory); ``--keep DIR``
+keeps the node logs, the failed bags and what this watcher saw beside them.
 
 Prints one line per trial and the totals; writes ``results/reliability/crash_trials.json``.
 """
@@ -52,7 +59,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import pickle
 import random
+import re
 import shutil
 import sys
 import tempfile
@@ -387,15 +396,16 @@ def _read_bag_both(bag: Path) -> list[tuple[str, bytes]]:
     return direct
 
 
-def _describe(topic: str, data: bytes) -> str:
-    """``topic``, and for /diagnostics the status names (who sent it)."""
+_STATUS_NAME = re.compile(r"DiagnosticStatus\(level=b'[^']*', name='([^']*)'")
+
+
+def _describe(topic: str, canonical: bytes) -> str:
+    """``topic``, and for /diagnostics the status names (who sent it), from the
+    :func:`_canonical` form."""
     if topic != "/diagnostics":
         return topic
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.serialization import deserialize_message
-
-    msg = deserialize_message(data, DiagnosticArray)
-    return f"{topic} {'+'.join(st.name for st in msg.status)}"
+    names = _STATUS_NAME.findall(canonical.decode(errors="replace"))
+    return f"{topic} {'+'.join(names)}"
 
 
 def _probe_seqs(msgs: Sequence[tuple[str, bytes]]) -> list[int]:
@@ -422,17 +432,16 @@ def _from_matched_publisher(topic: str, data: bytes | None) -> bool:
 
 
 def _canonical(topic: str, data: bytes) -> bytes | None:
-    """``data`` deserialised as the contract type of ``topic`` and serialised again (None
-    if it does not decode). The same message can come with different trailing CDR
-    padding (seen: 1169 bytes in the monitor's own bag, 1172 at this watcher), so copies
-    are compared in this form."""
-    from rclpy.serialization import deserialize_message, serialize_message
+    """``data`` decoded as the contract type of ``topic``, as the bytes of its ``repr``
+    (None if it does not decode). Not the CDR bytes, even re-serialised: they differ by
+    path and carry uninitialised alignment padding (module docstring)."""
+    from rclpy.serialization import deserialize_message
 
     from kick_ros.nodes.bag_recorder import CONTRACT_TOPICS
 
     cls = next(t.msg_class for t in CONTRACT_TOPICS if t.name == topic)
     try:
-        return bytes(serialize_message(deserialize_message(data, cls)))
+        return repr(deserialize_message(data, cls)).encode()
     except Exception:                                    # noqa: BLE001 - any decoder failure
         return None
 
@@ -472,11 +481,17 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
     # The simulator without its monitor.
     cmds = [r for r in h.since("commands", start.t_rx) if r.t_rx <= t_kill]
     last_cmd = cmds[-1].data if cmds else None
-    after = [e for e in h.since("efforts", t_kill + 0.05)]
-    sim_holds = bool(after) and len({e[2] for e in after}) == 1      # one constant effort
-    held_effort = list(after[-1][2]) if after else None
-    # The bag.
+    # Its own command timeout must drop a held non-zero torque: the first zero effort
+    # after the last command (efforts are the torque over the period just ended).
+    zero_ms = None
+    if last_cmd is not None and any(last_cmd):
+        zero = next((e for e in h.since("efforts", cmds[-1].t_rx) if not any(e[2])), None)
+        zero_ms = None if zero is None else 1e3 * (zero[0] - cmds[-1].t_rx)
+    held_effort = list(after[-1][2]) if (after := h.since("efforts", t_kill + 0.4)) else None
     problems: list[str] = []
+    if last_cmd is not None and any(last_cmd) and zero_ms is None:
+        problems.append(f"the simulator kept {list(last_cmd)} N m after the monitor died")
+    # The bag.
     try:
         msgs = _read_bag_both(bag)
         readable_as_is = True
@@ -520,19 +535,19 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
     fake = [q for q in in_bag_seqs if q not in sent or in_bag_seqs[q] > 1]
     if fake:
         problems.append(f"{len(fake)} probe messages in the bag not sent (or twice)")
-    # 2. The contract's messages seen here once (unique) more than the bound before the
-    # kill, from publishers matched before the window (the simulator's, the monitor's
-    # own): each in the bag. (The optimiser's are left out: a new participant is
-    # discovered by the monitor up to ~1 s after this watcher, measured.)
+    # 2. The contract's messages seen here more than the bound before the kill, from
+    # publishers matched before the window (the simulator's, the monitor's own): each in
+    # the bag at least as many times as seen. (The optimiser's are left out: a new
+    # participant is discovered by the monitor up to ~1 s after this watcher, measured.)
     seen = [(t, *c(topic, data)) for t, topic, data in h.since("raw", t_up)]
-    once = Counter((topic, data) for _, topic, data in seen)
     old = [(t, topic, data) for t, topic, data in seen if t < t_kill - WRITER_BOUND_S
-           and once[(topic, data)] == 1 and _from_matched_publisher(topic, data)]
-    missing = [(t, topic, data) for t, topic, data in old if in_bag[(topic, data)] == 0]
-    if missing:
-        problems.append(f"{len(missing)} of {len(old)} unique contract messages older than "
+           and _from_matched_publisher(topic, data)]
+    short = Counter((topic, data) for _, topic, data in old) - in_bag
+    missing = [(t, topic, data) for t, topic, data in old if short[(topic, data)] > 0]
+    if short:
+        problems.append(f"{sum(short.values())} of {len(old)} contract messages older than "
                         f"{WRITER_BOUND_S:g} s missing "
-                        f"({dict(Counter(_describe(tp, d) for _, tp, d in missing))})")
+                        f"({dict(Counter(_describe(tp, d) for tp, d in short.elements()))})")
     if undecodable:
         problems.append(f"{len(undecodable)} messages in the bag that do not decode "
                         f"({dict(Counter(undecodable))})")
@@ -543,16 +558,23 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
     out = {"killed": "monitor", "kill_after_start_ms": 1e3 * (t_kill - start.t_rx),
            "bag_messages": len(msgs), "readable_as_is": readable_as_is,
            "recovered": not readable_as_is and not problems,
-           "checked_probes": len(checked), "checked_unique_messages": len(old),
+           "checked_probes": len(checked), "checked_messages": len(old),
            "loss_window_ms": 1e3 * (t_kill - newest_ok),
            "in_bag_not_seen_by_watcher": unseen,
-           "sim_holds_constant_effort": sim_holds, "sim_held_effort": held_effort,
-           "last_command_seen": last_cmd,
+           "last_command_seen": last_cmd, "sim_effort_zero_after_last_command_ms": zero_ms,
+           "sim_effort_0_4_s_after_kill": held_effort,
            "monitor_cut_before_kill": cut_before_kill,
            "problems": problems, "loss": bool(problems)}
     if report is not None:
         out["recover_status"] = report.status
-    if not (problems and KEEP):
+    if problems and KEEP:
+        # what the watcher saw in the window, for a look at the bag beside it
+        with open(work / f"watcher_{i}.pkl", "wb") as fh:
+            pickle.dump({"t_kill": t_kill, "t_up": t_up, "missing": [
+                (t - t_kill, topic, data) for t, topic, data in missing],
+                "raw": [(t - t_kill, topic, data) for t, topic, data in h.since("raw", t_up)]},
+                fh)
+    else:
         shutil.rmtree(bag, ignore_errors=True)
     return out
 
@@ -630,6 +652,8 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
                            "check_period_ms": 1e3 * CHECK_PERIOD_S,
                            "writer_bound_s": WRITER_BOUND_S,
                            "monitor_rt_priority": rt_priority,
+                           "fastdds_builtin_transports":
+                               os.environ.get("FASTDDS_BUILTIN_TRANSPORTS", "DEFAULT"),
                            "wall_time_s": time.monotonic() - t_start,
                            "load_average_1_5_15": list(os.getloadavg()),
                            "which": list(which)}
@@ -655,7 +679,8 @@ def summarize(out: dict[str, Any]) -> dict[str, Any]:
                                    "abandoned_trials": out[kind].get("abandoned_trials", 0),
                                    "void_reasons": out[kind].get("void_reasons", {})}
         for key in ("last_good_to_zero_ms", "kill_to_zero_ms", "last_good_to_zero_at_actuators_ms",
-                    "sim_effort_zero_after_last_good_ms", "loss_window_ms"):
+                    "sim_effort_zero_after_last_good_ms", "sim_effort_zero_after_last_command_ms",
+                    "loss_window_ms"):
             vals = [r[key] for r in rs if r.get(key) is not None]
             if vals:
                 summary[key] = {"median": percentile(vals, 0.5), "p99": percentile(vals, 0.99),
@@ -668,8 +693,11 @@ def summarize(out: dict[str, Any]) -> dict[str, Any]:
             summary["readable_as_is"] = sum(r["readable_as_is"] for r in rs)
             summary["readable_after_recover"] = sum(r["recovered"] for r in rs)
             summary["checked_probes"] = sum(r["checked_probes"] for r in rs)
-            summary["checked_unique_messages"] = sum(r["checked_unique_messages"] for r in rs)
-            summary["sim_holds_constant_effort"] = sum(r["sim_holds_constant_effort"] for r in rs)
+            summary["checked_messages"] = sum(r["checked_messages"] for r in rs)
+            summary["sim_torque_left_on"] = sum(any(r["last_command_seen"] or ())
+                                                for r in rs)
+            summary["sim_zeroed_by_its_command_timeout"] = sum(
+                r["sim_effort_zero_after_last_command_ms"] is not None for r in rs)
             summary["monitor_cut_before_kill"] = sum(r["monitor_cut_before_kill"] for r in rs)
             summary["problems"] = [p for r in rs for p in r["problems"]]
         out[kind] = summary
@@ -702,6 +730,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="the monitor's watchdog_timeout_s, in ms (default 10)")
     parser.add_argument("--rt-priority", type=int, default=0, metavar="P",
                         help="run the monitor under chrt -f P (SCHED_FIFO; 0 = normal)")
+    parser.add_argument("--transport", choices=("default", "udp"), default="default",
+                        help="Fast DDS transports of every process: its default (shared "
+                        "memory + UDP) or udp only (FASTDDS_BUILTIN_TRANSPORTS=UDPv4)")
     parser.add_argument("--keep", type=Path, default=None,
                         help="keep the node logs (and failed bags) in this folder")
     parser.add_argument("--resummarize", type=Path, default=None, metavar="FILE",
@@ -714,6 +745,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rewrote {args.resummarize}")
         return 1 if any(out[k]["losses"] for k in out["which"]) else 0
     sys.setswitchinterval(0.0002)
+    if args.transport == "udp":
+        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"   # inherited by every node
     out = run(trials=args.trials, seed=args.seed, which=args.which.split(","),
               domain_id=args.domain_id, watchdog_s=1e-3 * args.watchdog_ms,
               rt_priority=args.rt_priority, keep=args.keep,
