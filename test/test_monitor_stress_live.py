@@ -143,7 +143,10 @@ def _sim(tmp_path, policy: str):
     return sm.NodeProcess("sim_node", {
         "foreign_command_policy": policy, "publisher_check_period_s": 0.05,
         "real_time_factor": 1.0, "hold_until_command": False, "marker_rate_hz": 0.0,
-        "diagnostics_rate_hz": 20.0, "publish_rate_hz": 200.0}, log=tmp_path / f"sim_{policy}.log")
+        "diagnostics_rate_hz": 20.0, "publish_rate_hz": 200.0,
+        # the rogue's last command stays applied until the diagnostics show it (the
+        # command timeout has its own test in test_sim_node.py)
+        "command_timeout_s": 0.0}, log=tmp_path / f"sim_{policy}.log")
 
 
 def _sim_diag(rig, predicate, what):
