@@ -353,7 +353,8 @@ def ros_arguments_error(exc: BaseException) -> str:
 
 
 def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] | None = None,
-             *, executor_class: type[Executor] = SingleThreadedExecutor) -> int:
+             *, executor_class: type[Executor] = SingleThreadedExecutor,
+             warn_shared_memory: bool = False) -> int:
     """The body of every kick_ros ``main()``; returns the process exit code.
 
     ``factory()`` (called after ``rclpy.init(args=args)``) builds one node or several
@@ -369,9 +370,16 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
 
     ``--ros-args`` that rcl cannot parse (e.g. ``-p name:=`` or a params file with a key
     and no value) are one line on stderr (:func:`ros_arguments_error`) and exit code 1.
+
+    Fast DDS is asked for UDP only (:func:`kick_ros.nodes.transport.prefer_udp`); with
+    ``warn_shared_memory`` (the nodes on the actuators' path) the node logs a warning when
+    shared memory stays in use.
     """
     from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
 
+    from .transport import prefer_udp
+
+    transport_warning = prefer_udp()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except _impl.RCLError as exc:
@@ -387,6 +395,8 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
     try:
         built = factory()
         nodes = [built] if isinstance(built, Node) else list(built)
+        if transport_warning and warn_shared_memory and nodes:
+            nodes[0].get_logger().warning(transport_warning)
         for node in nodes:
             if (isinstance(node, LifecycleNode) and node.has_parameter("autostart")
                     and node.get_parameter("autostart").value and not autostart(node)):

@@ -454,7 +454,7 @@ def _stamp_seconds(msg: Any) -> float:
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run kick_ros monitor [--ros-args ...]``: see :func:`common.run_node`."""
-    return run_node(MonitorNode, args)
+    return run_node(MonitorNode, args, warn_shared_memory=True)
 
 
 if __name__ == "__main__":

@@ -498,7 +498,7 @@ def _warm_up(stepper: Any, dt: float) -> None:
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run kick_ros sim_node [--ros-args ...]``: see :func:`common.run_node`."""
-    return run_node(SimNode, args)
+    return run_node(SimNode, args, warn_shared_memory=True)
 
 
 if __name__ == "__main__":
