@@ -49,7 +49,8 @@ tripped on a stall of this loaded machine, or the arm reply reached the optimise
 the monitor's ``arm_timeout_s``) measures nothing about the kill: it is *void*, counted
 and repeated (up to 20 times; then the trial is counted as abandoned). ``--rt-priority P``
 runs the monitor under ``chrt -f P``; ``--watchdog-ms`` sets its timeout; ``--transport udp``
-runs every process on Fast DDS's UDP transport only (no shared memory); ``--keep DIR``
+runs every process on Fast DDS's UDP transport only (no shared memory; needs the SUBNET
+discovery range, see :func:`run`); ``--keep DIR``
 keeps the node logs, the failed bags and what this watcher saw beside them.
 
 Prints one line per trial and the totals; writes ``results/reliability/crash_trials.json``.
@@ -58,6 +59,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import pickle
 import random
@@ -80,6 +82,7 @@ WATCHDOG_S = 0.010                 # the monitor's default watchdog_timeout_s (-
 CHECK_PERIOD_S = 0.001             # the monitor's default check_period_s
 PROBE_PERIOD_S = 0.01              # the watcher's unique probe messages on /diagnostics
 KEEP = False                       # keep failed bags (--keep)
+UDP_ONLY = False                   # Fast DDS over UDP only (--transport udp)
 RT_PRIORITY = 0                    # chrt -f for the monitor (--rt-priority); 0 = normal
 SETTLE_S = 2.0                     # discovery settling before a monitor trial's window
 MAX_ATTEMPTS = 20                  # tries per trial while the monitor cuts before the kill
@@ -183,6 +186,13 @@ class Harness:
     def since(self, attr: str, t0: float) -> list:
         with self.lock:
             return [x for x in getattr(self, attr) if _t(x) >= t0]
+
+    def forget_before(self, t0: float) -> None:
+        """Drop the raw messages and efforts received before ``t0`` (a long run at 1 kHz
+        would otherwise hold gigabytes, and every trial would scan them all)."""
+        with self.lock:
+            self.raw = [x for x in self.raw if x[0] >= t0]
+            self.efforts = [x for x in self.efforts if x[0] >= t0]
 
     def diag(self, name: str, t0: float, predicate=lambda v: True):
         with self.lock:
@@ -452,6 +462,8 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
 
     bag = work / f"bag_{i}"
     h.reset_sim()
+    t_start = time.monotonic()
+    h.forget_before(t_start - 1.0)       # the bag can hold nothing older than its monitor
     mon = start_monitor(bag, work / f"mon_{i}.log")
     t0 = time.monotonic()
     wait_for(lambda: h.diag("kick_ros/monitor", t0), "the monitor's diagnostics", 60.0)
@@ -488,6 +500,12 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
         zero = next((e for e in h.since("efforts", cmds[-1].t_rx) if not any(e[2])), None)
         zero_ms = None if zero is None else 1e3 * (zero[0] - cmds[-1].t_rx)
     held_effort = list(after[-1][2]) if (after := h.since("efforts", t_kill + 0.4)) else None
+
+    def sim_timeouts(t0: float, t1: float) -> int | None:
+        d = [x for x in h.since("diags", t0) if x[0] <= t1 and x[1] == "kick_ros/sim_node"]
+        return int(d[-1][3]["command_timeouts"]) if d and "command_timeouts" in d[-1][3] else None
+    before, later = sim_timeouts(0.0, t_kill), sim_timeouts(t_kill, math.inf)
+    tripped = None if before is None or later is None else later - before
     problems: list[str] = []
     if last_cmd is not None and any(last_cmd) and zero_ms is None:
         problems.append(f"the simulator kept {list(last_cmd)} N m after the monitor died")
@@ -553,7 +571,7 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
                         f"({dict(Counter(undecodable))})")
     # 3. Nothing in the bag that was not published (compared decoded; the watcher misses
     # what the new monitor sent before their match: its activation zeros, diagnostics).
-    published = Counter(c(topic, data) for _, topic, data in h.since("raw", 0.0))
+    published = Counter(c(topic, data) for _, topic, data in h.since("raw", t_start - 1.0))
     unseen = sum((in_bag - published).values())
     out = {"killed": "monitor", "kill_after_start_ms": 1e3 * (t_kill - start.t_rx),
            "bag_messages": len(msgs), "readable_as_is": readable_as_is,
@@ -562,6 +580,7 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
            "loss_window_ms": 1e3 * (t_kill - newest_ok),
            "in_bag_not_seen_by_watcher": unseen,
            "last_command_seen": last_cmd, "sim_effort_zero_after_last_command_ms": zero_ms,
+           "sim_command_timeouts_after_kill": tripped,
            "sim_effort_0_4_s_after_kill": held_effort,
            "monitor_cut_before_kill": cut_before_kill,
            "problems": problems, "loss": bool(problems)}
@@ -589,6 +608,12 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
     WATCHDOG_S, RT_PRIORITY, KEEP = watchdog_s, rt_priority, keep is not None
     MONITOR_PARAMS["watchdog_timeout_s"] = watchdog_s
     isolate(domain_id)
+    if UDP_ONLY:
+        # Jazzy's rmw_fastrtps, at the LOCALHOST range, installs shared memory + UDP itself
+        # (FASTDDS_BUILTIN_TRANSPORTS and XML profiles are overridden): UDP only needs the
+        # SUBNET range (its own domain id keeps it apart). Inherited by every node.
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
     rng = random.Random(seed)
     t_f = float(load_plan(DEFAULT_PLAN).t_f)
     if keep is not None:
@@ -608,6 +633,7 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
                 procs["monitor"] = start_monitor(work / f"bag_{kind}", work / f"mon_{kind}.log")
             for i in range(trials):
                 for attempt in range(MAX_ATTEMPTS):
+                    h.forget_before(time.monotonic() - 60.0)
                     try:
                         if kind == "optimizer":
                             r = trial_optimizer(h, rng, t_f, work, i)
@@ -652,8 +678,9 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
                            "check_period_ms": 1e3 * CHECK_PERIOD_S,
                            "writer_bound_s": WRITER_BOUND_S,
                            "monitor_rt_priority": rt_priority,
-                           "fastdds_builtin_transports":
-                               os.environ.get("FASTDDS_BUILTIN_TRANSPORTS", "DEFAULT"),
+                           "transport": "udp only (SUBNET range, FASTDDS_BUILTIN_TRANSPORTS="
+                                        "UDPv4)" if UDP_ONLY else
+                                        "rmw_fastrtps LOCALHOST default: shared memory + UDP",
                            "wall_time_s": time.monotonic() - t_start,
                            "load_average_1_5_15": list(os.getloadavg()),
                            "which": list(which)}
@@ -696,8 +723,10 @@ def summarize(out: dict[str, Any]) -> dict[str, Any]:
             summary["checked_messages"] = sum(r["checked_messages"] for r in rs)
             summary["sim_torque_left_on"] = sum(any(r["last_command_seen"] or ())
                                                 for r in rs)
-            summary["sim_zeroed_by_its_command_timeout"] = sum(
+            summary["sim_torque_zeroed"] = sum(
                 r["sim_effort_zero_after_last_command_ms"] is not None for r in rs)
+            summary["sim_command_timeouts_after_kill"] = sum(
+                r.get("sim_command_timeouts_after_kill") or 0 for r in rs)
             summary["monitor_cut_before_kill"] = sum(r["monitor_cut_before_kill"] for r in rs)
             summary["problems"] = [p for r in rs for p in r["problems"]]
         out[kind] = summary
@@ -745,8 +774,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rewrote {args.resummarize}")
         return 1 if any(out[k]["losses"] for k in out["which"]) else 0
     sys.setswitchinterval(0.0002)
-    if args.transport == "udp":
-        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"   # inherited by every node
+    global UDP_ONLY
+    UDP_ONLY = args.transport == "udp"
     out = run(trials=args.trials, seed=args.seed, which=args.which.split(","),
               domain_id=args.domain_id, watchdog_s=1e-3 * args.watchdog_ms,
               rt_priority=args.rt_priority, keep=args.keep,
