@@ -84,6 +84,7 @@ PROBE_PERIOD_S = 0.01              # the watcher's unique probe messages on /dia
 KEEP = False                       # keep failed bags (--keep)
 UDP_ONLY = False                   # Fast DDS over UDP only (--transport udp)
 RT_PRIORITY = 0                    # chrt -f for the monitor (--rt-priority); 0 = normal
+NICE = 0                           # nice -n for the monitor (--nice); 0 = normal
 SETTLE_S = 2.0                     # discovery settling before a monitor trial's window
 MAX_ATTEMPTS = 20                  # tries per trial while the monitor cuts before the kill
 
@@ -241,7 +242,7 @@ def optimizer_params(plan: Path) -> dict:
 def start_monitor(bag: Path, log: Path) -> NodeProcess:
     return NodeProcess(str(Path(__file__).resolve()), MONITOR_PARAMS, log=log,
                        extra_args=["_monitor", "--bag", str(bag)], python=True,
-                       rt_priority=RT_PRIORITY)
+                       rt_priority=RT_PRIORITY, nice=NICE)
 
 
 def wait_kick_start(h: Harness, t0: float, timeout: float = 30.0) -> Received:
@@ -677,7 +678,7 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
                            "seed": seed, "watchdog_timeout_ms": 1e3 * WATCHDOG_S,
                            "check_period_ms": 1e3 * CHECK_PERIOD_S,
                            "writer_bound_s": WRITER_BOUND_S,
-                           "monitor_rt_priority": rt_priority,
+                           "monitor_rt_priority": rt_priority, "monitor_nice": NICE,
                            "transport": "udp only (SUBNET range, FASTDDS_BUILTIN_TRANSPORTS="
                                         "UDPv4)" if UDP_ONLY else
                                         "rmw_fastrtps LOCALHOST default: shared memory + UDP",
@@ -762,6 +763,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--transport", choices=("default", "udp"), default="default",
                         help="Fast DDS transports of every process: its default (shared "
                         "memory + UDP) or udp only (FASTDDS_BUILTIN_TRANSPORTS=UDPv4)")
+    parser.add_argument("--nice", type=int, default=0, metavar="N",
+                        help="run the monitor under nice -n N (negative: favoured by the "
+                        "scheduler without real-time priority; 0 = normal)")
     parser.add_argument("--keep", type=Path, default=None,
                         help="keep the node logs (and failed bags) in this folder")
     parser.add_argument("--resummarize", type=Path, default=None, metavar="FILE",
@@ -774,8 +778,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rewrote {args.resummarize}")
         return 1 if any(out[k]["losses"] for k in out["which"]) else 0
     sys.setswitchinterval(0.0002)
-    global UDP_ONLY
-    UDP_ONLY = args.transport == "udp"
+    global UDP_ONLY, NICE
+    UDP_ONLY, NICE = args.transport == "udp", args.nice
     out = run(trials=args.trials, seed=args.seed, which=args.which.split(","),
               domain_id=args.domain_id, watchdog_s=1e-3 * args.watchdog_ms,
               rt_priority=args.rt_priority, keep=args.keep,

@@ -97,13 +97,16 @@ class NodeProcess:
     """One of the package's executables in its own process (stdout+stderr to a log)."""
 
     def __init__(self, executable: str, params: dict[str, Any], *, log: Path | None = None,
-                 extra_args: Sequence[str] = (), rt_priority: int = 0,
+                 extra_args: Sequence[str] = (), rt_priority: int = 0, nice: int = 0,
                  python: bool = False) -> None:
-        """``executable``: a name in the virtualenv's bin/, or (``python``) a script path."""
+        """``executable``: a name in the virtualenv's bin/, or (``python``) a script path;
+        ``rt_priority``: under ``chrt -f``; ``nice``: under ``nice -n`` (negative: favoured)."""
         self.executable = executable
         self.log_path = log
         self._log = open(log, "w") if log is not None else subprocess.DEVNULL
         prefix = ["chrt", "-f", str(int(rt_priority))] if rt_priority else []
+        if nice:
+            prefix = ["nice", "-n", str(int(nice)), *prefix]
         program = [sys.executable, executable] if python else [str(BIN / executable)]
         self.proc = subprocess.Popen([*prefix, *program, *extra_args, *ros_args(params)],
                                      stdout=self._log, stderr=subprocess.STDOUT,
