@@ -631,7 +631,13 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
         procs["sim"] = NodeProcess("sim_node", SIM_PARAMS, log=work / "sim_0.log")
         for kind in which:
             if kind in ("optimizer", "sim"):
+                t_mon = time.monotonic()
                 procs["monitor"] = start_monitor(work / f"bag_{kind}", work / f"mon_{kind}.log")
+                # As in a monitor trial: this watcher must have matched the new monitor's
+                # publishers, or it misses the first kick's start (seen: a 30 s void).
+                wait_for(lambda: h.diag("kick_ros/monitor", t_mon), "the monitor's diagnostics",
+                         60.0)
+                time.sleep(SETTLE_S)
             for i in range(trials):
                 for attempt in range(MAX_ATTEMPTS):
                     h.forget_before(time.monotonic() - 60.0)
