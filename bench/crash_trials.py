@@ -50,7 +50,7 @@ the monitor's ``arm_timeout_s``) measures nothing about the kill: it is *void*, 
 and repeated (up to 20 times; then the trial is counted as abandoned). ``--rt-priority P``
 runs the monitor under ``chrt -f P``; ``--watchdog-ms`` sets its timeout; ``--transport udp``
 runs every process on Fast DDS's UDP transport only (no shared memory; needs the SUBNET
-discovery range, see :func:`run`); ``--keep DIR``
+discovery range: ``stress_monitor.isolate``); ``--keep DIR``
 keeps the node logs, the failed bags and what this watcher saw beside them.
 
 Prints one line per trial and the totals; writes ``results/reliability/crash_trials.json``.
@@ -608,13 +608,7 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
     global WATCHDOG_S, RT_PRIORITY, KEEP
     WATCHDOG_S, RT_PRIORITY, KEEP = watchdog_s, rt_priority, keep is not None
     MONITOR_PARAMS["watchdog_timeout_s"] = watchdog_s
-    isolate(domain_id)
-    if UDP_ONLY:
-        # Jazzy's rmw_fastrtps, at the LOCALHOST range, installs shared memory + UDP itself
-        # (FASTDDS_BUILTIN_TRANSPORTS and XML profiles are overridden): UDP only needs the
-        # SUBNET range (its own domain id keeps it apart). Inherited by every node.
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
-        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+    isolate(domain_id, udp_only=UDP_ONLY)
     rng = random.Random(seed)
     t_f = float(load_plan(DEFAULT_PLAN).t_f)
     if keep is not None:

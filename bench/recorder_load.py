@@ -201,8 +201,8 @@ def _recorder_child(bag: Path, args: Sequence[str]) -> int:
 
 
 def run(*, sim_seconds: float, rtf: float, domain_id: int, separate: bool = False,
-        sample_s: float = 1.0, progress=print) -> dict[str, Any]:
-    isolate(domain_id)
+        udp_only: bool = False, sample_s: float = 1.0, progress=print) -> dict[str, Any]:
+    isolate(domain_id, udp_only=udp_only)
     work = Path(tempfile.mkdtemp(prefix="kick_recorder_load_"))
     bag = work / "bag"
     crash = str(Path(__file__).resolve().parent / "crash_trials.py")
@@ -359,6 +359,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         default=ROOT / "results" / "reliability" / "recorder_load_rss.png")
     parser.add_argument("--separate-recorder", action="store_true",
                         help="record in a process of its own instead of the monitor's hook")
+    parser.add_argument("--transport", choices=("default", "udp"), default="default",
+                        help="rmw_fastrtps's LOCALHOST transports (shared memory + UDP), or "
+                        "UDP only (SUBNET range, FASTDDS_BUILTIN_TRANSPORTS=UDPv4)")
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["_recorder"]:
         split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
@@ -366,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _recorder_child(Path(own[own.index("--bag") + 1]), rest)
     args = parser.parse_args(argv)
     out = run(sim_seconds=args.sim_seconds, rtf=args.rtf, domain_id=args.domain_id,
-              separate=args.separate_recorder)
+              separate=args.separate_recorder, udp_only=args.transport == "udp")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1) + "\n")
     if args.png:

@@ -60,10 +60,15 @@ JOINTS = ("ankle", "knee", "hip")
 WAIT_S = 15.0            # hang guard for anything that should happen
 
 
-def isolate(domain_id: int) -> None:
-    """Use ``domain_id`` and localhost discovery for this process and its children."""
+def isolate(domain_id: int, *, udp_only: bool = False) -> None:
+    """Use ``domain_id`` and localhost discovery for this process and its children; with
+    ``udp_only`` the SUBNET range and Fast DDS over UDP alone instead: Jazzy's
+    rmw_fastrtps installs shared memory + UDP itself at the LOCALHOST range (overriding
+    ``FASTDDS_BUILTIN_TRANSPORTS`` and XML profiles); the domain id keeps runs apart."""
     os.environ["ROS_DOMAIN_ID"] = str(int(domain_id))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET" if udp_only else "LOCALHOST"
+    if udp_only:
+        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
 
 
 def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT_S) -> Any:
