@@ -479,6 +479,8 @@ def test_command_timeout_zeroes_the_torque_of_a_silent_commander():
         r.send([-0.4, 0.0, 0.0])
         wait_for(lambda: any(m.effort[0] == -0.4 for m in r.moving_states()), "the torque on")
         wait_for(lambda: r.last_diag().get("command_timeouts") == "1", "the command timeout")
+        # the diagnostics go out at the trip, the first zero-torque period after it
+        wait_for(lambda: any(m.effort[0] == 0.0 for m in r.moving_states()), "zero torque")
         efforts = [m.effort[0] for m in r.moving_states()]
         first_zero = efforts.index(0.0)
         assert set(efforts[:first_zero]) == {-0.4} and first_zero >= 40  # >= 40 ms of sim
