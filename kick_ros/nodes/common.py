@@ -51,8 +51,8 @@ from ..core.errors import ParameterError
 
 __all__ = [
     "COMMAND_QOS", "DIAGNOSTICS_QOS", "HARDWARE_ID", "LATCHED_QOS", "LEVELS", "STATE_QOS",
-    "ParamSpec", "ThrottledLog", "autostart", "declare_parameters", "diagnostic_array",
-    "diagnostic_status", "format_value", "read_parameters", "ros_arguments_error", "run_node",
+    "ParamSpec", "ReleasingLifecycleNode", "ThrottledLog", "autostart", "declare_parameters",
+    "diagnostic_array", "diagnostic_status", "format_value", "read_parameters", "ros_arguments_error", "run_node",
     "status_values", "steady_clock",
 ]
 
@@ -350,6 +350,23 @@ def ros_arguments_error(exc: BaseException) -> str:
         if line:
             text += f" (line {match.group(2)}: {line})"
     return " ".join(text.split())
+
+
+class ReleasingLifecycleNode(LifecycleNode):
+    """A ``LifecycleNode`` whose ``destroy_node()`` releases the rcl node at once.
+
+    rclpy 7's lifecycle state machine holds the node's handle and is left to the garbage
+    collector, so the rcl node (and, the last one of a context, its DDS participant) was
+    finalised whenever a collection happened to run: once, inside another node's
+    constructor, where Fast DDS's participant teardown then spun for minutes holding the
+    GIL (seen in test/test_bad_config.py on a fresh clone, under gdb).
+    """
+
+    def destroy_node(self) -> None:
+        super().destroy_node()
+        machine = getattr(self, "_state_machine", None)
+        if machine is not None:
+            machine.destroy_when_not_in_use()
 
 
 def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] | None = None,

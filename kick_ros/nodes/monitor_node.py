@@ -32,7 +32,7 @@ from typing import Any, Callable, Protocol, Sequence
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -42,8 +42,9 @@ from ..core.errors import ParameterError
 from ..safety import (STATE_JOINTS, Action, MonitorLimits, MonitorLogic, MonitorState, Reason,
                       TakeoffObserver)
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
-                     ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
-                     read_parameters, run_node, steady_clock)
+                     ReleasingLifecycleNode, ThrottledLog, declare_parameters,
+                     diagnostic_array, diagnostic_status, read_parameters, run_node,
+                     steady_clock)
 
 __all__ = ["MonitorNode", "PARAMS", "Recorder", "main"]
 
@@ -97,7 +98,7 @@ class Recorder(Protocol):
 RecorderFactory = Callable[["MonitorNode"], Recorder]
 
 
-class MonitorNode(LifecycleNode):
+class MonitorNode(ReleasingLifecycleNode):
     """The safety monitor (see the module docstring).
 
     Args:

@@ -37,7 +37,7 @@ from typing import Any, Sequence
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -49,8 +49,9 @@ from ..core.errors import KickError, ParameterError
 from ..core.model import joint_from_absolute
 from ..core.params import RobotParams
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
-                     ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
-                     read_parameters, run_node, steady_clock)
+                     ReleasingLifecycleNode, ThrottledLog, declare_parameters,
+                     diagnostic_array, diagnostic_status, read_parameters, run_node,
+                     steady_clock)
 from .messages import (clock_msg, initial_phi_from_plan_msg, joint_state_msg, leg_markers,
                        time_msg, wrench_msg)
 from .robot_params import ROBOT_PREFIX, robot_params_for
@@ -114,7 +115,7 @@ PARAMS: tuple[ParamSpec, ...] = (
 )
 
 
-class SimNode(LifecycleNode):
+class SimNode(ReleasingLifecycleNode):
     """The simulated leg (see the module docstring).
 
     Args:
