@@ -38,6 +38,7 @@ from kick_ros.core.compare import run_method  # noqa: E402
 from kick_ros.core.de import optimize  # noqa: E402
 from kick_ros.core.design import find_config_file, load_preset  # noqa: E402
 from kick_ros.core.optimize_run import KickEvaluator, recheck_candidates  # noqa: E402
+from rows_csv import write_rows  # noqa: E402  (bench/, the script's folder)
 
 ALL = ("de-paper", "de-c05", "cma", "scipy-de", "de-paper-tol")
 
@@ -111,12 +112,7 @@ def main() -> int:
     print()
     tables(rows, args.cases.split(","), args.methods.split(","), args.seeds, args.budget, args.alpha)
     if args.csv:
-        args.csv.parent.mkdir(parents=True, exist_ok=True)
-        with args.csv.open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        print(f"\nwrote {args.csv}")
+        write_rows(args.csv, rows)
     return 0
 
 

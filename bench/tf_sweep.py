@@ -24,6 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 from kick_ros.core.design import find_config_file, load_preset  # noqa: E402
 from kick_ros.core.optimize_run import run_optimize  # noqa: E402
+from rows_csv import write_rows  # noqa: E402  (bench/, the script's folder)
 
 
 def seeds_arg(text: str) -> list[int]:
@@ -71,12 +72,7 @@ def main() -> int:
           f"exact budget {base.exact_budget}), seeds {args.seeds[0]}-{args.seeds[-1]}")
     print_table(rows, args.cases.split(","))
     if args.csv:
-        args.csv.parent.mkdir(parents=True, exist_ok=True)
-        with args.csv.open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        print(f"\nwrote {args.csv}")
+        write_rows(args.csv, rows)
     if args.png:
         plot(rows, args.png)
     return 0
