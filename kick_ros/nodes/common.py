@@ -52,8 +52,8 @@ from ..core.errors import ParameterError
 __all__ = [
     "COMMAND_QOS", "DIAGNOSTICS_QOS", "HARDWARE_ID", "LATCHED_QOS", "LEVELS", "STATE_QOS",
     "ParamSpec", "ReleasingLifecycleNode", "ThrottledLog", "autostart", "declare_parameters",
-    "diagnostic_array", "diagnostic_status", "format_value", "read_parameters", "ros_arguments_error", "run_node",
-    "status_values", "steady_clock",
+    "diagnostic_array", "diagnostic_status", "format_value", "read_parameters",
+    "ros_arguments_error", "run_node", "status_values", "steady_clock",
 ]
 
 #: ``DiagnosticStatus.hardware_id`` of everything about the leg.
