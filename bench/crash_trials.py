@@ -463,8 +463,7 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
 
     bag = work / f"bag_{i}"
     h.reset_sim()
-    t_start = time.monotonic()
-    h.forget_before(t_start - 1.0)       # the bag can hold nothing older than its monitor
+    t_start = time.monotonic()           # the bag can hold nothing older than its monitor
     mon = start_monitor(bag, work / f"mon_{i}.log")
     t0 = time.monotonic()
     wait_for(lambda: h.diag("kick_ros/monitor", t0), "the monitor's diagnostics", 60.0)
