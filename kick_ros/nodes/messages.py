@@ -35,7 +35,8 @@ from ..core.plan import KickPlan
 
 __all__ = [
     "PLAN_JOINTS", "STATE_JOINTS", "WALL_FRAME", "TrajectoryArrays", "clock_msg",
-    "command_msg", "duration_msg", "duration_s", "initial_phi_from_plan_msg", "joint_state_msg",
+    "command_msg", "duration_msg", "duration_s", "held_profile_from_msg", "held_trajectory_msg",
+    "initial_phi_from_plan_msg", "joint_state_msg",
     "leg_markers", "message_class", "plan_sample_times", "plan_to_trajectory_msg",
     "stamp_ns", "time_msg", "trajectory_arrays", "trajectory_msg", "wrench_msg",
 ]
@@ -288,3 +289,51 @@ def message_class(type_name: str) -> type:
         return getattr(module, parts[2])
     except (ImportError, AttributeError):
         raise ValueError(f"message type {type_name!r}: not installed") from None
+
+
+# ------------------------------------------------------------------ timed execution
+def held_trajectory_msg(times_s: Sequence[float], efforts_nm: np.ndarray, *,
+                        start_ns: int = 0) -> JointTrajectory:
+    """A held-effort ``JointTrajectory`` (``/kick/trajectory_request``,
+    ``/kick/timed_trajectory``): joints ankle, knee, hip, point k's ``effort`` held from its
+    ``time_from_start`` to the next point's, header stamp = the start on the actuators'
+    clock (ns). No positions: it is a torque plan, not a motion."""
+    times = np.asarray(times_s, dtype=float)
+    ns = np.round(times * _NS).astype(np.int64)
+    if times.ndim != 1 or times.size < 2 or np.any(np.diff(ns) <= 0) or ns[0] < 0:
+        raise PlanError("held trajectory: times must start >= 0 and strictly increase")
+    msg = JointTrajectory()
+    msg.header.stamp = time_msg(start_ns)
+    msg.joint_names = list(PLAN_JOINTS)
+    for k in range(times.size):
+        pt = JointTrajectoryPoint()
+        pt.effort = [float(v) for v in efforts_nm[k]]
+        pt.time_from_start = Duration(sec=int(ns[k] // _NS), nanosec=int(ns[k] % _NS))
+        msg.points.append(pt)
+    return msg
+
+
+def held_profile_from_msg(msg: Any, *, start_s: float | None = None) -> Any:
+    """The :class:`kick_ros.actuator.HeldProfile` of a held-effort ``JointTrajectory``
+    (start = its header stamp unless ``start_s`` is given). Raises PlanError naming what is
+    wrong (joint names, a missing or non-finite effort, times not increasing)."""
+    from ..actuator import HeldProfile, ProfileError
+
+    names = list(msg.joint_names)
+    if names != list(PLAN_JOINTS):
+        raise PlanError(f"joint_names {names}: expected {list(PLAN_JOINTS)}")
+    n = len(msg.points)
+    times = np.zeros(n)
+    efforts = np.zeros((n, 3))
+    for k, pt in enumerate(msg.points):
+        if pt.time_from_start.nanosec >= _NS:
+            raise PlanError(f"points[{k}].time_from_start.nanosec >= 1e9")
+        times[k] = duration_s(pt.time_from_start)
+        if len(pt.effort) != 3:
+            raise PlanError(f"points[{k}].effort: {len(pt.effort)} values, expected 3")
+        efforts[k] = list(pt.effort)
+    start = stamp_ns(msg.header.stamp) * 1e-9 if start_s is None else float(start_s)
+    try:
+        return HeldProfile(start, times, efforts)
+    except ProfileError as exc:
+        raise PlanError(str(exc)) from None

@@ -127,6 +127,21 @@ class SimSchedule:
             return self._capped(1)
         return 0
 
+    def release(self, now_s: float) -> bool:
+        """Start the kick without a command (a timed plan arrived): HELD -> RUNNING; in
+        lockstep the sim then runs free, the plan's torques coming from the actuator clock.
+        False when not HELD."""
+        if self.mode is not SimMode.HELD:
+            return False
+        self._start(now_s)
+        return True
+
+    def next_due_s(self) -> float | None:
+        """Wall time (s) at which the next period falls due when running paced, else None."""
+        if self.mode is not SimMode.RUNNING or self.lockstep:
+            return None
+        return self._anchor_wall + (self.k + 1 - self._anchor_k) / (self.rtf * self.rate_hz)
+
     def on_tick(self, now_s: float) -> int:
         """A wall-clock tick: periods to integrate now."""
         if self.mode is not SimMode.RUNNING:

@@ -13,6 +13,9 @@ topic                              type                            notes
 sub ``/effort_controller/commands`` std_msgs/Float64MultiArray     [ankle, knee, hip] N m,
                                                                    held (zero-order hold)
 sub ``/kick/plan``                 trajectory_msgs/JointTrajectory point 0 = initial posture
+sub ``/kick/timed_trajectory``     trajectory_msgs/JointTrajectory the monitor's approved plan,
+                                                                   executed by sim time
+sub ``/kick/monitor_heartbeat``    std_msgs/Header                 the monitor is alive
 pub ``/clock``                     rosgraph_msgs/Clock             after every period
 pub ``/joint_states``              sensor_msgs/JointState          ankle, knee, hip, rail
 pub ``/toe_force/wrench``          geometry_msgs/WrenchStamped     frame wall, x = f_T, y = f_N
@@ -23,6 +26,12 @@ pub ``/diagnostics``               diagnostic_msgs/DiagnosticArray status ``kick
 Services ``/sim_node/reset`` (std_srvs/Trigger) and ``/sim_node/pause`` (std_srvs/SetBool,
 true = pause). Parameters: :data:`PARAMS` (config/sim_node.yaml); docs/nodes.md.
 
+Timed execution: a plan on ``/kick/timed_trajectory`` is applied by sim time, period by
+period, by :class:`kick_ros.actuator.TimedTorqueExecutor` (the class the leg's motor bridge
+runs): a late message cannot shift a torque in time. At ``real_time_factor > 0`` the
+per-period work (taking commands, plans and heartbeats, stepping, publishing the state) runs
+on a thread of its own that takes the messages directly, not behind executor callbacks.
+
 Stamps are sim time, ``k / publish_rate_hz`` for the state after period k, in integer
 nanoseconds; the toe force is the force at that instant (0 when the toe is free), the
 joint efforts the torque applied over the period that just ended. The node does not use
@@ -31,6 +40,7 @@ sim time itself: it is the source.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from typing import Any, Sequence
 
@@ -40,11 +50,12 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from ..actuator import TimedTorqueExecutor
 from ..core.errors import KickError, ParameterError
 from ..core.model import joint_from_absolute
 from ..core.params import RobotParams
@@ -52,8 +63,8 @@ from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, Param
                      ReleasingLifecycleNode, ThrottledLog, declare_parameters,
                      diagnostic_array, diagnostic_status, read_parameters, run_node,
                      steady_clock)
-from .messages import (clock_msg, initial_phi_from_plan_msg, joint_state_msg, leg_markers,
-                       time_msg, wrench_msg)
+from .messages import (clock_msg, held_profile_from_msg, initial_phi_from_plan_msg,
+                       joint_state_msg, leg_markers, time_msg, wrench_msg)
 from .robot_params import ROBOT_PREFIX, robot_params_for
 from .sim_logic import CommandTimeout, SimMode, SimSchedule, check_command
 
@@ -63,6 +74,8 @@ NODE_NAME = "sim_node"
 DIAGNOSTIC_NAME = "kick_ros/sim_node"
 COMMAND_TOPIC = "/effort_controller/commands"
 PLAN_TOPIC = "/kick/plan"
+TIMED_TOPIC = "/kick/timed_trajectory"
+HEARTBEAT_TOPIC = "/kick/monitor_heartbeat"
 JOINT_STATE_TOPIC = "/joint_states"
 WRENCH_TOPIC = "/toe_force/wrench"
 CLOCK_TOPIC = "/clock"
@@ -72,6 +85,8 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 TICK_S = 0.001
 #: Wall time one tick may spend integrating while running free, s (> TICK_S).
 FREE_RUN_BUDGET_S = 0.004
+#: Longest sleep of the real-time stepping thread, s (it polls its messages at least this often).
+LOOP_POLL_S = 0.001
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("autostart", True, "configure and activate on start; false waits for lifecycle "
@@ -88,7 +103,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("command_timeout_s", 0.05, "wall time without a command after which a held "
               "non-zero torque drops to zero, as a motor driver's own command timeout does "
               "(the monitor's watchdog cuts first; this covers a dead or silent monitor); "
-              "0 = hold forever", "s", (0.0, 10.0)),
+              "during a timed plan, the wall time without a monitor heartbeat after which the "
+              "plan is cancelled (zero torque); 0 = never", "s", (0.0, 10.0)),
     ParamSpec("hold_until_command", True, "after activation and reset, keep sim time at 0 "
               "(leg at rest, in equilibrium) until the first non-zero command"),
     ParamSpec("initial_phi_rad", [1.2, -0.6, 0.6], "absolute initial body angles phi_1..phi_3 "
@@ -135,7 +151,17 @@ class SimNode(ReleasingLifecycleNode):
         self.params: RobotParams | None = None
         self.plan_phi: np.ndarray | None = None
         self.tau = (0.0, 0.0, 0.0)
+        self.applied = (0.0, 0.0, 0.0)  # torque over the period that just ended
         self.command_timeout = CommandTimeout(0.0)  # the parameter's, from configure on
+        self.timed = TimedTorqueExecutor(heartbeat_timeout_s=0.0)
+        self.timed_rejected = 0
+        self.heartbeats = 0
+        # the stepping thread (real time) and the executor's callbacks share the state
+        self._lock = threading.RLock()
+        self._loop: threading.Thread | None = None
+        self._loop_stop = threading.Event()
+        self._taker: Any = None
+        self._takes: list[tuple[Any, Any]] = []
         self.commands_received = 0
         self.commands_rejected: dict[str, int] = {}
         self.foreign_publishers: list[str] = []
@@ -165,6 +191,7 @@ class SimNode(ReleasingLifecycleNode):
                                     hold_until_command=v["hold_until_command"],
                                     stop_time_s=v["stop_time_s"])
         self.command_timeout = CommandTimeout(v["command_timeout_s"])
+        self.timed = TimedTorqueExecutor(heartbeat_timeout_s=v["command_timeout_s"])
         self._marker_every = (max(1, int(round(self.rate / v["marker_rate_hz"])))
                               if v["marker_rate_hz"] > 0.0 else 0)
         self._allowed = set(v["allowed_commanders"])
@@ -176,9 +203,21 @@ class SimNode(ReleasingLifecycleNode):
             "markers": self.create_publisher(MarkerArray, MARKER_TOPIC, STATE_QOS),
             "diag": self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS),
         }
-        self._entities = [
-            self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
-                                     COMMAND_QOS),
+        actuator_inputs = ((Float64MultiArray, COMMAND_TOPIC, self._on_command),
+                           (JointTrajectory, TIMED_TOPIC, self._on_timed),
+                           (Header, HEARTBEAT_TOPIC, self._on_heartbeat))
+        self._entities = []
+        if self.schedule.lockstep:  # each period waits for a command: executor callbacks
+            self._entities += [self.create_subscription(t, name, cb, COMMAND_QOS)
+                               for t, name, cb in actuator_inputs]
+        else:  # real time: the stepping thread takes them itself (see _run_loop)
+            from rclpy.node import Node
+            self._taker = Node(f"{NODE_NAME}_actuator", context=self.context,
+                               start_parameter_services=False, enable_rosout=False)
+            self._takes = [(self._taker.create_subscription(t, name, _never_called,
+                                                            COMMAND_QOS), cb)
+                           for t, name, cb in actuator_inputs]
+        self._entities += [
             self.create_subscription(JointTrajectory, PLAN_TOPIC, self._on_plan, LATCHED_QOS),
             self.create_service(Trigger, "~/reset", self._srv_reset),
             self.create_service(SetBool, "~/pause", self._srv_pause),
@@ -197,13 +236,19 @@ class SimNode(ReleasingLifecycleNode):
         wall = steady_clock()
         v = self.values
         self._timers = [
-            self.create_timer(TICK_S, self._on_tick, clock=wall),
             self.create_timer(1.0 / v["idle_publish_rate_hz"], self._on_idle, clock=wall),
             self.create_timer(1.0 / v["diagnostics_rate_hz"], self.publish_diagnostics,
                               clock=wall),
             self.create_timer(v["publisher_check_period_s"], self._check_publishers,
                               clock=wall),
         ]
+        if self._taker is None:
+            self._timers.append(self.create_timer(TICK_S, self._on_tick, clock=wall))
+        else:
+            self._loop_stop.clear()
+            self._loop = threading.Thread(target=self._run_loop, name="sim_node_steps",
+                                          daemon=True)
+            self._loop.start()
         self.get_logger().info(f"active: {self._mode_text()}")
         return TransitionCallbackReturn.SUCCESS
 
@@ -226,7 +271,23 @@ class SimNode(ReleasingLifecycleNode):
         self._destroy_entities()
         return TransitionCallbackReturn.SUCCESS
 
+    def destroy_node(self) -> None:
+        """Stop the stepping thread and release its node, then destroy this one."""
+        self._active = False
+        self._destroy_timers()
+        if self._taker is not None:
+            taker, self._taker, self._takes = self._taker, None, []
+            try:
+                taker.destroy_node()
+            except Exception:  # the context may already be going down
+                pass
+        super().destroy_node()
+
     def _destroy_timers(self) -> None:
+        self._loop_stop.set()
+        if self._loop is not None and self._loop is not threading.current_thread():
+            self._loop.join(timeout=2.0)
+        self._loop = None
         for timer in self._timers:
             self.destroy_timer(timer)
         self._timers = []
@@ -240,6 +301,12 @@ class SimNode(ReleasingLifecycleNode):
         for pub in self._pubs.values():
             self.destroy_publisher(pub)
         self._entities, self._pubs = [], {}
+        if self._taker is not None:
+            taker, self._taker, self._takes = self._taker, None, []
+            try:
+                taker.destroy_node()
+            except Exception:  # the context may already be going down
+                pass
 
     # ------------------------------------------------------------------ state
     @property
@@ -270,11 +337,13 @@ class SimNode(ReleasingLifecycleNode):
         phi = self.plan_phi if self.plan_phi is not None else np.asarray(
             self.values["initial_phi_rad"])
         source = "plan point 0" if self.plan_phi is not None else "initial_phi_rad"
-        self.stepper.reset(phi)
-        self.tau = (0.0, 0.0, 0.0)
-        self.command_timeout.clear()
-        self.schedule.reset(time.monotonic())
-        self.publish_state()
+        with self._lock:
+            self.stepper.reset(phi)
+            self.tau = self.applied = (0.0, 0.0, 0.0)
+            self.command_timeout.clear()
+            self.timed.release()
+            self.schedule.reset(time.monotonic())
+            self.publish_state()
         self.publish_diagnostics()
         return f"reset to {source} phi = {[round(float(p), 6) for p in phi]} rad, t = 0"
 
@@ -284,8 +353,11 @@ class SimNode(ReleasingLifecycleNode):
         assert self.schedule is not None
         k0, done = self.schedule.k, 0
         for _ in range(n):
+            k = k0 + done
+            timed = self.timed.torque(k * self.dt, (k + 1) * self.dt)
+            self.applied = self.tau if timed is None else timed
             try:
-                self.stepper.advance(self.dt, self.tau)
+                self.stepper.advance(self.dt, self.applied)
             except KickError as exc:
                 self.get_logger().error(f"integration failed, pausing: {exc}")
                 self.schedule.stepped(done, time.monotonic())
@@ -304,12 +376,7 @@ class SimNode(ReleasingLifecycleNode):
         due again at once, then let the other callbacks in)."""
         if not (self._active and self.schedule is not None):
             return
-        if self.command_timeout.tick(time.monotonic()):
-            self.tau = (0.0, 0.0, 0.0)
-            self.get_logger().warning(
-                f"{COMMAND_TOPIC}: no command for {self.command_timeout.timeout_s * 1e3:g} ms: "
-                "zero torque held until the next command")
-            self.publish_diagnostics()
+        self._check_timeouts(time.monotonic())
         n = self.schedule.on_tick(time.monotonic())
         if not self.schedule.free_running:
             if n:
@@ -322,6 +389,50 @@ class SimNode(ReleasingLifecycleNode):
                 break
             n = self.schedule.on_tick(time.monotonic())
 
+    def _check_timeouts(self, now_s: float) -> None:
+        """The actuator side's own timeouts, on the steady clock: a held command without a
+        new one, a timed plan without the monitor's heartbeat."""
+        if self.command_timeout.tick(now_s):
+            self.tau = (0.0, 0.0, 0.0)
+            self.get_logger().warning(
+                f"{COMMAND_TOPIC}: no command for {self.command_timeout.timeout_s * 1e3:g} ms: "
+                "zero torque held until the next command")
+            self.publish_diagnostics()
+        if self.timed.check(now_s):
+            self.get_logger().warning(f"{TIMED_TOPIC}: plan cancelled, zero torque: "
+                                      f"{self.timed.cancel_reason}")
+            self.publish_diagnostics()
+
+    def _run_loop(self) -> None:
+        """Real time: take the actuator inputs, check the timeouts, integrate the periods
+        that are due, sleep until the next one (at most LOOP_POLL_S); nothing else runs on
+        this thread, so a period is not held up behind other callbacks."""
+        try:
+            while not self._loop_stop.is_set() and self.context.ok():
+                with self._lock:
+                    now = time.monotonic()
+                    for sub, callback in self._takes:
+                        while True:
+                            with sub.handle:
+                                got = sub.handle.take_message(sub.msg_type, False)
+                            if got is None:
+                                break
+                            callback(got[0])
+                    if self._active and self.schedule is not None:
+                        self._check_timeouts(now)
+                        n = self.schedule.on_tick(time.monotonic())
+                        if n:
+                            self._step(n)
+                        due = self.schedule.next_due_s()
+                    else:
+                        due = None
+                wait = LOOP_POLL_S if due is None else due - time.monotonic()
+                if wait > 0.0:
+                    time.sleep(min(wait, LOOP_POLL_S))
+        except Exception as exc:  # noqa: BLE001  (reported; the timers keep the node visible)
+            if self.context.ok():
+                self.get_logger().error(f"stepping thread stopped: {exc!r}")
+
     # ------------------------------------------------------------------ publishing
     def publish_state(self, k: int | None = None) -> None:
         """Joint states, toe wrench, /clock (in that order) after period ``k`` (default: the
@@ -333,7 +444,7 @@ class SimNode(ReleasingLifecycleNode):
         x = self.stepper.state
         theta, rail, dtheta, drail = joint_from_absolute(x[:4], x[4:8])
         f_t, f_n = self.stepper.toe_force
-        self._pubs["js"].publish(joint_state_msg(ns, theta, rail, dtheta, drail, self.tau))
+        self._pubs["js"].publish(joint_state_msg(ns, theta, rail, dtheta, drail, self.applied))
         self._pubs["wrench"].publish(wrench_msg(ns, f_t, f_n))
         self._pubs["clock"].publish(clock_msg(ns))
         self.published += 1
@@ -342,9 +453,10 @@ class SimNode(ReleasingLifecycleNode):
                                                       in_contact=self.stepper.in_contact))
 
     def _on_idle(self) -> None:
-        if self._active and self.schedule is not None and self.schedule.mode is not \
-                SimMode.RUNNING:
-            self.publish_state()
+        with self._lock:
+            if self._active and self.schedule is not None and self.schedule.mode is not \
+                    SimMode.RUNNING:
+                self.publish_state()
 
     def publish_diagnostics(self) -> None:
         """Publish the simulator's status on /diagnostics now."""
@@ -361,7 +473,7 @@ class SimNode(ReleasingLifecycleNode):
             "real_time_factor": s.rtf,
             "measured_real_time_factor": s.measured_rtf(now),
             "lockstep_timeouts": s.timeouts,
-            "applied_torque_nm": list(self.tau),
+            "applied_torque_nm": list(self.applied),
             "command_timeout_s": self.command_timeout.timeout_s,
             "command_timeouts": self.command_timeout.timeouts,
             "commands_received": self.commands_received,
@@ -374,6 +486,9 @@ class SimNode(ReleasingLifecycleNode):
             else "initial_phi_rad",
             "foreign_publishers": list(self.foreign_publishers),
             "foreign_command_policy": self.values["foreign_command_policy"],
+            "heartbeats": self.heartbeats,
+            "timed_rejected": self.timed_rejected,
+            **self.timed.status(),
         }
         for reason, n in sorted(self.commands_rejected.items()):
             values[f"rejected: {reason}"] = n
@@ -384,6 +499,9 @@ class SimNode(ReleasingLifecycleNode):
                        + ("; commands ignored, zero torque" if self._reject_foreign else ""))
         elif not self._active:
             level, message = "WARN", "inactive"
+        elif self.timed.heartbeat_timeouts and self.timed.state.value == "cancelled":
+            level, message = "WARN", (f"{self._mode_text()}; timed plan cancelled: "
+                                      f"{self.timed.cancel_reason}")
         elif self.command_timeout.tripped:
             level, message = "WARN", (f"{self._mode_text()}; command timeout: zero torque held "
                                       "until the next command")
@@ -414,6 +532,7 @@ class SimNode(ReleasingLifecycleNode):
             self._reject("foreign publisher", f"ignored while {', '.join(self.foreign_publishers)}"
                          f" publish(es) on {COMMAND_TOPIC} (zero torque held)")
             return
+        self.timed.release()  # a direct command (the monitor's zeros, a stream) takes over
         self.tau = tau
         self.command_timeout.command(tau, time.monotonic())
         was_held = self.schedule.mode is SimMode.HELD
@@ -423,6 +542,35 @@ class SimNode(ReleasingLifecycleNode):
             self.publish_diagnostics()
         if n:
             self._step(n)
+
+    def _on_timed(self, msg: JointTrajectory) -> None:
+        """An approved plan from the monitor: execute it by sim time (no points = cancel)."""
+        if not self._active or self.schedule is None:
+            return
+        now = time.monotonic()
+        if not msg.points:
+            if self.timed.cancel("cancelled by the monitor"):
+                self.get_logger().info(f"{TIMED_TOPIC}: plan cancelled, zero torque")
+            return
+        start = None if (msg.header.stamp.sec or msg.header.stamp.nanosec) else self.k * self.dt
+        try:
+            profile = held_profile_from_msg(msg, start_s=start)
+        except KickError as exc:
+            self.timed_rejected += 1
+            self._throttle.warning(f"{TIMED_TOPIC}:bad", f"{TIMED_TOPIC}: rejected: {exc}")
+            return
+        self.tau = (0.0, 0.0, 0.0)
+        self.command_timeout.clear()
+        self.timed.load(profile, now)
+        self.schedule.release(now)
+        self.get_logger().info(
+            f"{TIMED_TOPIC}: executing {len(msg.points)} points from sim time "
+            f"{profile.start_s:.6f} s to {profile.end_s:.6f} s (now {self.k * self.dt:.6f} s)")
+        self.publish_diagnostics()
+
+    def _on_heartbeat(self, msg: Header) -> None:
+        self.heartbeats += 1
+        self.timed.heartbeat(time.monotonic())
 
     def _on_plan(self, msg: JointTrajectory) -> None:
         try:
@@ -468,7 +616,8 @@ class SimNode(ReleasingLifecycleNode):
         if not self._active or self.schedule is None:
             response.success, response.message = False, "node inactive: activate it first"
             return response
-        changed = self.schedule.pause(bool(request.data), time.monotonic())
+        with self._lock:
+            changed = self.schedule.pause(bool(request.data), time.monotonic())
         response.success = True
         response.message = (("paused" if request.data else "resumed") if changed else
                             "unchanged") + f": {self._mode_text()}"
@@ -483,9 +632,14 @@ class SimNode(ReleasingLifecycleNode):
                 "lockstep_timeouts": None if s is None else s.timeouts,
                 "command_timeouts": self.command_timeout.timeouts,
                 "commands_received": self.commands_received,
+                "heartbeats": self.heartbeats, **self.timed.status(),
                 "commands_rejected": dict(self.commands_rejected),
                 "foreign_publishers": list(self.foreign_publishers),
                 "contacts": None if self.stepper is None else int(self.stepper.contacts)}
+
+
+def _never_called(_: Any) -> None:  # pragma: no cover  (the stepping thread takes them)
+    raise AssertionError("the real-time inputs are taken by the stepping thread, not spun")
 
 
 def _warm_up(stepper: Any, dt: float) -> None:
