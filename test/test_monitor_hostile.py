@@ -19,6 +19,7 @@ logic's own integrator.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -343,9 +344,18 @@ class MonitorMachine(RuleBasedStateMachine):
             assert klass is None
             clamped = tuple(min(max(v, -lim), lim)
                             for v, lim in zip(payload, LIMITS.torque_limit_nm))
-            assert action.publish == clamped
+            if action.scaled:   # scaled down by one factor < 1 to fit the budget left
+                f = max(abs(a) / abs(b) for a, b in zip(action.publish, clamped) if b)
+                assert 0.0 <= f < 1.0
+                assert action.publish == pytest.approx(tuple(f * v for v in clamped),
+                                                       rel=1e-12, abs=1e-300)
+            else:
+                assert action.publish == clamped
             assert all(math.copysign(1, a) == math.copysign(1, b)
                        for a, b in zip(action.publish, clamped))      # -0.0 stays -0.0
+            # the forwarding rule: held for the whole horizon, it fits in the budget left
+            power = sum(v * v for v in action.publish)
+            assert power * LIMITS.hold_horizon_s <= self.logic.budget.left * (1 + REL) + 1e-15
             self.t_last_cmd = self.steady.t
 
     @rule()
@@ -466,8 +476,10 @@ def test_the_budget_deadline_is_known_and_a_check_there_cuts_with_no_overshoot()
     # command at the limit overshot "budget + one period at the limit". The logic now says
     # when the held command will have spent the budget, and a check at that instant cuts
     # (before: not until the integral was strictly past the budget).
+    # (lockstep limits: the command is held one check period, so it is not scaled down)
     steady, sim = Clock(0.0), Clock(0.0)
-    logic = MonitorLogic(LIMITS, steady_clock=steady, budget_clock=sim)
+    logic = MonitorLogic(dataclasses.replace(LIMITS, hold_time_scale=0.0), steady_clock=steady,
+                         budget_clock=sim)
     assert logic.on_plan(**PLANS["good"]).ok
     assert logic.on_joint_state(STATE_NAMES, [*POSTURE, 0.5]).ok
     assert logic.arm().ok and logic.budget_check_in() is None          # nothing held yet

@@ -74,7 +74,10 @@ def test_default_limits_are_the_papers_budget():
     assert lim.budget == pytest.approx(0.12 * 1.1)
     assert lim.torque_limit_nm == (10.0, 10.0, 10.0)
     assert lim.watchdog_timeout_s == 0.010
-    assert lim.overshoot_bound == pytest.approx(0.001 * 300.0)
+    assert lim.overshoot_bound == 0.0
+    assert lim.hold_horizon_s == pytest.approx(0.010 + 0.05 + 0.001)     # watchdog + actuator
+    assert MonitorLimits(hold_time_scale=0.0).hold_horizon_s == 0.001   # lockstep: one period
+    assert MonitorLimits(hold_time_scale=2.0).hold_horizon_s == pytest.approx(0.122)
     assert lim.tick_period_s == pytest.approx(0.001)
 
 
@@ -306,7 +309,7 @@ def test_wrench_must_be_finite():
 
 # ----------------------------------------------------------------------------- forwarding
 def test_commands_are_forwarded_only_while_armed():
-    logic, clock = make_logic()
+    logic, clock = make_logic(alpha_n2m2s=100.0)       # a budget the rule never scales for
     ready(logic)
     assert logic.on_command([1.0, 2.0, 3.0]).reason is Reason.NOT_ARMED
     assert logic.on_command([1.0, 2.0]).reason is Reason.WRONG_LENGTH   # counted, no fault
@@ -358,23 +361,26 @@ def _stream(logic, clock, tau, n, dt=DT):
     return out
 
 
-def test_budget_exhaustion_exactly_at_the_right_integral():
-    # |tau|^2 = 1 N^2 m^2, commands every DT: after k commands the integral charged at the
-    # (k+1)-th is k DT. Budget 10.5 DT: the 11th command is still forwarded (10 DT spent),
-    # the 12th finds 11 DT > budget and faults.
-    logic, clock = armed(alpha_n2m2s=10.5 * DT, budget_tolerance=0.0)
-    actions = _stream(logic, clock, [1.0, 0.0, 0.0], 12)
-    assert all(a.ok for a in actions[:11])
-    assert actions[11].reason is Reason.BUDGET_EXHAUSTED and actions[11].publish == ZERO
-    assert logic.budget.used == pytest.approx(11 * DT, rel=1e-12)
-    assert logic.budget.used - logic.budget.budget <= logic.limits.overshoot_bound
-    clock.advance(1.0)                                 # nothing is charged once zeros are out
-    logic.tick()
-    assert logic.budget.used == pytest.approx(11 * DT, rel=1e-12)
+def test_a_command_that_would_overspend_in_one_period_is_scaled_to_the_rest():
+    # Lockstep limits (held one period, DT): |tau|^2 = 1 N^2 m^2 every DT, budget 10.5 DT.
+    # Commands 1-10 fit; the 11th, held DT, would spend 1 DT of the 0.5 DT left: it is
+    # scaled by sqrt(0.5), and held its period it spends exactly the rest.
+    logic, clock = armed(alpha_n2m2s=10.5 * DT, budget_tolerance=0.0, hold_time_scale=0.0,
+                         check_period_s=DT)
+    actions = _stream(logic, clock, [1.0, 0.0, 0.0], 11)
+    assert all(a.ok for a in actions)
+    assert [a.scaled for a in actions] == [False] * 10 + [True]
+    assert actions[10].publish[0] == pytest.approx(math.sqrt(0.5), rel=1e-9)
+    clock.advance(DT)                                  # its period is over: the check cuts
+    assert logic.tick().reason is Reason.BUDGET_EXHAUSTED
+    assert logic.budget.used == pytest.approx(10.5 * DT, rel=1e-9)
+    assert logic.budget.used <= logic.budget.budget * (1 + 1e-12)
+    assert logic.commands_scaled == 1
 
 
 def test_budget_spent_exactly_refuses_torque_but_not_zeros():
-    logic, clock = armed(alpha_n2m2s=10 * DT, budget_tolerance=0.0)
+    logic, clock = armed(alpha_n2m2s=10 * DT, budget_tolerance=0.0, hold_time_scale=0.0,
+                         check_period_s=DT)
     assert all(a.ok for a in _stream(logic, clock, [0.0, 1.0, 0.0], 10))
     zero = _stream(logic, clock, [0.0, 0.0, 0.0], 1)[0]      # 10 DT == budget: zeros pass
     assert zero.ok and logic.budget.used == 10 * DT and logic.state is MonitorState.ARMED
@@ -383,7 +389,10 @@ def test_budget_spent_exactly_refuses_torque_but_not_zeros():
 
 
 def test_budget_exhausted_by_a_held_command_is_caught_by_the_check():
-    lim = dict(alpha_n2m2s=0.05, budget_tolerance=0.0, watchdog_timeout_s=1.0)
+    # lockstep limits: a check period at the limit spends 0.3, the budget is 0.05; the rule
+    # scales the command, the held command is then cut by the check when it is spent
+    lim = dict(alpha_n2m2s=0.05, budget_tolerance=0.0, watchdog_timeout_s=1.0,
+               hold_time_scale=0.0, check_period_s=DT)
     logic, clock = armed(**lim)
     clock.advance(DT)
     assert logic.on_command([10.0, 10.0, 10.0]).ok           # 300 N^2 m^2: 0.05 in 1/6000 s
@@ -484,7 +493,7 @@ def test_estop_while_disarmed_latches_too():
 
 
 def test_status_values_level_message_and_summary():
-    logic, clock = armed()
+    logic, clock = armed(hold_time_scale=0.0)
     clock.advance(DT)
     logic.on_command([20.0, 0.0, 0.0])
     clock.advance(DT)

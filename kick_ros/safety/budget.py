@@ -1,17 +1,24 @@
 """The torque budget: ``J = int sum_i tau_i^2 dt`` of planned and of forwarded torques.
 
+Forwarding rule (the bound that does not depend on the scheduler): the monitor never
+forwards a command whose power, held for the longest time it can stay applied before
+anything stops it (:attr:`kick_ros.safety.limits.MonitorLimits.hold_horizon_s`: the
+watchdog, a check period, the actuators' own timeout), would spend more than the budget
+left; it scales the command down instead. By induction over the updates the applied
+integral then never exceeds the budget, however late a check runs, as long as the stop
+chain holds within the horizon. A timed plan (:mod:`kick_ros.actuator`) is approved only
+when its exact held consumption fits in the budget left, and is counted as spent at once.
+
 Integration rule of the forwarded stream (zero-order hold, like the motor driver):
 the command forwarded at time ``t_k`` acts until the next forwarded value at ``t_{k+1}``,
 so ``J = sum_k |u_k|^2 (t_{k+1} - t_k)``. The integrator only learns ``t_{k+1} - t_k``
 at the next *update* (a command or a periodic check), so it charges the held command
 exactly up to each update, and the monitor compares with the budget there. Whatever was
 spent before an update at which ``J <= budget`` was within budget; at the first update
-where ``J > budget`` the monitor forwards zeros. Hence the forwarded integral never
-exceeds ``budget + max_gap * sum_i limit_i^2``, where ``max_gap`` is the longest time
-between updates: one check period (the monitor checks every control period). The
-monitor node also checks at the instant the held command would reach the budget
-(:meth:`BudgetIntegrator.exhaustion_time`) when that comes before the next periodic check, so
-that the bound holds even though a timer fires somewhat after its period.
+where ``J > budget`` the monitor forwards zeros (a second line of defence: with the
+forwarding rule above that point is not reached while the stop chain holds). The monitor
+node also checks at the instant the held command would reach the budget
+(:meth:`BudgetIntegrator.exhaustion_time`) when that comes before the next periodic check.
 """
 from __future__ import annotations
 
@@ -86,6 +93,11 @@ class BudgetIntegrator:
         """From time ``t`` (s) the actuators hold ``tau`` (N m); call :meth:`advance` first."""
         self.advance(t)
         self._held_power = squared_norm(tau)
+
+    def reserve(self, J: float) -> None:
+        """Count ``J`` (N^2 m^2 s) as spent now: an approved timed plan, whose held
+        consumption is known exactly before it runs."""
+        self.used += float(J)
 
     def exhaustion_time(self) -> float | None:
         """Time (s, on this integrator's clock) at which the held command will have spent

@@ -38,9 +38,16 @@ class Reason(str, Enum):
     STALE = "stale commands"
     NO_COMMAND_AFTER_ARM = "no command after arm"
     ESTOP = "e-stop"
+    FEEDBACK_STALE = "stale feedback"
     # Torque requests that are dropped without a new fault.
     NOT_ARMED = "not armed"
     FAULT_LATCHED = "fault latched"
+    TIMED_RUNNING = "timed execution running"
+    # Trajectory requests (/kick/trajectory_request) and timed execution.
+    TRAJECTORY_MALFORMED = "trajectory request malformed"
+    TRAJECTORY_OVER_LIMIT = "trajectory over torque limit"
+    TRAJECTORY_OVER_BUDGET = "trajectory over budget"
+    NO_TRAJECTORY = "no trajectory request"
     # Plan, joint states, wrench.
     PLAN_MALFORMED = "plan malformed"
     PLAN_OVER_BUDGET = "plan over budget"

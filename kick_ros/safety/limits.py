@@ -55,6 +55,14 @@ class MonitorLimits:
         budget_clock: time base of the budget integral: ``"ros"`` (the node's clock, sim
             time under use_sim_time: the time in which the actuators apply torque) or
             ``"steady"``.
+        actuator_timeout_s: the actuator side's own command timeout, steady clock, s (the
+            simulator's ``command_timeout_s``, a motor driver's watchdog): after the
+            monitor's watchdog, the longest a command can stay applied without the monitor.
+        hold_time_scale: most budget-clock seconds per steady second (the simulator's
+            real-time factor; 1 on the leg); 0 = lockstep: the actuators wait for every
+            command, which then stays applied one check period (one control period).
+        feedback_timeout_s: during a timed execution, the longest steady-clock gap between
+            valid joint states (the actuators' feedback) before the monitor stops, s.
     """
 
     alpha_n2m2s: float = 0.12
@@ -66,6 +74,9 @@ class MonitorLimits:
     posture_tolerance_rad: float = 0.05
     joint_state_max_age_s: float = 1.0
     budget_clock: str = "ros"
+    actuator_timeout_s: float = 0.05
+    hold_time_scale: float = 1.0
+    feedback_timeout_s: float = 0.2
 
     def __post_init__(self) -> None:
         set_ = lambda name, v: object.__setattr__(self, name, v)  # noqa: E731
@@ -89,6 +100,11 @@ class MonitorLimits:
                                               0.0, math.pi))
         set_("joint_state_max_age_s", _number("joint_state_max_age_s", self.joint_state_max_age_s,
                                               1e-3, 1e6))
+        set_("actuator_timeout_s", _number("actuator_timeout_s", self.actuator_timeout_s,
+                                           0.0, 10.0))
+        set_("hold_time_scale", _number("hold_time_scale", self.hold_time_scale, 0.0, 1000.0))
+        set_("feedback_timeout_s", _number("feedback_timeout_s", self.feedback_timeout_s,
+                                           1e-3, 60.0))
         if self.budget_clock not in BUDGET_CLOCKS:
             raise ParameterError(f"budget_clock: expected one of {', '.join(BUDGET_CLOCKS)}, "
                                  f"got {self.budget_clock!r}")
@@ -112,13 +128,26 @@ class MonitorLimits:
         return float(sum(v * v for v in self.torque_limit_nm))
 
     @property
-    def overshoot_bound(self) -> float:
-        """Largest excess of the forwarded integral over :attr:`budget`, N^2 m^2 s.
+    def hold_horizon_s(self) -> float:
+        """Longest time on the budget clock a forwarded command can stay applied before
+        anything stops it, s: ``hold_time_scale x (watchdog_timeout_s + actuator_timeout_s
+        + check_period_s)`` (the monitor's watchdog fires at most a check period late, then
+        the actuators' own timeout), or one check period in lockstep (scale 0)."""
+        if self.hold_time_scale == 0.0:
+            return self.check_period_s
+        return self.hold_time_scale * (self.watchdog_timeout_s + self.actuator_timeout_s
+                                       + self.check_period_s)
 
-        One check period at full limit on every joint, assuming updates (commands or
-        checks) come at least once per check period in the budget's time base.
+    @property
+    def overshoot_bound(self) -> float:
+        """Largest excess of the applied integral over :attr:`budget`, N^2 m^2 s: zero.
+
+        No command is forwarded whose power, held for :attr:`hold_horizon_s`, would spend
+        more than the budget left (it is scaled down), so however late a check runs the
+        applied integral stays within the budget, up to round-off, as long as the stop chain
+        (watchdog, then the actuators' timeout) holds within the horizon.
         """
-        return self.check_period_s * self.max_power
+        return 0.0
 
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any]) -> "MonitorLimits":

@@ -22,6 +22,7 @@ from collections import Counter, deque
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+from ..actuator import HeldProfile, ProfileError
 from .budget import BudgetIntegrator, squared_norm
 from .command import check_command, clamp_command
 from .faults import LATCHING, FaultRecord, MonitorState, Reason
@@ -49,6 +50,8 @@ class Action:
         detail: one line with the particulars.
         state_changed: True when the event moved the state machine.
         clamped: how many of the torques were cut to their limit.
+        trajectory: an approved plan to hand to the actuators now (timed execution).
+        scaled: True when the command was scaled down to fit the budget left.
     """
 
     publish: tuple[float, float, float] | None = None
@@ -56,6 +59,8 @@ class Action:
     detail: str = ""
     state_changed: bool = False
     clamped: int = 0
+    trajectory: HeldProfile | None = None
+    scaled: bool = False
 
     @property
     def ok(self) -> bool:
@@ -89,6 +94,14 @@ class MonitorLogic:
         self.fault_history: deque[FaultRecord] = deque(maxlen=history)
         self.budget = BudgetIntegrator(limits.budget)
         self.watchdog = Watchdog(limits.watchdog_timeout_s, limits.arm_timeout_s)
+        # Timed execution: the approved plan, and the actuators' feedback while it runs.
+        self.feedback = Watchdog(limits.feedback_timeout_s, limits.feedback_timeout_s)
+        self.trajectory: HeldProfile | None = None
+        self.execution: HeldProfile | None = None
+        self.execution_done = False
+        self.executions = 0
+        self.applied_J = 0.0           # int |effort|^2 dt of /joint_states while armed
+        self._applied_stamp: float | None = None
         self.plan: PlanCheck | None = None
         self._posture: tuple[float, float, float] | None = None
         self._posture_time: float | None = None
@@ -98,6 +111,7 @@ class MonitorLogic:
         self.commands_received = 0
         self.commands_forwarded = 0
         self.commands_clamped = 0
+        self.commands_scaled = 0
         self.values_clamped = 0
         self.rejected: Counter[Reason] = Counter()
         self.faults: Counter[Reason] = Counter()
@@ -128,15 +142,22 @@ class MonitorLogic:
         return Action(None, Reason.PLAN_MALFORMED, detail)
 
     def on_joint_state(self, names: Sequence[str], positions: Sequence[float],
-                       velocities: Sequence[float] = ()) -> Action:
+                       velocities: Sequence[float] = (), efforts: Sequence[float] = (),
+                       stamp_s: float | None = None) -> Action:
         """Measured joint positions (rad; rail m): names must hold ankle, knee, hip, rail once
-        each, one position per name, velocities empty or one per name."""
+        each, one position per name, velocities and efforts empty or one per name. While
+        armed, the efforts (the torque applied over the period that ends at ``stamp_s``, on
+        the actuators' clock) are integrated into :attr:`applied_J`; during a timed
+        execution that is checked against the budget and the state's arrival feeds the
+        feedback watchdog."""
         names = list(names)
         detail = ""
         if len(positions) != len(names):
             detail = f"{len(positions)} positions for {len(names)} names"
         elif len(velocities) not in (0, len(names)):
             detail = f"{len(velocities)} velocities for {len(names)} names"
+        elif len(efforts) not in (0, len(names)):
+            detail = f"{len(efforts)} efforts for {len(names)} names"
         else:
             for joint in STATE_JOINTS:
                 if names.count(joint) != 1:
@@ -153,6 +174,23 @@ class MonitorLogic:
             return Action(None, Reason.JOINT_STATE_MALFORMED, detail)
         self._posture = (values["ankle"], values["knee"], values["hip"])
         self._posture_time = self._steady()
+        if self.state is not MonitorState.ARMED:
+            return Action()
+        if len(efforts) and stamp_s is not None:
+            tau = [float(efforts[names.index(j)]) for j in JOINTS]
+            if all(math.isfinite(v) for v in tau):
+                if self._applied_stamp is not None and stamp_s > self._applied_stamp:
+                    self.applied_J += squared_norm(tau) * (stamp_s - self._applied_stamp)
+                if self._applied_stamp is None or stamp_s > self._applied_stamp:
+                    self._applied_stamp = float(stamp_s)
+        if self.execution is not None:
+            self.feedback.feed(self._posture_time)
+            if stamp_s is not None and stamp_s >= self.execution.end_s:
+                self.execution_done = True
+            if self.applied_J > self.budget.budget:
+                return self._latch(Reason.BUDGET_EXHAUSTED,
+                                   f"applied {self.applied_J:.6g} of {self.budget.budget:.6g} "
+                                   "N^2 m^2 s (joint state efforts)")
         return Action()
 
     def on_wrench(self, force: Sequence[float], torque: Sequence[float]) -> Action:
@@ -175,6 +213,9 @@ class MonitorLogic:
             detail = check.detail if check.reason is not None else f"state {self.state.value}"
             self.rejected[reason] += 1
             return Action(None, reason, detail)
+        if self.execution is not None:
+            self.rejected[Reason.TIMED_RUNNING] += 1
+            return Action(None, Reason.TIMED_RUNNING, "the approved plan runs until disarm")
         now_s = self._steady()
         if self.watchdog.expired(now_s):
             action = self._stale(now_s)          # stale, or no command at all after arming
@@ -191,9 +232,19 @@ class MonitorLogic:
             return self._latch(check.reason, check.detail)
         assert check.values is not None
         values, cut = clamp_command(check.values, self.limits.torque_limit_nm)
-        if self.budget.spent and squared_norm(values) > 0.0:
+        power = squared_norm(values)
+        if self.budget.spent and power > 0.0:
             self.rejected[Reason.BUDGET_EXHAUSTED] += 1
             return self._exhausted()
+        scaled = False
+        horizon = self.limits.hold_horizon_s
+        if power * horizon > self.budget.left:
+            # held for the whole horizon it would overspend: scale it to spend the rest
+            # exactly then (a hair less, for round-off)
+            f = math.sqrt(self.budget.left / (power * horizon)) * (1.0 - 1e-12)
+            values = (values[0] * f, values[1] * f, values[2] * f)
+            scaled = True
+            self.commands_scaled += 1
         self.budget.hold(values, self._budget_clock())
         self.watchdog.feed(now_s)
         self.output = values
@@ -201,7 +252,61 @@ class MonitorLogic:
         if cut:
             self.commands_clamped += 1
             self.values_clamped += cut
-        return Action(values, None, "", False, cut)
+        return Action(values, None, "", False, cut, scaled=scaled)
+
+    def on_trajectory_request(self, times_s: Sequence[float],
+                              efforts_nm: Sequence[Sequence[float]]) -> Action:
+        """A timed plan to approve (``/kick/trajectory_request``): efforts held from each
+        point's time to the next (:class:`kick_ros.actuator.HeldProfile`), offsets from its
+        start; it replaces the previous one for the next :meth:`execute`."""
+        try:
+            profile = HeldProfile(0.0, times_s, efforts_nm)
+        except (ProfileError, TypeError, ValueError) as exc:
+            self.trajectory = None
+            self.rejected[Reason.TRAJECTORY_MALFORMED] += 1
+            return Action(None, Reason.TRAJECTORY_MALFORMED, str(exc))
+        for name, peak, lim in zip(JOINTS, profile.peak_nm, self.limits.torque_limit_nm):
+            if peak > lim:
+                self.trajectory = None
+                self.rejected[Reason.TRAJECTORY_OVER_LIMIT] += 1
+                return Action(None, Reason.TRAJECTORY_OVER_LIMIT,
+                              f"{name} effort {peak:.6g} N m exceeds the limit {lim:g} N m")
+        self.trajectory = profile
+        return Action(None, None, f"{profile.times_s.size} points over "
+                                  f"{profile.times_s[-1]:.6g} s, held J = {profile.J:.6g} "
+                                  "N^2 m^2 s")
+
+    def execute(self, start_s: float) -> Action:
+        """Arm and approve the timed plan to start at ``start_s`` on the actuators' clock:
+        every check of :meth:`arm`, and its exact held consumption within the budget left
+        (all of it, after arming); the plan is counted as spent at once. The returned
+        action carries the profile to hand to the actuators."""
+        refusal: tuple[Reason, str] | None = None
+        profile = self.trajectory
+        if profile is None:
+            refusal = (Reason.NO_TRAJECTORY, "nothing valid received on /kick/trajectory_request")
+        elif profile.J > self.limits.budget:
+            refusal = (Reason.TRAJECTORY_OVER_BUDGET,
+                       f"held J = {profile.J:.6g} N^2 m^2 s exceeds the budget "
+                       f"{self.limits.budget:.6g}")
+        if refusal is not None:
+            self.arm_refused[refusal[0]] += 1
+            self.last_arm = Action(None, refusal[0], refusal[1])
+            return self.last_arm
+        armed = self.arm()
+        if not armed.ok:
+            return armed
+        assert profile is not None
+        self.execution = HeldProfile(float(start_s), profile.times_s, profile.efforts_nm)
+        self.execution_done = False
+        self.executions += 1
+        self.budget.reserve(self.execution.J)
+        self.watchdog.stop()                 # no requests expected: the feedback is watched
+        self.feedback.start(self._steady())
+        detail = (f"{armed.detail}; timed plan approved: sim time {self.execution.start_s:.6g}"
+                  f" to {self.execution.end_s:.6g} s, held J = {self.execution.J:.6g} N^2 m^2 s")
+        self.last_arm = Action(None, None, detail, True, trajectory=self.execution)
+        return self.last_arm
 
     def reject(self, reason: Reason, detail: str = "", *, command: bool = False,
                arm: bool = False) -> Action:
@@ -217,9 +322,21 @@ class MonitorLogic:
         if self.state is not MonitorState.ARMED:
             return Action()
         self.budget.advance(self._budget_clock())
-        if self.budget.exceeded or (self.budget.spent and self.budget.held_power > 0.0):
-            return self._exhausted()             # spent, and torque still held: cut now
+        held = self.budget.held_power
+        if self.budget.exceeded or (held > 0.0 and (
+                self.budget.spent or held * self.limits.tick_period_s > self.budget.left)):
+            # spent, or the held command (kept past its horizon: no new command, no stop)
+            # would overspend before the next check: cut now
+            return self._exhausted()
         now_s = self._steady()
+        if self.execution is not None:
+            if self.feedback.expired(now_s):
+                age = self.feedback.age(now_s) or 0.0
+                return self._latch(Reason.FEEDBACK_STALE,
+                                   f"no valid joint state for {age * 1e3:.3g} ms during the "
+                                   f"timed plan (feedback_timeout_s "
+                                   f"{self.limits.feedback_timeout_s:g})")
+            return Action()
         if self.watchdog.expired(now_s):
             return self._stale(now_s)
         return Action()
@@ -272,6 +389,9 @@ class MonitorLogic:
         self.stale_after_s = None
         self.budget.reset(self._budget_clock())
         self.watchdog.start(self._steady())
+        self.execution = None
+        self.applied_J = 0.0
+        self._applied_stamp = None
         self.output = ZERO
         self.arms += 1
         detail = f"armed, budget {self.limits.budget:.6g} N^2 m^2 s"
@@ -287,6 +407,8 @@ class MonitorLogic:
             self.budget.hold(ZERO, self._budget_clock())
             self.watchdog.stop()
             self.state = MonitorState.DISARMED
+        self.execution = None
+        self.feedback.stop()
         self.output = ZERO
         detail = "zeros sent"
         if self.state is MonitorState.FAULT and self.fault is not None:
@@ -307,6 +429,8 @@ class MonitorLogic:
         if self.state is MonitorState.ARMED:
             self.budget.hold(ZERO, self._budget_clock())
         self.watchdog.stop()
+        self.feedback.stop()
+        self.execution = None
         self.state = MonitorState.FAULT
         self.fault = FaultRecord(reason, detail, self._steady())
         self.fault_history.append(self.fault)
@@ -335,6 +459,9 @@ class MonitorLogic:
         return {
             "state": self.state.value,
             "J_applied": self.budget.used,
+            "J_applied_feedback": self.applied_J,
+            "executions": self.executions,
+            "commands_scaled": self.commands_scaled,
             "budget": self.limits.budget,
             "faults": [f.describe() for f in self.fault_history],
             "commands_received": self.commands_received,
@@ -404,6 +531,16 @@ class MonitorLogic:
             "values_clamped": self.values_clamped,
             "rejected_total": sum(self.rejected.values()),
             "budget_clock_jumps": self.budget.clock_jumps,
+            "hold_horizon_s": lim.hold_horizon_s,
+            "commands_scaled": self.commands_scaled,
+            "applied_feedback_n2m2s": self.applied_J,
+            "timed": ("running" if self.execution is not None and not self.execution_done
+                      else "done" if self.execution is not None else "none"),
+            "timed_start_s": None if self.execution is None else self.execution.start_s,
+            "timed_end_s": None if self.execution is None else self.execution.end_s,
+            "trajectory_request": "none" if self.trajectory is None else
+            f"{self.trajectory.times_s.size} points, held J {self.trajectory.J:.6g}",
+            "executions": self.executions,
         }
         for reason, n in sorted(self.rejected.items(), key=lambda kv: kv[0].value):
             out[f"rejected.{reason.value}"] = n
