@@ -15,6 +15,7 @@ optimizer:
     output_file: ""              # also write the plan here
     control_rate_hz: 1000.0      # torque commands per second (node clock: sim time in simulation)
     plan_rate_hz: 1000.0         # points per second of /kick/plan
+    execution: stream            # stream (one request per period) | timed (the plan in advance, executed by the actuators' clock)
     arm_monitor: true            # call /monitor/arm (false: wait for the monitor's diagnostics to say ARMED)
     arm_retry_period_s: 0.2      # between arm attempts while refused (s of wall time)
     arm_timeout_s: 60.0          # give up arming after this (s of wall time)

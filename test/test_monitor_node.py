@@ -226,7 +226,8 @@ def first_zero_after(commands, t: float):
 # ----------------------------------------------------------------------------- tests
 def test_arm_refusals_then_forwarding_with_clamp_and_disarm(rig_factory):
     # Single commands, not a stream (long watchdog); 204 N^2 m^2 held for seconds (big budget).
-    rig = rig_factory(watchdog_timeout_s=5.0, alpha_n2m2s=500.0)
+    # (hold_time_scale 0: held one check period, so the forwarding rule leaves them as sent)
+    rig = rig_factory(watchdog_timeout_s=5.0, alpha_n2m2s=500.0, hold_time_scale=0.0)
     zeros_at_activate = rig.received()
     response = rig.call("arm")
     assert not response.success and response.message.startswith("no plan")
@@ -283,8 +284,11 @@ def test_bad_command_cuts_torque_with_reason(rig_factory, bad, reason):
 
 def test_budget_exhaustion_cuts_torque_with_reason(rig_factory):
     # |tau|^2 = 1 N^2 m^2 at 1 kHz against a budget of 0.02 N^2 m^2 s: about 20 commands.
+    # hold_time_scale 0 (a command counts as held one check period): the stream spends the
+    # budget and the check cuts it; at real-time limits the forwarding rule scales instead
+    # (test_timed_execution.py)
     rig = rig_factory(alpha_n2m2s=0.02, budget_tolerance=0.0, torque_limit_nm=[1.0, 1.0, 1.0],
-                      budget_clock="steady")
+                      budget_clock="steady", hold_time_scale=0.0)
     rig.ready_and_arm(J=0.01)
     rig.stream([1.0, 0.0, 0.0], 60)
     diag = rig.diag_where("fault_reason", "budget exhausted")

@@ -41,6 +41,7 @@ import gc
 import json
 import math
 import shutil
+import sys
 import time
 from datetime import datetime
 from pathlib import Path
@@ -48,7 +49,8 @@ from typing import Any, Callable
 
 from ..core.errors import RunError
 
-__all__ = ["register", "run_kick", "read_takeoff_from_bag"]
+__all__ = ["check_out", "read_takeoff_from_bag", "register", "run_kick", "summarise",
+           "write_summary"]
 
 PLAN_FILE = "plan.yaml"
 #: The monitor's watchdog in lockstep runs, s: the simulated leg waits for every command
@@ -106,8 +108,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=_seed, default=1, metavar="S", help="DE seed (default 1)")
     p.add_argument("--control-rate", type=_positive, default=1000.0, metavar="HZ",
                    help="control and simulation rate (default 1000)")
-    p.add_argument("--real-time-factor", type=_non_negative, default=0.0, metavar="R",
-                   help="0 = lockstep, as fast as possible (default); 1 = wall clock")
+    p.add_argument("--real-time-factor", type=_non_negative, default=None, metavar="R",
+                   help="0 = lockstep, as fast as possible (default); 1 = wall clock "
+                        "(with --realtime: default 1, must be > 0)")
+    p.add_argument("--realtime", action="store_true",
+                   help="sim_node, monitor and optimizer as separate processes, the simulator "
+                        "on the wall clock, the plan executed by time at the actuator side "
+                        "(docs/nodes.md)")
     p.add_argument("--horizon", type=_positive, default=0.2, metavar="S",
                    help="sim time to run and record (default 0.2 s, the paper's)")
     p.add_argument("--no-cache", action="store_true", help="always run the DE afresh")
@@ -121,16 +128,38 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _cli(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / datetime.now().strftime("kick_%Y%m%d_%H%M%S")
+    if args.realtime:
+        from .realtime import run_realtime
+
+        rtf = 1.0 if args.real_time_factor is None else args.real_time_factor
+        if rtf <= 0.0:
+            raise RunError("--real-time-factor: must be > 0 with --realtime (0 is lockstep)")
+        if args.watchdog is not None:
+            raise RunError("--watchdog: not with --realtime (the monitor's own watchdog "
+                           "runs; a timed plan is watched through its feedback)")
+        if args.plan is not None and not Path(args.plan).is_file():
+            raise RunError(f"--plan {args.plan}: no such file")
+        try:
+            summary = run_realtime(out, plan_file=args.plan, preset=args.preset,
+                                   case=args.case, seed=args.seed,
+                                   control_rate_hz=args.control_rate, real_time_factor=rtf,
+                                   horizon_s=args.horizon, use_cache=not args.no_cache,
+                                   timeout_s=args.timeout, arm_timeout_s=ARM_TIMEOUT_S)
+        except KeyboardInterrupt:
+            print("kick run: interrupted", file=sys.stderr)
+            return 130
+        print(format_summary(summary))
+        return 0 if summary["realised_velocity"] is not None and not summary["faults"] else 1
     summary = run_kick(out, plan_file=args.plan, preset=args.preset, case=args.case,
                        seed=args.seed, control_rate_hz=args.control_rate,
-                       real_time_factor=args.real_time_factor, horizon_s=args.horizon,
+                       real_time_factor=args.real_time_factor or 0.0, horizon_s=args.horizon,
                        use_cache=not args.no_cache, timeout_s=args.timeout,
                        watchdog_timeout_s=args.watchdog)
     print(format_summary(summary))
     return 0 if summary["realised_velocity"] is not None and not summary["faults"] else 1
 
 
-def _check_out(out: Path) -> None:
+def check_out(out: Path) -> None:
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise RunError(f"--out {out}: exists and is not an empty folder")
 
@@ -174,7 +203,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
                        "pip install 'kick_ros[ros,bag]'") from None
 
     out = Path(out)
-    _check_out(out)
+    check_out(out)
     env = isolate_ros_environment()
     out.mkdir(parents=True, exist_ok=True)
     bag_path = out / out.resolve().name
@@ -197,6 +226,11 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         monitor["watchdog_timeout_s"] = float(watchdog_timeout_s)
     elif real_time_factor == 0.0:
         monitor.setdefault("watchdog_timeout_s", LOCKSTEP_WATCHDOG_S)
+    if real_time_factor == 0.0:
+        # the simulated leg waits for every command: each one is applied one period
+        monitor.setdefault("hold_time_scale", 0.0)
+    else:
+        monitor.setdefault("hold_time_scale", float(real_time_factor))
     sim = {"publish_rate_hz": float(control_rate_hz), "real_time_factor": float(real_time_factor),
            "stop_time_s": float(horizon_s), "hold_until_command": True}
     if real_time_factor == 0.0:
@@ -249,15 +283,19 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         if stack is not None:
             stack.shutdown()
         rclpy.try_shutdown(context=context)
-    summary = _summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
+    summary = summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
                          wall_total_s=time.perf_counter() - t_wall, env=env,
                          control_rate_hz=control_rate_hz, real_time_factor=real_time_factor)
     _copy_history(out, parts["optimizer"].get("plan_source"))
-    path = out / SUMMARY_FILE
+    write_summary(out / SUMMARY_FILE, summary)
+    return summary
+
+
+def write_summary(path: Path, summary: dict[str, Any]) -> None:
+    """``summary.json``, written whole or not at all."""
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     tmp.replace(path)
-    return summary
 
 
 def _copy_history(out: Path, source: Any) -> None:
@@ -299,7 +337,7 @@ def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dic
                         "last_stamp_s": {k: v * 1e-9 for k, v in last.items()}}
 
 
-def _summarise(out: Path, bag_path: Path, parts: dict[str, dict[str, Any]], *,
+def summarise(out: Path, bag_path: Path, parts: dict[str, dict[str, Any]], *,
                wall_kick_s: float, wall_total_s: float, env: dict[str, str],
                control_rate_hz: float, real_time_factor: float) -> dict[str, Any]:
     from ..bag import count_messages

@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -68,6 +68,11 @@ CONTRACT_TOPICS: tuple[RecordedTopic, ...] = (
                   DIAGNOSTICS_QOS),
     RecordedTopic("/sim_node/markers", "visualization_msgs/msg/MarkerArray", MarkerArray,
                   STATE_QOS),
+    RecordedTopic("/kick/trajectory_request", "trajectory_msgs/msg/JointTrajectory",
+                  JointTrajectory, LATCHED_QOS),
+    RecordedTopic("/kick/timed_trajectory", "trajectory_msgs/msg/JointTrajectory",
+                  JointTrajectory, COMMAND_QOS),
+    RecordedTopic("/kick/monitor_heartbeat", "std_msgs/msg/Header", Header, COMMAND_QOS),
 )
 
 

@@ -13,7 +13,14 @@ subscribes                         type                            notes
 ``/kick/torque_request``           std_msgs/Float64MultiArray      [ankle, knee, hip] N m
 ``/joint_states``                  sensor_msgs/JointState          posture check, take-off hook
 ``/toe_force/wrench``              geometry_msgs/WrenchStamped     take-off hook
+``/kick/trajectory_request``       trajectory_msgs/JointTrajectory a timed plan, held efforts
 =================================  ==============================  ===========================
+
+Timed execution: ``~/execute`` arms and approves the timed plan of
+``/kick/trajectory_request`` (its exact held J within the budget) and hands it to the
+actuators on ``/kick/timed_trajectory``, stamped with its start on the node clock; while
+armed the monitor sends ``/kick/monitor_heartbeat`` (std_msgs/Header) from a thread of its
+own every ``heartbeat_period_s``, so that the actuators drop to zero when it goes silent.
 
 publishes ``/effort_controller/commands`` (std_msgs/Float64MultiArray, what the actuators
 apply: every forwarded command, and zeros on disarm, fault, e-stop, activate, deactivate)
@@ -25,6 +32,7 @@ Parameters: :data:`PARAMS` (config/monitor.yaml).
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import fields
 from typing import Any, Callable, Protocol, Sequence
@@ -34,17 +42,18 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.errors import ParameterError
+from ..core.errors import KickError, ParameterError
 from ..safety import (STATE_JOINTS, Action, MonitorLimits, MonitorLogic, MonitorState, Reason,
                       TakeoffObserver)
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
                      ReleasingLifecycleNode, ThrottledLog, declare_parameters,
                      diagnostic_array, diagnostic_status, read_parameters, run_node,
                      steady_clock)
+from .messages import duration_s, held_trajectory_msg
 
 __all__ = ["MonitorNode", "PARAMS", "Recorder", "main"]
 
@@ -56,6 +65,9 @@ COMMAND_TOPIC = "/effort_controller/commands"
 JOINT_STATE_TOPIC = "/joint_states"
 WRENCH_TOPIC = "/toe_force/wrench"
 DIAGNOSTICS_TOPIC = "/diagnostics"
+TRAJECTORY_REQUEST_TOPIC = "/kick/trajectory_request"
+TIMED_TOPIC = "/kick/timed_trajectory"
+HEARTBEAT_TOPIC = "/kick/monitor_heartbeat"
 
 #: The monitor's parameters (all read-only: a safety limit changes only with a restart).
 PARAMS: tuple[ParamSpec, ...] = (
@@ -73,8 +85,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("arm_timeout_s", 1.0, "longest steady-clock wait for the first command after "
               "arming (output is zero until then)", "s", (1e-3, 3600.0)),
     ParamSpec("check_period_s", 0.001, "period of the steady-clock watchdog and budget check; "
-              "the budget overshoot is at most check_period_s * sum(limit^2); keep it <= one "
-              "control period and <= watchdog_timeout_s", "s", (1e-5, 1.0)),
+              "keep it <= one control period and <= watchdog_timeout_s", "s", (1e-5, 1.0)),
     ParamSpec("posture_tolerance_rad", 0.05, "largest |measured - planned| initial joint "
               "angle for arming (wrapped to (-pi, pi])", "rad", (0.0, math.pi)),
     ParamSpec("joint_state_max_age_s", 1.0, "the posture check needs a joint state at most "
@@ -84,6 +95,21 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("budget_clock", "ros", "time base of the budget integral: ros = node clock "
               "(sim time under use_sim_time, the actuators' time), steady = steady clock",
               choices=("ros", "steady")),
+    ParamSpec("actuator_timeout_s", 0.05, "the actuators' own command timeout (sim_node's "
+              "command_timeout_s, a motor driver's watchdog), steady clock: with "
+              "watchdog_timeout_s and check_period_s, how long a forwarded command can stay "
+              "applied before anything stops it", "s", (0.0, 10.0)),
+    ParamSpec("hold_time_scale", 1.0, "most budget-clock seconds per steady second (the "
+              "simulator's real_time_factor; 1 on the leg); 0 = lockstep, where the actuators "
+              "wait for every command and a command stays applied one check period. No "
+              "command is forwarded that, held for hold_time_scale x (watchdog_timeout_s + "
+              "actuator_timeout_s + check_period_s), would spend more than the budget left: "
+              "it is scaled down", "", (0.0, 1000.0)),
+    ParamSpec("feedback_timeout_s", 0.2, "during a timed plan, longest steady-clock gap "
+              "between valid /joint_states before the monitor stops (sends zeros, latches "
+              "stale feedback)", "s", (1e-3, 60.0)),
+    ParamSpec("heartbeat_period_s", 0.005, "steady-clock period of /kick/monitor_heartbeat "
+              "while armed (keep it well below the actuators' timeout)", "s", (1e-4, 1.0)),
 )
 _LIMIT_FIELDS = tuple(f.name for f in fields(MonitorLimits))
 
@@ -125,6 +151,11 @@ class MonitorNode(ReleasingLifecycleNode):
         self._diag_pub: Any = None
         self._check_timer: Any = None
         self._budget_timer: Any = None
+        self._timed_pub: Any = None
+        self._beat_pub: Any = None
+        self._beat_thread: threading.Thread | None = None
+        self._beat_stop = threading.Event()
+        self.heartbeats_sent = 0
 
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -146,7 +177,14 @@ class MonitorNode(ReleasingLifecycleNode):
                                                         COMMAND_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                DIAGNOSTICS_QOS)
+        self._timed_pub = self.create_lifecycle_publisher(JointTrajectory, TIMED_TOPIC,
+                                                          COMMAND_QOS)
+        self._beat_pub = self.create_lifecycle_publisher(Header, HEARTBEAT_TOPIC, COMMAND_QOS)
+        self._heartbeat_period = float(values["heartbeat_period_s"])
         self._entities = [
+            self.create_subscription(JointTrajectory, TRAJECTORY_REQUEST_TOPIC,
+                                     self._on_trajectory_request, LATCHED_QOS),
+            self.create_service(Trigger, "~/execute", self._srv_execute),
             self.create_subscription(JointTrajectory, PLAN_TOPIC, self._on_plan, LATCHED_QOS),
             self.create_subscription(Float64MultiArray, REQUEST_TOPIC, self._on_request,
                                      COMMAND_QOS),
@@ -163,8 +201,9 @@ class MonitorNode(ReleasingLifecycleNode):
             f"configured: budget {limits.budget:.6g} N^2 m^2 s (alpha {limits.alpha_n2m2s:g}, "
             f"tolerance {limits.budget_tolerance:g}), limits {list(limits.torque_limit_nm)} N m, "
             f"watchdog {limits.watchdog_timeout_s * 1e3:g} ms, check every "
-            f"{limits.tick_period_s * 1e3:.4g} ms while armed (budget overshoot <= "
-            f"{limits.overshoot_bound:.3g} N^2 m^2 s), budget clock {limits.budget_clock}")
+            f"{limits.tick_period_s * 1e3:.4g} ms while armed, commands held at most "
+            f"{limits.hold_horizon_s * 1e3:.4g} ms of budget clock (scaled to fit the budget "
+            f"left), budget clock {limits.budget_clock}")
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -187,6 +226,10 @@ class MonitorNode(ReleasingLifecycleNode):
                                                autostart=False)
         self._timers += [self._check_timer, self._budget_timer]
         self._start_recorder()
+        self._beat_stop.clear()
+        self._beat_thread = threading.Thread(target=self._beat_loop, name="monitor_heartbeat",
+                                             daemon=True)
+        self._beat_thread.start()
         self.get_logger().info("active: DISARMED, call /monitor/arm to forward commands")
         self.publish_diagnostics()
         return ret
@@ -194,6 +237,7 @@ class MonitorNode(ReleasingLifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Send zeros, disarm (a fault stays latched), stop the check timer and the recorder."""
         self._stop_output("deactivate")
+        self._stop_heartbeat()
         while len(self._timers) > 1:
             self.destroy_timer(self._timers.pop())
         self._check_timer = self._budget_timer = None
@@ -209,6 +253,7 @@ class MonitorNode(ReleasingLifecycleNode):
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Send zeros and release everything."""
         self._stop_output("shutdown")
+        self._stop_heartbeat()
         self._stop_recorder()
         self._destroy_entities()
         return super().on_shutdown(state)
@@ -218,6 +263,7 @@ class MonitorNode(ReleasingLifecycleNode):
         acknowledge them: DDS sends asynchronously), close the recorder, destroy the node."""
         was_active = self._active
         self._stop_output("destroy")
+        self._stop_heartbeat()
         if was_active and self._cmd_pub is not None and self.context.ok():
             self._cmd_pub.wait_for_all_acked(Duration(seconds=0.5))
         self._stop_recorder()
@@ -238,13 +284,37 @@ class MonitorNode(ReleasingLifecycleNode):
             self.destroy_lifecycle_publisher(self._cmd_pub)
         if self._diag_pub is not None:
             self.destroy_publisher(self._diag_pub)
-        self._cmd_pub = self._diag_pub = None
+        for pub in (self._timed_pub, self._beat_pub):
+            if pub is not None:
+                self.destroy_lifecycle_publisher(pub)
+        self._cmd_pub = self._diag_pub = self._timed_pub = self._beat_pub = None
         self.logic = None
 
     def _stop_output(self, why: str) -> None:
         if self._active and self.logic is not None:
             self._apply(self.logic.disarm(), why)
         self._active = False
+
+    def _beat_loop(self) -> None:
+        """While armed, a heartbeat every heartbeat_period_s of steady time, from this
+        thread (not behind the executor's callbacks): the actuators' sign of life."""
+        while not self._beat_stop.wait(self._heartbeat_period):
+            logic, pub = self.logic, self._beat_pub
+            if logic is None or pub is None or not self.context.ok():
+                continue
+            if self._active and logic.state is MonitorState.ARMED:
+                try:
+                    pub.publish(Header(stamp=self.get_clock().now().to_msg()))
+                    self.heartbeats_sent += 1
+                except Exception:  # noqa: BLE001  (torn down under us: the loop ends)
+                    if not self.context.ok():
+                        return
+
+    def _stop_heartbeat(self) -> None:
+        self._beat_stop.set()
+        if self._beat_thread is not None and self._beat_thread is not threading.current_thread():
+            self._beat_thread.join(timeout=1.0)
+        self._beat_thread = None
 
     # ------------------------------------------------------------------ recorder hook
     def _start_recorder(self) -> None:
@@ -295,9 +365,24 @@ class MonitorNode(ReleasingLifecycleNode):
         if action.ok:
             self._schedule_budget_check()
 
+    def _on_trajectory_request(self, msg: JointTrajectory) -> None:
+        assert self.logic is not None
+        action = self.logic.on_trajectory_request(
+            [duration_s(p.time_from_start) for p in msg.points],
+            [list(p.effort) for p in msg.points], joint_names=list(msg.joint_names))
+        if action.ok:
+            self.get_logger().info(f"{TRAJECTORY_REQUEST_TOPIC}: accepted ({action.detail})")
+        else:
+            self._report(action, TRAJECTORY_REQUEST_TOPIC, "execute will be refused")
+        self.publish_diagnostics()
+
     def _on_joint_state(self, msg: JointState) -> None:
         assert self.logic is not None
-        action = self.logic.on_joint_state(msg.name, msg.position, msg.velocity)
+        action = self.logic.on_joint_state(msg.name, msg.position, msg.velocity, msg.effort,
+                                           _stamp_seconds(msg))
+        if action.state_changed:
+            self._apply(action, JOINT_STATE_TOPIC)
+            return
         if not action.ok:
             self._report(action, JOINT_STATE_TOPIC)
             return
@@ -356,6 +441,27 @@ class MonitorNode(ReleasingLifecycleNode):
             self.get_logger().info(f"arm: {action.detail}")
         else:
             self.get_logger().warning(f"arm refused: {action.describe()}")
+        self.publish_diagnostics()
+        return response
+
+    def _srv_execute(self, request: Trigger.Request,
+                     response: Trigger.Response) -> Trigger.Response:
+        if self.logic is None or not self._active:
+            if self.logic is not None:
+                self.logic.reject(Reason.INACTIVE, arm=True)
+            response.success, response.message = False, "node inactive: activate it first"
+            return response
+        start_ns = self.get_clock().now().nanoseconds
+        action = self.logic.execute(start_ns * 1e-9)
+        self._sync_check_timer()
+        response.success, response.message = action.ok, action.describe()
+        if action.ok and action.trajectory is not None:
+            prof = action.trajectory
+            self._timed_pub.publish(held_trajectory_msg(prof.times_s, prof.efforts_nm,
+                                                        start_ns=start_ns))
+            self.get_logger().info(f"execute: {action.detail}")
+        else:
+            self.get_logger().warning(f"execute refused: {action.describe()}")
         self.publish_diagnostics()
         return response
 
@@ -430,7 +536,8 @@ class MonitorNode(ReleasingLifecycleNode):
                        "takeoff_realised_mps": report.realised_velocity_mps,
                        "takeoff_time_s": report.takeoff_time_s,
                        "toe_in_contact": report.in_contact,
-                       "recording": self.recorder is not None})
+                       "recording": self.recorder is not None,
+                       "heartbeats_sent": self.heartbeats_sent})
         level = self.logic.level() if self._active or self.logic.level() == "ERROR" else "WARN"
         message = self.logic.message() if self._active else f"inactive; {self.logic.message()}"
         status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values)

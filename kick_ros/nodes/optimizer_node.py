@@ -19,6 +19,12 @@
    otherwise a timer at ``control_rate_hz`` drives it. After the plan's last period and
    ``stream_tail_s`` of zeros (or after ``stream_duration_s``) it calls ``/monitor/disarm``.
 
+With ``execution: timed`` the node streams nothing: it publishes the same per-period
+commands in advance as one held-effort ``JointTrajectory`` on ``/kick/trajectory_request``
+(transient local) and calls ``/monitor/execute``, which approves it and hands it to the
+actuators, who apply it by their own clock; the node still follows the clock to disarm at
+the end.
+
 Publishes ``/diagnostics`` status ``kick_ros/optimizer`` (plan source, predicted take-off
 velocity and time, J of the plan and of the stream, stream state). Parameters:
 :data:`PARAMS` (config/optimizer_node.yaml); docs/nodes.md.
@@ -46,7 +52,7 @@ from ..core.plan import KickPlan, load_plan, save_plan
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, ParamSpec,
                      ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
                      read_parameters, run_node, status_values, steady_clock)
-from .messages import command_msg, plan_to_trajectory_msg, stamp_ns
+from .messages import command_msg, held_trajectory_msg, plan_to_trajectory_msg, stamp_ns
 from .robot_params import ROBOT_PREFIX, robot_params_for
 from .stream_logic import StreamState, TorqueStream
 
@@ -57,7 +63,9 @@ DIAGNOSTIC_NAME = "kick_ros/optimizer"
 MONITOR_DIAGNOSTIC = "kick_ros/monitor"
 PLAN_TOPIC = "/kick/plan"
 REQUEST_TOPIC = "/kick/torque_request"
+TRAJECTORY_REQUEST_TOPIC = "/kick/trajectory_request"
 ARM_SERVICE = "/monitor/arm"
+EXECUTE_SERVICE = "/monitor/execute"
 DISARM_SERVICE = "/monitor/disarm"
 
 PARAMS: tuple[ParamSpec, ...] = (
@@ -79,6 +87,10 @@ PARAMS: tuple[ParamSpec, ...] = (
               "Hz", (1.0, 100000.0)),
     ParamSpec("plan_rate_hz", 1000.0, "points per second of /kick/plan", "Hz",
               (1.0, 100000.0)),
+    ParamSpec("execution", "stream", "stream = one /kick/torque_request per control period "
+              "(the ros2_control drop-in, lockstep); timed = the whole plan in advance on "
+              "/kick/trajectory_request and /monitor/execute: the actuators apply it by their "
+              "own clock (real time)", choices=("stream", "timed")),
     ParamSpec("arm_monitor", True, "call /monitor/arm and stream on success; false = stream "
               "when the monitor's diagnostics report ARMED"),
     ParamSpec("arm_retry_period_s", 0.2, "wall time between arm attempts while the monitor "
@@ -156,7 +168,9 @@ class OptimizerNode(Node):
         self._plan_pub = self.create_publisher(JointTrajectory, PLAN_TOPIC, LATCHED_QOS)
         self._cmd_pub = self.create_publisher(Float64MultiArray, REQUEST_TOPIC, COMMAND_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self._arm_client = self.create_client(Trigger, ARM_SERVICE)
+        self.timed = self.values["execution"] == "timed"
+        self._arm_service = EXECUTE_SERVICE if self.timed else ARM_SERVICE
+        self._arm_client = self.create_client(Trigger, self._arm_service)
         self._disarm_client = self.create_client(Trigger, DISARM_SERVICE)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                  DIAGNOSTICS_QOS)
@@ -170,6 +184,10 @@ class OptimizerNode(Node):
         else:
             self.create_timer(1.0 / self.values["control_rate_hz"], self._on_timer)
         self._plan_pub.publish(self.plan_msg)
+        if self.timed:
+            self._traj_pub = self.create_publisher(JointTrajectory, TRAJECTORY_REQUEST_TOPIC,
+                                                   LATCHED_QOS)
+            self._traj_pub.publish(self.trajectory_request_msg())
         self.get_logger().info(
             f"{PLAN_TOPIC}: published {len(self.plan_msg.points)} points over "
             f"{self.plan_duration_s:.4f} s; predicted take-off "
@@ -267,13 +285,25 @@ class OptimizerNode(Node):
                                 horizon=max(0.2, self.plan.t_f + 0.05))
         self.stream = TorqueStream(self.torques, rate)
 
+    def trajectory_request_msg(self) -> JointTrajectory:
+        """The stream's torque periods as one held-effort trajectory: point k at k / rate
+        holds period k's command, the last point (the end of the torque) zero."""
+        import numpy as np
+
+        from ..core.zoh import stream_periods
+
+        rate = self.stream.rate_hz
+        n = min(len(self.stream), stream_periods(self.plan, rate))
+        efforts = np.vstack([self.torques[:n], np.zeros((1, 3))])
+        return held_trajectory_msg(np.arange(n + 1) / rate, efforts)
+
     # ------------------------------------------------------------------ arming
     def _try_arm(self) -> None:
         if self.stream.state is not StreamState.WAITING:
             self._arm_timer.cancel()
             return
         if time.monotonic() - self._arm_started > self.values["arm_timeout_s"]:
-            self.get_logger().error(f"{ARM_SERVICE}: no successful arm within "
+            self.get_logger().error(f"{self._arm_service}: no successful arm within "
                                     f"{self.values['arm_timeout_s']:g} s; giving up "
                                     f"(last reply: {self.last_arm_reply or 'none'})")
             self.stream.abort()
@@ -283,7 +313,7 @@ class OptimizerNode(Node):
         if not self.values["arm_monitor"] or self._arm_pending:
             return
         if not self._arm_client.service_is_ready():
-            self._throttle.warning("arm:wait", f"{ARM_SERVICE}: waiting for the monitor")
+            self._throttle.warning("arm:wait", f"{self._arm_service}: waiting for the monitor")
             return
         self._arm_pending = True
         self.arm_attempts += 1
@@ -298,10 +328,10 @@ class OptimizerNode(Node):
             return
         self.last_arm_reply = reply.message
         if reply.success:
-            self.get_logger().info(f"{ARM_SERVICE}: {reply.message}")
+            self.get_logger().info(f"{self._arm_service}: {reply.message}")
             self._start_stream()
         else:
-            self._throttle.warning("arm:refused", f"{ARM_SERVICE}: refused ({reply.message}); "
+            self._throttle.warning("arm:refused", f"{self._arm_service}: refused ({reply.message}); "
                                    f"retrying every {self.values['arm_retry_period_s']:g} s")
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -331,9 +361,13 @@ class OptimizerNode(Node):
             return
         t0 = self._now_ns()
         _, tau = self.stream.start(t0)
-        self._cmd_pub.publish(command_msg(tau))
-        self.get_logger().info(f"streaming {len(self.stream)} commands at "
-                               f"{self.stream.rate_hz:g} Hz from t = {t0 * 1e-9:.6f} s")
+        if self.timed:
+            self.get_logger().info(f"the actuators execute the plan from t = {t0 * 1e-9:.6f} s;"
+                                   f" following the clock for {len(self.stream)} periods")
+        else:
+            self._cmd_pub.publish(command_msg(tau))
+            self.get_logger().info(f"streaming {len(self.stream)} commands at "
+                                   f"{self.stream.rate_hz:g} Hz from t = {t0 * 1e-9:.6f} s")
         self.publish_diagnostics()
 
     def _on_clock(self, msg: Clock) -> None:
@@ -348,7 +382,8 @@ class OptimizerNode(Node):
             return
         due = self.stream.due(now_ns)
         if due is not None:
-            self._cmd_pub.publish(command_msg(due[1]))
+            if not self.timed:
+                self._cmd_pub.publish(command_msg(due[1]))
         elif self.stream.state is StreamState.DONE:
             self.get_logger().info(f"stream done: {self.stream.sent} commands sent, "
                                    f"{self.stream.skipped} skipped")
@@ -367,6 +402,7 @@ class OptimizerNode(Node):
         p = self.prediction
         values: dict[str, Any] = {
             "stream": self.stream.state.value,
+            "execution": self.values["execution"],
             "plan_source": self.plan_source,
             "case": self.plan.extra.get("case", self.values["case"]),
             "plan_J_n2m2s": self.plan.J,
@@ -398,6 +434,7 @@ class OptimizerNode(Node):
                 "predicted_zoh_takeoff_time": None if self.zoh.takeoff is None
                 else self.zoh.takeoff.takeoff_time,
                 "stream_J": self.stream_J, "stream": self.stream.state.value,
+                "execution": self.values["execution"],
                 "commands_sent": self.stream.sent, "commands_skipped": self.stream.skipped,
                 "stream_start_s": None if self.stream.t0_ns is None
                 else self.stream.t0_ns * 1e-9,

@@ -255,11 +255,14 @@ class MonitorLogic:
         return Action(values, None, "", False, cut, scaled=scaled)
 
     def on_trajectory_request(self, times_s: Sequence[float],
-                              efforts_nm: Sequence[Sequence[float]]) -> Action:
+                              efforts_nm: Sequence[Sequence[float]], *,
+                              joint_names: Sequence[str] = JOINTS) -> Action:
         """A timed plan to approve (``/kick/trajectory_request``): efforts held from each
         point's time to the next (:class:`kick_ros.actuator.HeldProfile`), offsets from its
         start; it replaces the previous one for the next :meth:`execute`."""
         try:
+            if list(joint_names) != list(JOINTS):
+                raise ProfileError(f"joint_names {list(joint_names)}, expected {list(JOINTS)}")
             profile = HeldProfile(0.0, times_s, efforts_nm)
         except (ProfileError, TypeError, ValueError) as exc:
             self.trajectory = None
