@@ -8,6 +8,7 @@ sim_node:
     real_time_factor: 1.0              # sim s per wall s; 0 = lockstep (each period waits for its command)
     lockstep_timeout_s: 0.1            # at RTF 0: longest wall wait for a command before running free
     command_timeout_s: 0.05            # held non-zero torque drops to zero after this long without a command (s of wall time; 0 = never)
+    heartbeat_timeout_s: 0.2           # timed plan cancelled (zero torque) after this long without a monitor heartbeat (s of wall time; 0 = never)
     hold_until_command: true           # sim time stays 0 (leg at rest) until the first non-zero command
     initial_phi_rad: [1.2, -0.6, 0.6]  # absolute initial angles phi_1..3 until /kick/plan gives point 0
     stop_time_s: 0.0                   # stop at this sim time (0 = never)

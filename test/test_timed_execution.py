@@ -152,6 +152,13 @@ def test_silent_feedback_during_a_timed_plan_stops_it():
     clock.advance(0.19)
     assert logic.tick().ok                             # the request watchdog is not asked
     clock.advance(0.011)
+    assert logic.tick().ok                             # stale once: maybe the monitor's stall
+    logic.on_joint_state(STATE_NAMES, [*POSTURE, 0.5])  # what waited meanwhile clears it
+    clock.advance(0.19)
+    assert logic.tick().ok
+    clock.advance(0.011)
+    assert logic.tick().ok and logic.state is MonitorState.ARMED
+    clock.advance(0.001)                               # stale on two checks in a row: stop
     action = logic.tick()
     assert action.reason is Reason.FEEDBACK_STALE and action.publish == ZERO
     assert logic.state is MonitorState.FAULT

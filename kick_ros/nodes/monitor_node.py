@@ -68,6 +68,8 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 TRAJECTORY_REQUEST_TOPIC = "/kick/trajectory_request"
 TIMED_TOPIC = "/kick/timed_trajectory"
 HEARTBEAT_TOPIC = "/kick/monitor_heartbeat"
+#: Period of the steady-clock check during a timed plan, s (feedback and applied budget).
+TIMED_CHECK_PERIOD_S = 0.01
 
 #: The monitor's parameters (all read-only: a safety limit changes only with a restart).
 PARAMS: tuple[ParamSpec, ...] = (
@@ -507,6 +509,14 @@ class MonitorNode(ReleasingLifecycleNode):
         if self._check_timer is None or self.logic is None:
             return
         armed = self.logic.state is MonitorState.ARMED
+        # a timed plan is watched through its feedback: a check every TIMED_CHECK_PERIOD_S
+        # is enough there, and leaves the cores to the nodes that run the kick
+        period_ns = int(round(1e9 * (TIMED_CHECK_PERIOD_S if self.logic.execution is not None
+                                     else self.logic.limits.tick_period_s)))
+        if self._check_timer.timer_period_ns != period_ns:
+            self._check_timer.timer_period_ns = period_ns
+            if armed:
+                self._check_timer.reset()
         if armed and self._check_timer.is_canceled():
             self._check_timer.reset()
         elif not armed and not self._check_timer.is_canceled():

@@ -103,8 +103,12 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("command_timeout_s", 0.05, "wall time without a command after which a held "
               "non-zero torque drops to zero, as a motor driver's own command timeout does "
               "(the monitor's watchdog cuts first; this covers a dead or silent monitor); "
-              "during a timed plan, the wall time without a monitor heartbeat after which the "
-              "plan is cancelled (zero torque); 0 = never", "s", (0.0, 10.0)),
+              "0 = hold forever", "s", (0.0, 10.0)),
+    ParamSpec("heartbeat_timeout_s", 0.2, "during a timed plan (/kick/timed_trajectory), wall "
+              "time without a heartbeat from the monitor after which the plan is cancelled "
+              "and zero torque held; 0 = never (the plan's consumption was approved as a "
+              "whole, so this stops a kick whose monitor died, it does not bound the budget)",
+              "s", (0.0, 10.0)),
     ParamSpec("hold_until_command", True, "after activation and reset, keep sim time at 0 "
               "(leg at rest, in equilibrium) until the first non-zero command"),
     ParamSpec("initial_phi_rad", [1.2, -0.6, 0.6], "absolute initial body angles phi_1..phi_3 "
@@ -191,7 +195,7 @@ class SimNode(ReleasingLifecycleNode):
                                     hold_until_command=v["hold_until_command"],
                                     stop_time_s=v["stop_time_s"])
         self.command_timeout = CommandTimeout(v["command_timeout_s"])
-        self.timed = TimedTorqueExecutor(heartbeat_timeout_s=v["command_timeout_s"])
+        self.timed = TimedTorqueExecutor(heartbeat_timeout_s=v["heartbeat_timeout_s"])
         self._marker_every = (max(1, int(round(self.rate / v["marker_rate_hz"])))
                               if v["marker_rate_hz"] > 0.0 else 0)
         self._allowed = set(v["allowed_commanders"])

@@ -99,9 +99,11 @@ class MonitorLogic:
         self.trajectory: HeldProfile | None = None
         self.execution: HeldProfile | None = None
         self.execution_done = False
+        self._feedback_suspect = False
         self.executions = 0
         self.applied_J = 0.0           # int |effort|^2 dt of /joint_states while armed
         self._applied_stamp: float | None = None
+        self._feedback_period = math.inf
         self.plan: PlanCheck | None = None
         self._posture: tuple[float, float, float] | None = None
         self._posture_time: float | None = None
@@ -180,11 +182,17 @@ class MonitorLogic:
             tau = [float(efforts[names.index(j)]) for j in JOINTS]
             if all(math.isfinite(v) for v in tau):
                 if self._applied_stamp is not None and stamp_s > self._applied_stamp:
-                    self.applied_J += squared_norm(tau) * (stamp_s - self._applied_stamp)
+                    # the effort is the torque of the one period that ends at the stamp: a
+                    # gap of lost states is not charged with it (the actuators' period is
+                    # the shortest gap seen)
+                    gap = stamp_s - self._applied_stamp
+                    self._feedback_period = min(self._feedback_period, gap)
+                    self.applied_J += squared_norm(tau) * self._feedback_period
                 if self._applied_stamp is None or stamp_s > self._applied_stamp:
                     self._applied_stamp = float(stamp_s)
         if self.execution is not None:
             self.feedback.feed(self._posture_time)
+            self._feedback_suspect = False
             if stamp_s is not None and stamp_s >= self.execution.end_s:
                 self.execution_done = True
             if self.applied_J > self.budget.budget:
@@ -302,6 +310,7 @@ class MonitorLogic:
         assert profile is not None
         self.execution = HeldProfile(float(start_s), profile.times_s, profile.efforts_nm)
         self.execution_done = False
+        self._feedback_suspect = False
         self.executions += 1
         self.budget.reserve(self.execution.J)
         self.watchdog.stop()                 # no requests expected: the feedback is watched
@@ -333,13 +342,20 @@ class MonitorLogic:
             return self._exhausted()
         now_s = self._steady()
         if self.execution is not None:
-            if self.feedback.expired(now_s):
-                age = self.feedback.age(now_s) or 0.0
-                return self._latch(Reason.FEEDBACK_STALE,
-                                   f"no valid joint state for {age * 1e3:.3g} ms during the "
-                                   f"timed plan (feedback_timeout_s "
-                                   f"{self.limits.feedback_timeout_s:g})")
-            return Action()
+            # stale on two consecutive checks: after a stall of the monitor itself its check
+            # runs before the joint states that waited meanwhile, which then clear it; only
+            # the actuators' silence counts (the cost: one check period)
+            if not self.feedback.expired(now_s):
+                self._feedback_suspect = False
+                return Action()
+            if not self._feedback_suspect:
+                self._feedback_suspect = True
+                return Action()
+            age = self.feedback.age(now_s) or 0.0
+            return self._latch(Reason.FEEDBACK_STALE,
+                               f"no valid joint state for {age * 1e3:.3g} ms during the "
+                               f"timed plan (feedback_timeout_s "
+                               f"{self.limits.feedback_timeout_s:g})")
         if self.watchdog.expired(now_s):
             return self._stale(now_s)
         return Action()
@@ -395,6 +411,7 @@ class MonitorLogic:
         self.execution = None
         self.applied_J = 0.0
         self._applied_stamp = None
+        self._feedback_period = math.inf
         self.output = ZERO
         self.arms += 1
         detail = f"armed, budget {self.limits.budget:.6g} N^2 m^2 s"
