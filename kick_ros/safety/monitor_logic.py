@@ -341,7 +341,7 @@ class MonitorLogic:
             # would overspend before the next check: cut now
             return self._exhausted()
         now_s = self._steady()
-        if self.execution is not None:
+        if self.execution is not None and not self.execution_done:
             # stale on two consecutive checks: after a stall of the monitor itself its check
             # runs before the joint states that waited meanwhile, which then clear it; only
             # the actuators' silence counts (the cost: one check period)
@@ -356,6 +356,8 @@ class MonitorLogic:
                                f"no valid joint state for {age * 1e3:.3g} ms during the "
                                f"timed plan (feedback_timeout_s "
                                f"{self.limits.feedback_timeout_s:g})")
+        if self.execution is not None:
+            return Action()                      # the plan is over: the actuators hold zero
         if self.watchdog.expired(now_s):
             return self._stale(now_s)
         return Action()
