@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -37,6 +38,10 @@ def _floats(text: str) -> list[float]:
     return [float(v) for v in text.split(",") if v.strip()]
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def uptime() -> str:
     try:
         return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
@@ -47,13 +52,26 @@ def uptime() -> str:
 def one_run(plan: str, rtf: float, folder: Path, *, domain_id: int, timeout_s: float) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     t0 = time.perf_counter()
-    proc = subprocess.run([KICK, "run", "--realtime", "--plan", plan, "--out", str(folder),
-                           "--real-time-factor", f"{rtf:g}"], env=env, capture_output=True,
-                          text=True, timeout=timeout_s)
+    proc = subprocess.Popen([KICK, "run", "--realtime", "--plan", plan, "--out", str(folder),
+                             "--real-time-factor", f"{rtf:g}"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _, stderr = proc.communicate(timeout=timeout_s)
+    except BaseException as exc:
+        # Ctrl-C, SIGTERM or the timeout: let kick stop its own node processes (SIGINT),
+        # never leave them behind on the domain for the next run
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=30.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        if not isinstance(exc, subprocess.TimeoutExpired):
+            raise
+        stderr = f"timed out after {timeout_s:g} s"
     wall = time.perf_counter() - t0
     path = folder / "summary.json"
     if not path.is_file():
-        return {"ok": False, "error": (proc.stderr.strip().splitlines() or ["?"])[-1],
+        return {"ok": False, "error": (stderr.strip().splitlines() or ["?"])[-1],
                 "exit_code": proc.returncode, "wall_s": wall}
     s = json.loads(path.read_text())
     rel = s.get("relative_difference")
@@ -93,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--keep", type=Path, default=None, help="keep the run folders here")
     p.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
     args = p.parse_args(argv)
+    signal.signal(signal.SIGTERM, _interrupt)     # clean up (children, busy loop) on TERM too
     if args.runs < 1:
         p.error("--runs: must be >= 1")
     plans = [str((ROOT / v).resolve()) if not Path(v).is_absolute() else v

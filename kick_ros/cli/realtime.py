@@ -37,6 +37,8 @@ __all__ = ["NODES", "STOP_TIMEOUT_S", "node_command", "run_realtime"]
 NODES = ("monitor", "sim_node", "optimizer")
 #: Wall time a child gets to exit after SIGINT before SIGKILL, s.
 STOP_TIMEOUT_S = 5.0
+#: Wall time the optimiser gets to end its stream after the simulator stopped, s.
+STOP_GRACE_S = 2.0
 #: Wall time the last messages get to reach the recorder after the kick, s.
 SETTLE_S = 0.5
 _CONFIG = {"sim_node": ("robot.yaml", "sim_node.yaml"), "monitor": ("monitor.yaml",),
@@ -190,7 +192,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
     optimizer: dict[str, Any] = {
         "use_sim_time": True, "execution": "timed", "output_file": str(out / PLAN_FILE),
         "control_rate_hz": float(control_rate_hz), "use_cache": bool(use_cache),
-        "stream_duration_s": float(horizon_s), "arm_timeout_s": float(arm_timeout_s)}
+        "arm_timeout_s": float(arm_timeout_s)}
     if plan_file is not None:
         optimizer["plan_file"] = str(Path(plan_file).resolve())
     else:
@@ -224,6 +226,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
             children.start(name, commands[name])
         t_kick = time.perf_counter()
         deadline = t_kick + timeout_s
+        stopped_at: float | None = None
         while True:
             executor.spin_once(timeout_sec=0.02)
             dead = children.dead()
@@ -236,7 +239,14 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
             if stream == "aborted" and watcher.get("optimizer", "stream_start_s") == "":
                 raise RunError(f"the monitor did not execute the plan (its last reply: "
                                f"{watcher.get('optimizer', 'last_arm_reply') or 'none'})")
+            if mode == "stopped" and stopped_at is None:
+                stopped_at = time.perf_counter()
             if stream in ("done", "aborted") and mode in ("stopped", "held"):
+                break
+            # the optimiser follows the clock from its arm reply, which may come a few
+            # periods into the plan: its stream may then end after the simulator stopped
+            if stopped_at is not None and stream == "streaming" and \
+                    time.perf_counter() - stopped_at > STOP_GRACE_S:
                 break
             if time.perf_counter() > deadline:
                 raise RunError(f"the kick did not finish within {timeout_s:g} s of wall time "
