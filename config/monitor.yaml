@@ -15,6 +15,6 @@ monitor:
     budget_clock: ros                    # ros (sim time under use_sim_time) or steady
     actuator_timeout_s: 0.05             # the actuators' own command timeout (sim_node command_timeout_s)
     hold_time_scale: 1.0                 # budget-clock s per steady s at most (the sim's real-time factor); 0 = lockstep
-    feedback_timeout_s: 0.2              # timed plan: longest gap between joint states (steady clock)
+    feedback_timeout_s: 0.5              # timed plan: longest gap between joint states (steady clock)
     heartbeat_period_s: 0.005            # /kick/monitor_heartbeat while armed (steady clock)
     use_sim_time: false                  # true in simulation (sim_node publishes /clock)

@@ -107,7 +107,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               "command is forwarded that, held for hold_time_scale x (watchdog_timeout_s + "
               "actuator_timeout_s + check_period_s), would spend more than the budget left: "
               "it is scaled down", "", (0.0, 1000.0)),
-    ParamSpec("feedback_timeout_s", 0.2, "during a timed plan, longest steady-clock gap "
+    ParamSpec("feedback_timeout_s", 0.5, "during a timed plan, longest steady-clock gap "
               "between valid /joint_states before the monitor stops (sends zeros, latches "
               "stale feedback)", "s", (1e-3, 60.0)),
     ParamSpec("heartbeat_period_s", 0.005, "steady-clock period of /kick/monitor_heartbeat "

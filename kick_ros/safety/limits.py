@@ -76,7 +76,7 @@ class MonitorLimits:
     budget_clock: str = "ros"
     actuator_timeout_s: float = 0.05
     hold_time_scale: float = 1.0
-    feedback_timeout_s: float = 0.2
+    feedback_timeout_s: float = 0.5
 
     def __post_init__(self) -> None:
         set_ = lambda name, v: object.__setattr__(self, name, v)  # noqa: E731
