@@ -100,7 +100,9 @@ def test_bag_with_rosbags(run):
     out, s = run
     msgs = _rosbags_messages(Path(s["bag"]))
     assert set(CONTRACT) <= set(msgs)
-    assert {k: len(v) for k, v in msgs.items()} == s["message_counts"]
+    # (the timed-execution topics are recorded too, and empty in a streamed kick)
+    assert {k: len(v) for k, v in msgs.items()} == {k: n for k, n in
+                                                    s["message_counts"].items() if n}
     # one plan, as published: point 0 the initial posture, times strictly increasing
     (t_plan, plan_msg), = msgs["/kick/plan"]
     times = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
@@ -150,7 +152,7 @@ def test_bag_with_the_mcap_reader(run):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/toe_force/wrench":
                 assert decoded.header.frame_id == "wall"
-    assert counts == s["message_counts"]
+    assert counts == {k: n for k, n in s["message_counts"].items() if n}
     takeoff, stamps = read_takeoff_from_bag(bag)
     assert takeoff.velocity == s["realised_velocity"]
     assert stamps["stamps_decreasing"] == {"/joint_states": 0, "/toe_force/wrench": 0}
