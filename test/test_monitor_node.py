@@ -299,7 +299,9 @@ def test_budget_exhaustion_cuts_torque_with_reason(rig_factory):
     # injected clock in test_monitor_logic.py / test_monitor_hostile.py; here behaviour
     # and reason, and a generous bound (50 ms of lateness at the held 1 N^2 m^2).
     slack = 0.05
-    assert limits.budget < used <= limits.budget + limits.overshoot_bound + slack
+    # the check cuts a held command that would overspend before the next check: at most
+    # one period of it short of the budget, never (beyond lateness) past it
+    assert limits.budget - limits.check_period_s * 1.0 <= used <= limits.budget + slack
     # What reached the actuators, integrated (zero-order hold) on the receiver's clock.
     cmds = rig.received()
     i0 = next(i for i, (_, d) in enumerate(cmds) if d == (1.0, 0.0, 0.0))

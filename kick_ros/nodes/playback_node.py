@@ -10,7 +10,7 @@ generated from the log times at ``clock_rate_hz`` (the nodes listening should us
 time). The node exits when the bag has been played (``exit_when_done``).
 
 QoS: reliable, keep last 1000 (so a subscriber that keeps up on average loses nothing),
-transient local for ``/kick/plan`` (the plan is latched, as live).
+transient local for ``/kick/plan`` and ``/kick/trajectory_request`` (latched, as live).
 """
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ __all__ = ["PARAMS", "PlaybackNode", "main"]
 
 NODE_NAME = "playback"
 CLOCK_TOPIC = "/clock"
-LATCHED_TOPICS = ("/kick/plan",)
+LATCHED_TOPICS = ("/kick/plan", "/kick/trajectory_request")
 PLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
