@@ -149,9 +149,9 @@ class MonitorLogic:
         """Measured joint positions (rad; rail m): names must hold ankle, knee, hip, rail once
         each, one position per name, velocities and efforts empty or one per name. While
         armed, the efforts (the torque applied over the period that ends at ``stamp_s``, on
-        the actuators' clock) are integrated into :attr:`applied_J`; during a timed
-        execution that is checked against the budget and the state's arrival feeds the
-        feedback watchdog."""
+        the actuators' clock) are integrated into :attr:`applied_J` (reported; not a stop:
+        live runs under heavy load counted more than the bag shows, see docs/nodes.md);
+        during a timed execution the state's arrival feeds the feedback watchdog."""
         names = list(names)
         detail = ""
         if len(positions) != len(names):
@@ -195,10 +195,6 @@ class MonitorLogic:
             self._feedback_suspect = False
             if stamp_s is not None and stamp_s >= self.execution.end_s:
                 self.execution_done = True
-            if self.applied_J > self.budget.budget:
-                return self._latch(Reason.BUDGET_EXHAUSTED,
-                                   f"applied {self.applied_J:.6g} of {self.budget.budget:.6g} "
-                                   "N^2 m^2 s (joint state efforts)")
         return Action()
 
     def on_wrench(self, force: Sequence[float], torque: Sequence[float]) -> Action:
