@@ -115,27 +115,30 @@ def test_hostile_streams_live(rig, monitor_factory):
 def test_budget_cut_comes_when_the_budget_is_spent_not_at_the_next_check(rig, monitor_factory):
     # Found by the stress run: at full power a command was held until the next periodic
     # check, and that check fires late (timer latency), so the forwarded integral went past
-    # "budget + one check period at the limit". With a 1 s check period, the held command
-    # below spends the 0.02 N^2 m^2 s budget in 20 ms: the cut must come then, not ~1 s on.
+    # "budget + one check period at the limit". Now the forwarding rule scales the command
+    # to spend the 0.02 N^2 m^2 s budget exactly over its horizon (lockstep limits: one 1 s
+    # check period), and the one-shot check at that instant cuts it: the budget is reached,
+    # not passed by more than the timer's lateness.
     monitor_factory(check_period_s=1.0, watchdog_timeout_s=2.0, alpha_n2m2s=0.02,
-                    budget_tolerance=0.0, torque_limit_nm=[1.0, 1.0, 1.0])
+                    budget_tolerance=0.0, torque_limit_nm=[1.0, 1.0, 1.0], hold_time_scale=0.0)
     rig.plan_pub.publish(sm.plan_message(J=0.01))
     rig.wait_for_monitor()
     rig.wait_diag(lambda d: d.get("plan") == "ok", "the plan accepted")
     rig.arm()
     start = rig.n_received()
-    rig.send([1.0, 0.0, 0.0])                              # 1 N^2 m^2, held
+    rig.send([1.0, 0.0, 0.0])                              # 1 N^2 m^2 asked, held
     zero = sm.wait_for(lambda: next((r for r in rig.received(start) if r.is_zero), None),
                        "the zeros of the budget cut")
     diag = rig.wait_diag(lambda d: d.get("fault_reason") == "budget exhausted",
                          "the budget fault")
     used = float(diag["budget_used_n2m2s"])
-    forwarded = [r for r in rig.received(start) if r.data == (1.0, 0.0, 0.0)]
+    forwarded = [r for r in rig.received(start) if any(r.data)]
+    power = sum(v * v for v in forwarded[0].data)
     held_s = zero.t_src - forwarded[0].t_src
-    print(f"\nheld {1e3 * held_s:.2f} ms for a 20 ms budget; used {used:.6g} of 0.02")
-    # Generous for a loaded CI machine: the bug cut at the next check, ~1 s on.
-    assert 0.02 < used < 0.02 + 1.0 * 0.5                  # cut within 0.5 s, not after ~1 s
-    assert held_s < 0.5
+    print(f"\nheld {1e3 * held_s:.2f} ms at {power:.6g} N^2 m^2; used {used:.6g} of 0.02")
+    assert power == pytest.approx(0.02 / 1.0, rel=1e-6)     # scaled to its 1 s horizon
+    # Generous for a loaded CI machine: the cut at the budget, late by at most 0.5 s
+    assert 0.02 * (1 - 1e-6) < used < 0.02 + 0.5 * power
 
 
 # ----------------------------------------------------------------------------- who may command
