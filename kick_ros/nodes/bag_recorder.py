@@ -30,6 +30,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ..bag import BagWriter
 from .common import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS
+from .taking import never_called, private_node, take
 
 __all__ = ["BagRecorder", "CONTRACT_TOPICS", "RecordedTopic", "recorder_factory"]
 
@@ -111,15 +112,14 @@ class BagRecorder:
         self.counts: dict[str, int] = {}
         self.error: BaseException | None = None
         self._closed = threading.Event()
-        self._taker = Node(f"{node.get_name()}_recorder", context=node.context,
-                           start_parameter_services=False, enable_rosout=False)
+        self._taker = private_node(node, "recorder")
         self._subs: list[tuple[str, Any]] = []
         for topic in topics:
             offered = [info.qos_profile for info in node.get_publishers_info_by_topic(topic.name)]
             self.writer.add_topic(topic.name, topic.type_name, offered_qos=offered or [topic.qos])
             self.counts[topic.name] = 0
             self._subs.append((topic.name, self._taker.create_subscription(
-                topic.msg_class, topic.name, _never_called, _subscription_qos(topic),
+                topic.msg_class, topic.name, never_called, _subscription_qos(topic),
                 raw=True)))
         self._await_matches(match_timeout_s)
         self._clock_sub = dict(self._subs).get(CLOCK_TOPIC)
@@ -152,7 +152,7 @@ class BagRecorder:
             if name == CLOCK_TOPIC:
                 continue
             while True:
-                got = _take(sub)
+                got = take(sub, raw=True)
                 if got is None:
                     break
                 self.writer.write(name, got[0], log_time_ns=self._log_time(got[1]))
@@ -166,7 +166,7 @@ class BagRecorder:
             return 0
         taken = 0
         while True:
-            got = _take(self._clock_sub)
+            got = take(self._clock_sub, raw=True)
             if got is None:
                 return taken
             data, info = got
@@ -227,21 +227,12 @@ class BagRecorder:
             f"bag {self.path} closed: {sum(self.counts.values())} messages")
 
 
-def _take(sub: Any) -> tuple[bytes, dict] | None:
-    with sub.handle:
-        return sub.handle.take_message(sub.msg_type, True)
-
-
 def _clock_ns(data: bytes) -> int | None:
     """The time in a CDR-serialised rosgraph_msgs/Clock, ns (None if it is not one)."""
     if len(data) < 12:
         return None
     sec, nanosec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, 4)
     return sec * 1_000_000_000 + nanosec
-
-
-def _never_called(_: bytes) -> None:  # pragma: no cover  (no executor spins the taker)
-    raise AssertionError("the recorder's subscriptions are taken from, not spun")
 
 
 def recorder_factory(path: str | Path, **options: Any) -> Callable[[Node], BagRecorder]:

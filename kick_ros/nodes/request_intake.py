@@ -1,0 +1,161 @@
+"""A node's lean input path: one topic taken by a dedicated thread, not by executor callbacks.
+
+:class:`Intake` subscribes to one topic on a private node that no executor spins
+(:mod:`kick_ros.nodes.taking`), and its thread sleeps in rcl's wait on that subscription
+alone (plus a guard condition to stop it): a message wakes it at once, with no polling
+period and no queue of other callbacks in front. It takes every waiting message with its
+DDS message info, counts transport losses from the publication sequence numbers
+(:class:`kick_ros.nodes.sequence_gaps.SequenceGaps`) and hands each message to
+``handler(msg, info)`` under ``lock``: the lock the node's executor callbacks hold too, so
+the node's logic still runs one event at a time. Whatever garbage collection is due runs
+after the handler, before the thread sleeps again (:func:`gc_policy.collect_if_due`).
+
+:func:`serialized` marks the node's executor-side methods that take that lock.
+"""
+from __future__ import annotations
+
+import functools
+import threading
+import time
+from typing import Any, Callable, TypeVar
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
+
+from . import gc_policy
+from .latency_histogram import LatencyHistogram
+from .sequence_gaps import SequenceGaps
+from .taking import never_called, private_node, take
+
+__all__ = ["INTAKE_DEPTH", "Intake", "serialized", "with_depth"]
+
+#: History depth of an intake's subscription: 1 s of requests at 1 kHz; a burst queues
+#: there instead of overwriting what the thread has not taken yet.
+INTAKE_DEPTH = 1000
+#: How long the thread sleeps in one wait when nothing comes, ns (it re-checks the context).
+_WAIT_NS = 100_000_000
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def serialized(method: F) -> F:
+    """Run a node method under the node's ``_intake_lock`` (shared with its :class:`Intake`)."""
+    @functools.wraps(method)
+    def locked(self: Any, *args: Any, **kwargs: Any) -> Any:
+        with self._intake_lock:
+            return method(self, *args, **kwargs)
+    return locked  # type: ignore[return-value]
+
+
+def with_depth(qos: QoSProfile, depth: int = INTAKE_DEPTH) -> QoSProfile:
+    """``qos`` with a KEEP_LAST history of ``depth`` (reliability, durability kept)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=qos.reliability, durability=qos.durability)
+
+
+class Intake:
+    """Takes ``topic``'s messages in a thread and calls ``handler(msg, info)`` under ``lock``.
+
+    Args:
+        owner: the node the intake serves (its context; the private node is named
+            ``<owner>_intake``).
+        msg_type: message class of ``topic``.
+        topic: topic name.
+        qos: the subscription's QoS (its depth must hold a burst: the reader's history is
+            the one place this side can drop).
+        handler: called with each message and its info dict, under ``lock``.
+        lock: shared with the owner's executor callbacks.
+    """
+
+    def __init__(self, owner: Node, msg_type: type, topic: str, qos: QoSProfile,
+                 handler: Callable[[Any, dict], None], *, lock: Any) -> None:
+        self.topic = topic
+        self.gaps = SequenceGaps()
+        self.taken = 0
+        #: Where a request's time goes, from its DDS source timestamp: to its reception by
+        #: the RMW, to its take by this thread, and to the handler's return.
+        self.transport = LatencyHistogram()
+        self.wake = LatencyHistogram()
+        self.handle = LatencyHistogram()
+        self.error: BaseException | None = None
+        self._handler = handler
+        self._lock = lock
+        self._stop = threading.Event()
+        self._node = private_node(owner, "intake")
+        self._sub = self._node.create_subscription(msg_type, topic, never_called, qos)
+        self._wake = self._node.create_guard_condition(never_called)
+        self._thread = threading.Thread(target=self._run, name=f"intake{topic}", daemon=True)
+        self._thread.start()
+
+    def publisher_count(self) -> int:
+        """Writers matched with the intake's subscription."""
+        return self._sub.get_publisher_count()
+
+    def values(self) -> dict[str, Any]:
+        """Diagnostic values (``requests_taken``, ``requests_lost``, ...)."""
+        out: dict[str, Any] = {"requests_taken": self.taken,
+                               "requests_lost": self.gaps.lost,
+                               "requests_lost_gaps": self.gaps.gaps,
+                               "request_publishers": self.gaps.streams}
+        for stage, hist in (("transport", self.transport), ("wake", self.wake),
+                            ("handle", self.handle)):
+            p99 = hist.percentile(0.99)
+            out[f"request_{stage}_p99_ms"] = None if p99 is None else p99 * 1e3
+            out[f"request_{stage}_max_ms"] = hist.max_s * 1e3
+        return out
+
+    def _run(self) -> None:
+        context = self._node.context
+        wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, context.handle)
+        try:
+            with self._sub.handle, self._wake.handle:
+                while not self._stop.is_set() and context.ok():
+                    wait_set.clear_entities()
+                    wait_set.add_subscription(self._sub.handle)
+                    wait_set.add_guard_condition(self._wake.handle)
+                    wait_set.wait(_WAIT_NS)
+                    if self._stop.is_set():
+                        break
+                    self._drain()
+        except BaseException as exc:  # noqa: BLE001  (reported by the owner; zeros are its job)
+            self.error = exc
+            if not self._stop.is_set() and context.ok():
+                self._node.get_logger().error(f"{self.topic} intake stopped: {exc!r}")
+
+    def _drain(self) -> None:
+        while True:
+            got = take(self._sub, raw=False)
+            if got is None:
+                break
+            taken_ns = time.time_ns()
+            msg, info = got
+            self.taken += 1
+            seq = info.get("publication_sequence_number")
+            with self._lock:
+                self.gaps.observe(seq, publishers=self._sub.get_publisher_count)
+                self._handler(msg, info)
+            done_ns = time.time_ns()
+            source = int(info.get("source_timestamp") or 0)
+            received = int(info.get("received_timestamp") or 0)
+            if source and received:
+                self.transport.add((received - source) * 1e-9)
+                self.wake.add((taken_ns - received) * 1e-9)
+            self.handle.add((done_ns - taken_ns) * 1e-9)
+        gc_policy.collect_if_due()
+
+    def close(self) -> None:
+        """Stop the thread (the message in hand is handled first) and release the
+        subscription. Idempotent; never call it while holding ``lock``."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        try:
+            self._wake.trigger()
+        except Exception:  # the context may already be going down
+            pass
+        self._thread.join(timeout=5.0)
+        try:
+            self._node.destroy_node()
+        except Exception:
+            pass
