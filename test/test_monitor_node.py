@@ -270,8 +270,11 @@ def test_bad_command_cuts_torque_with_reason(rig_factory, bad, reason):
     rig = rig_factory()
     rig.ready_and_arm()
     rig.stream([0.5, 0.5, 0.5], 5)
-    wait_for(lambda: n_forwarded_nonzero(rig) == 5, "5 forwarded commands")
+    # The bad command follows the stream at once: waiting here for the forwarded commands'
+    # round trip first can outlast the 10 ms watchdog on a loaded machine, and then the
+    # (correct) stale-commands fault comes before the bad command.
     t_bad = rig.send(bad)
+    wait_for(lambda: n_forwarded_nonzero(rig) == 5, "5 forwarded commands")
     wait_for(lambda: first_zero_after(rig.received(), t_bad), "zeros after the bad command")
     diag = rig.diag_where("fault_reason", reason)
     assert diag["state"] == "FAULT" and diag["_message"].startswith(f"FAULT: {reason}")
@@ -575,3 +578,17 @@ def test_executable_sends_zeros_on_sigterm_and_sigint(sig, preexec):
         th.join(timeout=2.0)
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_requests_come_in_on_the_intake_and_none_is_reported_lost(rig_factory):
+    rig = rig_factory(watchdog_timeout_s=5.0)
+    rig.ready_and_arm()
+    rig.stream([0.1, 0.1, 0.1], 200)                # 0.006 N^2 m^2 s of the budget
+    diag = rig.diag_match(lambda d: d.get("commands_forwarded") == "200", "200 forwarded")
+    assert diag["requests_taken"] == diag["commands_received"] == "200"
+    assert diag["requests_lost"] == "0" and diag["requests_lost_gaps"] == "0"
+    assert diag["request_publishers"] == "1"
+    assert float(diag["request_handle_p99_ms"]) > 0.0
+    assert {"gc_collections", "gc_pause_max_ms", "gc_automatic"} <= set(diag)
+    summary = rig.monitor.summary()
+    assert summary["requests_lost"] == 0 and summary["requests_taken"] == 200

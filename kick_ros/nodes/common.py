@@ -327,7 +327,13 @@ def autostart(node: LifecycleNode) -> bool:
     return node.trigger_activate() == TransitionCallbackReturn.SUCCESS
 
 
+#: Set by SIGINT/SIGTERM in :func:`run_node`: the exception it raises is swallowed where it
+#: lands in code whose exceptions Python ignores (a gc callback, a ``__del__``).
+_interrupted: list[int] = []
+
+
 def _interrupt(signum: int, frame: Any) -> None:
+    _interrupted.append(signum)
     raise KeyboardInterrupt(f"signal {signum}")
 
 
@@ -402,6 +408,7 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
     except _impl.RCLError as exc:
         print(f"error: {ros_arguments_error(exc)}", file=sys.stderr)
         return 1
+    _interrupted.clear()
     previous = signal.signal(signal.SIGTERM, _interrupt)
     # SIGINT too, explicitly: a process started with SIGINT ignored (a background job of a
     # non-interactive shell, nohup) would otherwise keep ignoring it, and could then only
@@ -429,7 +436,7 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
         # longer than its 1 ms check.
         gc.collect()
         gc.freeze()
-        while rclpy.ok():
+        while rclpy.ok() and not _interrupted:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -10,7 +10,8 @@ Interface (names as in shared/design/architecture.md):
 subscribes                         type                            notes
 =================================  ==============================  ===========================
 ``/kick/plan``                     trajectory_msgs/JointTrajectory transient-local, depth 1
-``/kick/torque_request``           std_msgs/Float64MultiArray      [ankle, knee, hip] N m
+``/kick/torque_request``           std_msgs/Float64MultiArray      [ankle, knee, hip] N m; taken
+                                                                   by a thread of its own
 ``/joint_states``                  sensor_msgs/JointState          posture check, take-off hook
 ``/toe_force/wrench``              geometry_msgs/WrenchStamped     take-off hook
 =================================  ==============================  ===========================
@@ -25,6 +26,7 @@ Parameters: :data:`PARAMS` (config/monitor.yaml).
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import fields
 from typing import Any, Callable, Protocol, Sequence
@@ -41,10 +43,12 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.errors import ParameterError
 from ..safety import (STATE_JOINTS, Action, MonitorLimits, MonitorLogic, MonitorState, Reason,
                       TakeoffObserver)
+from . import gc_policy
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
                      ReleasingLifecycleNode, ThrottledLog, declare_parameters,
                      diagnostic_array, diagnostic_status, read_parameters, run_node,
                      steady_clock)
+from .request_intake import Intake, serialized, with_depth
 
 __all__ = ["MonitorNode", "PARAMS", "Recorder", "main"]
 
@@ -125,6 +129,12 @@ class MonitorNode(ReleasingLifecycleNode):
         self._diag_pub: Any = None
         self._check_timer: Any = None
         self._budget_timer: Any = None
+        # /kick/torque_request comes in on the intake's thread; this lock serialises it
+        # with every executor callback that touches the logic.
+        self._intake_lock = threading.RLock()
+        self._intake: Intake | None = None
+        self._intake_values: dict[str, Any] = {}
+        self._gc = gc_policy.GcPauses()
 
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -148,8 +158,6 @@ class MonitorNode(ReleasingLifecycleNode):
                                                DIAGNOSTICS_QOS)
         self._entities = [
             self.create_subscription(JointTrajectory, PLAN_TOPIC, self._on_plan, LATCHED_QOS),
-            self.create_subscription(Float64MultiArray, REQUEST_TOPIC, self._on_request,
-                                     COMMAND_QOS),
             self.create_subscription(JointState, JOINT_STATE_TOPIC, self._on_joint_state,
                                      STATE_QOS),
             self.create_subscription(WrenchStamped, WRENCH_TOPIC, self._on_wrench, STATE_QOS),
@@ -159,6 +167,8 @@ class MonitorNode(ReleasingLifecycleNode):
         ]
         self._timers = [self.create_timer(self._diag_period, self.publish_diagnostics,
                                           clock=steady_clock())]
+        self._intake = Intake(self, Float64MultiArray, REQUEST_TOPIC, with_depth(COMMAND_QOS),
+                              lambda msg, info: self._on_request(msg), lock=self._intake_lock)
         self.get_logger().info(
             f"configured: budget {limits.budget:.6g} N^2 m^2 s (alpha {limits.alpha_n2m2s:g}, "
             f"tolerance {limits.budget_tolerance:g}), limits {list(limits.torque_limit_nm)} N m, "
@@ -167,6 +177,7 @@ class MonitorNode(ReleasingLifecycleNode):
             f"{limits.overshoot_bound:.3g} N^2 m^2 s), budget clock {limits.budget_clock}")
         return super().on_configure(state)
 
+    @serialized
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Enable the command output (zeros first), start the check timer and the recorder."""
         ret = super().on_activate(state)
@@ -191,6 +202,7 @@ class MonitorNode(ReleasingLifecycleNode):
         self.publish_diagnostics()
         return ret
 
+    @serialized
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Send zeros, disarm (a fault stays latched), stop the check timer and the recorder."""
         self._stop_output("deactivate")
@@ -220,10 +232,19 @@ class MonitorNode(ReleasingLifecycleNode):
         self._stop_output("destroy")
         if was_active and self._cmd_pub is not None and self.context.ok():
             self._cmd_pub.wait_for_all_acked(Duration(seconds=0.5))
+        self._close_intake()
         self._stop_recorder()
+        self._gc.close()
         super().destroy_node()
 
+    def _close_intake(self) -> None:
+        if self._intake is not None:
+            intake, self._intake = self._intake, None
+            intake.close()
+            self._intake_values = intake.values()
+
     def _destroy_entities(self) -> None:
+        self._close_intake()
         for timer in self._timers:
             self.destroy_timer(timer)
         self._timers = []
@@ -241,6 +262,7 @@ class MonitorNode(ReleasingLifecycleNode):
         self._cmd_pub = self._diag_pub = None
         self.logic = None
 
+    @serialized
     def _stop_output(self, why: str) -> None:
         if self._active and self.logic is not None:
             self._apply(self.logic.disarm(), why)
@@ -258,6 +280,7 @@ class MonitorNode(ReleasingLifecycleNode):
             recorder.close()
 
     # ------------------------------------------------------------------ inputs
+    @serialized
     def _on_plan(self, msg: JointTrajectory) -> None:
         assert self.logic is not None
         times = []
@@ -295,6 +318,7 @@ class MonitorNode(ReleasingLifecycleNode):
         if action.ok:
             self._schedule_budget_check()
 
+    @serialized
     def _on_joint_state(self, msg: JointState) -> None:
         assert self.logic is not None
         action = self.logic.on_joint_state(msg.name, msg.position, msg.velocity)
@@ -307,6 +331,7 @@ class MonitorNode(ReleasingLifecycleNode):
         self.takeoff.on_joint_state(_stamp_seconds(msg), [msg.position[i] for i in index],
                                     velocity)
 
+    @serialized
     def _on_wrench(self, msg: WrenchStamped) -> None:
         assert self.logic is not None
         f, t = msg.wrench.force, msg.wrench.torque
@@ -316,11 +341,13 @@ class MonitorNode(ReleasingLifecycleNode):
             return
         self.takeoff.on_wrench(_stamp_seconds(msg), f.x, f.y)
 
+    @serialized
     def _on_check(self) -> None:
         if self.logic is not None and self._active:
             self._apply(self.logic.tick(), "watchdog")
             self._schedule_budget_check()
 
+    @serialized
     def _on_budget_deadline(self) -> None:
         if self._budget_timer is not None:
             self._budget_timer.cancel()                  # one-shot
@@ -343,6 +370,7 @@ class MonitorNode(ReleasingLifecycleNode):
         timer.reset()
 
     # ------------------------------------------------------------------ services
+    @serialized
     def _srv_arm(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self.logic is None or not self._active:
             if self.logic is not None:
@@ -359,6 +387,7 @@ class MonitorNode(ReleasingLifecycleNode):
         self.publish_diagnostics()
         return response
 
+    @serialized
     def _srv_disarm(self, request: Trigger.Request,
                     response: Trigger.Response) -> Trigger.Response:
         if self.logic is None:
@@ -371,6 +400,7 @@ class MonitorNode(ReleasingLifecycleNode):
         self.publish_diagnostics()
         return response
 
+    @serialized
     def _srv_estop(self, request: Trigger.Request,
                    response: Trigger.Response) -> Trigger.Response:
         if self.logic is None:
@@ -419,6 +449,7 @@ class MonitorNode(ReleasingLifecycleNode):
         if self._cmd_pub is not None and self._active and self.context.ok():
             self._cmd_pub.publish(Float64MultiArray(data=[float(v) for v in tau]))
 
+    @serialized
     def publish_diagnostics(self) -> None:
         """Publish the monitor's status on /diagnostics now."""
         if self.logic is None or self._diag_pub is None or not self.context.ok():
@@ -431,6 +462,7 @@ class MonitorNode(ReleasingLifecycleNode):
                        "takeoff_time_s": report.takeoff_time_s,
                        "toe_in_contact": report.in_contact,
                        "recording": self.recorder is not None})
+        values.update(self._transport_values())
         level = self.logic.level() if self._active or self.logic.level() == "ERROR" else "WARN"
         message = self.logic.message() if self._active else f"inactive; {self.logic.message()}"
         status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values)
@@ -443,6 +475,14 @@ class MonitorNode(ReleasingLifecycleNode):
         out.update(predicted_velocity=report.predicted_velocity_mps,
                    realised_velocity=report.realised_velocity_mps,
                    takeoff_time=report.takeoff_time_s)
+        out.update(self._transport_values())
+        return out
+
+    def _transport_values(self) -> dict[str, Any]:
+        """The request intake's counts (requests_lost: dropped by the transport) and the
+        garbage collector's pauses."""
+        out = dict(self._intake_values if self._intake is None else self._intake.values())
+        out.update(self._gc.values())
         return out
 
     def _ros_seconds(self) -> float:
@@ -454,7 +494,9 @@ def _stamp_seconds(msg: Any) -> float:
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """``ros2 run kick_ros monitor [--ros-args ...]``: see :func:`common.run_node`."""
+    """``ros2 run kick_ros monitor [--ros-args ...]``: see :func:`common.run_node`; garbage
+    collection runs only between requests (:mod:`kick_ros.nodes.gc_policy`)."""
+    gc_policy.take_over()
     return run_node(MonitorNode, args, warn_shared_memory=True)
 
 
