@@ -27,7 +27,9 @@ Printed (and written to ``--out``):
 scheduler hiccup of this client does not end the measurement: the monitor's largest gap
 (``watchdog_max_gap_ms``) says whether the 10 ms of config/monitor.yaml would have held.
 ``--gc automatic`` starts the monitor without its garbage-collection policy (the
-comparison baseline).
+comparison baseline). ``--rt-priority P`` runs the monitor under ``chrt -f P`` (a core of
+its own, as on the leg); run the bench itself under ``chrt -f`` too to keep the client's
+sender punctual on a loaded machine (the busy loop stays at normal priority).
 """
 from __future__ import annotations
 
@@ -221,7 +223,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     log = Path(tempfile.gettempdir()) / f"monitor_keepup_{os.getpid()}.log"
     busy = None
     if args.busy:
-        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        # at normal priority even when this bench runs under chrt (a real-time busy loop
+        # would take a whole core)
+        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"],
+                                preexec_fn=lambda: os.sched_setscheduler(
+                                    0, os.SCHED_OTHER, os.sched_param(0)))
     script = None
     if args.gc == "automatic":
         script = Path(tempfile.gettempdir()) / f"monitor_autogc_{os.getpid()}.py"

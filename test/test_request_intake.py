@@ -209,3 +209,46 @@ def test_intake_takes_a_burst_from_two_publishers_under_the_lock():
         for node in (*pubs, owner):
             node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_intake_takes_the_clock_first_so_a_request_sees_the_sim_time_before_it():
+    import rclpy
+    from builtin_interfaces.msg import Time
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    from kick_ros.nodes.common import COMMAND_QOS
+    from kick_ros.nodes.request_intake import _CLOCK_QOS, Intake, with_depth
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    owner = Node("clock_owner", context=ctx)
+    sim = Node("sim", context=ctx)
+    seen: list[tuple[float, int | None]] = []
+    intake = None
+    try:
+        clock_pub = sim.create_publisher(Clock, "/clock", _CLOCK_QOS)
+        req_pub = sim.create_publisher(Float64MultiArray, "/kick/torque_request", COMMAND_QOS)
+        intake = Intake(owner, Float64MultiArray, "/kick/torque_request",
+                        with_depth(COMMAND_QOS),
+                        lambda msg, info: seen.append((msg.data[0], intake.clock_ns)),
+                        lock=threading.Lock(), clock_topic="/clock")
+        wait_for(lambda: intake.publisher_count() == 1
+                 and clock_pub.get_subscription_count() == 1, "matched")
+        for k in range(1, 51):   # lockstep: /clock at k ms, the request of k, then the next
+            clock_pub.publish(Clock(clock=Time(sec=0, nanosec=k * 1_000_000)))
+            req_pub.publish(Float64MultiArray(data=[float(k)]))
+            wait_for(lambda: len(seen) == k, f"request {k}")
+        assert seen == [(float(k), k * 1_000_000) for k in range(1, 51)]
+        clock_pub.publish(Clock(clock=Time(sec=0, nanosec=0)))     # a reset follows too
+        req_pub.publish(Float64MultiArray(data=[0.0]))
+        wait_for(lambda: len(seen) == 51, "the request after the reset")
+        assert seen[-1] == (0.0, 0)
+    finally:
+        if intake is not None:
+            intake.close()
+        for node in (sim, owner):
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

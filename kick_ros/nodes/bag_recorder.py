@@ -10,7 +10,6 @@ bag's times are times of the kick. :func:`recorder_factory` makes the monitor's 
 from __future__ import annotations
 
 import bisect
-import struct
 import threading
 import time
 from collections import deque
@@ -30,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ..bag import BagWriter
 from .common import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS
-from .taking import never_called, private_node, take
+from .taking import clock_ns, never_called, private_node, take
 
 __all__ = ["BagRecorder", "CONTRACT_TOPICS", "RecordedTopic", "recorder_factory"]
 
@@ -171,7 +170,7 @@ class BagRecorder:
                 return taken
             data, info = got
             received = int(info.get("received_timestamp") or 0)
-            sim_ns = _clock_ns(data)
+            sim_ns = clock_ns(data)
             if received and sim_ns is not None and (
                     not self._clock_received or received >= self._clock_received[-1]):
                 self._clock_received.append(received)
@@ -225,14 +224,6 @@ class BagRecorder:
         self.writer.close()
         self.node.get_logger().info(
             f"bag {self.path} closed: {sum(self.counts.values())} messages")
-
-
-def _clock_ns(data: bytes) -> int | None:
-    """The time in a CDR-serialised rosgraph_msgs/Clock, ns (None if it is not one)."""
-    if len(data) < 12:
-        return None
-    sec, nanosec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 def recorder_factory(path: str | Path, **options: Any) -> Callable[[Node], BagRecorder]:

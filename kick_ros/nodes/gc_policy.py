@@ -4,7 +4,8 @@ A collection stops every thread of the process while it runs. Left automatic, it
 whatever allocation crosses a generation's threshold: inside a torque request's handling
 as likely as anywhere. :func:`take_over` (called by an entry point, before start-up) turns
 automatic collection off; the hot path then calls :func:`collect_if_due` right after it
-has done its work (a request forwarded: the next one is a period away), which runs the
+has done its work (a request forwarded: the next one is a period away), and a slow periodic
+callback calls it too (so that garbage does not pile up while no request comes); it runs the
 collection the thresholds call for, young generations first, as CPython's own scheme
 would. ``kick_ros.nodes.common.run_node`` freezes everything built at start-up
 (``gc.freeze()``), so even the oldest generation holds only what the run allocated since.

@@ -167,8 +167,10 @@ class MonitorNode(ReleasingLifecycleNode):
         ]
         self._timers = [self.create_timer(self._diag_period, self.publish_diagnostics,
                                           clock=steady_clock())]
+        sim_time = bool(self.get_parameter("use_sim_time").value)
         self._intake = Intake(self, Float64MultiArray, REQUEST_TOPIC, with_depth(COMMAND_QOS),
-                              lambda msg, info: self._on_request(msg), lock=self._intake_lock)
+                              self._take_request, lock=self._intake_lock,
+                              clock_topic="/clock" if sim_time else None)
         self.get_logger().info(
             f"configured: budget {limits.budget:.6g} N^2 m^2 s (alpha {limits.alpha_n2m2s:g}, "
             f"tolerance {limits.budget_tolerance:g}), limits {list(limits.torque_limit_nm)} N m, "
@@ -317,6 +319,14 @@ class MonitorNode(ReleasingLifecycleNode):
         self._apply(action, REQUEST_TOPIC)
         if action.ok:
             self._schedule_budget_check()
+
+    def _take_request(self, msg: Float64MultiArray, info: dict) -> None:
+        """A request, on the intake's thread (under the lock). The executor sees a timer
+        moved earlier from here (the budget check) only when it next waits: wake it."""
+        self._on_request(msg)
+        timer = self._budget_timer
+        if timer is not None and not timer.is_canceled():
+            self._wake_executor()
 
     @serialized
     def _on_joint_state(self, msg: JointState) -> None:
@@ -467,6 +477,7 @@ class MonitorNode(ReleasingLifecycleNode):
         message = self.logic.message() if self._active else f"inactive; {self.logic.message()}"
         status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values)
         self._diag_pub.publish(diagnostic_array(self, [status]))
+        gc_policy.collect_if_due()       # also while no request comes (idle, disarmed)
 
     def summary(self) -> dict[str, Any]:
         """The monitor's part of a run summary (JSON-ready): J applied, faults, take-off."""
@@ -486,6 +497,11 @@ class MonitorNode(ReleasingLifecycleNode):
         return out
 
     def _ros_seconds(self) -> float:
+        """The node clock, s; under sim time the latest /clock the request intake took (the
+        executor may not have applied it to the node clock yet)."""
+        intake = self._intake
+        if intake is not None and intake.clock_ns is not None:
+            return intake.clock_ns * 1e-9
         return self.get_clock().now().nanoseconds * 1e-9
 
 

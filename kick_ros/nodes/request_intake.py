@@ -10,10 +10,16 @@ DDS message info, counts transport losses from the publication sequence numbers
 the node's logic still runs one event at a time. Whatever garbage collection is due runs
 after the handler, before the thread sleeps again (:func:`gc_policy.collect_if_due`).
 
+Under sim time the node's clock follows ``/clock`` as its executor gets to it, which can be
+after a request that came later; with ``clock_topic`` the intake takes ``/clock`` too, first,
+and :attr:`Intake.clock_ns` is the sim time of the last one taken before the request in
+hand (what the node's clock would read had one thread handled both in order).
+
 :func:`serialized` marks the node's executor-side methods that take that lock.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import threading
 import time
@@ -21,18 +27,22 @@ from typing import Any, Callable, TypeVar
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
 from . import gc_policy
 from .latency_histogram import LatencyHistogram
 from .sequence_gaps import SequenceGaps
-from .taking import never_called, private_node, take
+from .taking import clock_ns, never_called, private_node, take
 
 __all__ = ["INTAKE_DEPTH", "Intake", "serialized", "with_depth"]
 
 #: History depth of an intake's subscription: 1 s of requests at 1 kHz; a burst queues
 #: there instead of overwriting what the thread has not taken yet.
 INTAKE_DEPTH = 1000
+_CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
 #: How long the thread sleeps in one wait when nothing comes, ns (it re-checks the context).
 _WAIT_NS = 100_000_000
 
@@ -66,10 +76,13 @@ class Intake:
             the one place this side can drop).
         handler: called with each message and its info dict, under ``lock``.
         lock: shared with the owner's executor callbacks.
+        clock_topic: also take this ``rosgraph_msgs/Clock`` topic, before each message
+            (:attr:`clock_ns`); None: no clock.
     """
 
     def __init__(self, owner: Node, msg_type: type, topic: str, qos: QoSProfile,
-                 handler: Callable[[Any, dict], None], *, lock: Any) -> None:
+                 handler: Callable[[Any, dict], None], *, lock: Any,
+                 clock_topic: str | None = None) -> None:
         self.topic = topic
         self.gaps = SequenceGaps()
         self.taken = 0
@@ -85,6 +98,10 @@ class Intake:
         self._node = private_node(owner, "intake")
         self._sub = self._node.create_subscription(msg_type, topic, never_called, qos)
         self._wake = self._node.create_guard_condition(never_called)
+        #: Sim time of the latest ``clock_topic`` message taken, ns (None: none yet).
+        self.clock_ns: int | None = None
+        self._clock_sub = None if clock_topic is None else self._node.create_subscription(
+            Clock, clock_topic, never_called, _CLOCK_QOS, raw=True)
         self._thread = threading.Thread(target=self._run, name=f"intake{topic}", daemon=True)
         self._thread.start()
 
@@ -107,12 +124,16 @@ class Intake:
 
     def _run(self) -> None:
         context = self._node.context
-        wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, context.handle)
+        subs = [self._sub] + ([] if self._clock_sub is None else [self._clock_sub])
+        wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context.handle)
         try:
-            with self._sub.handle, self._wake.handle:
+            with contextlib.ExitStack() as handles:
+                for entity in (*subs, self._wake):
+                    handles.enter_context(entity.handle)
                 while not self._stop.is_set() and context.ok():
                     wait_set.clear_entities()
-                    wait_set.add_subscription(self._sub.handle)
+                    for sub in subs:
+                        wait_set.add_subscription(sub.handle)
                     wait_set.add_guard_condition(self._wake.handle)
                     wait_set.wait(_WAIT_NS)
                     if self._stop.is_set():
@@ -123,8 +144,18 @@ class Intake:
             if not self._stop.is_set() and context.ok():
                 self._node.get_logger().error(f"{self.topic} intake stopped: {exc!r}")
 
+    def _drain_clock(self) -> None:
+        while self._clock_sub is not None:
+            got = take(self._clock_sub, raw=True)
+            if got is None:
+                return
+            ns = clock_ns(got[0])
+            if ns is not None:
+                self.clock_ns = ns         # the latest, as a clock follows it (a reset too)
+
     def _drain(self) -> None:
         while True:
+            self._drain_clock()
             got = take(self._sub, raw=False)
             if got is None:
                 break

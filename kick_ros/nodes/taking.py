@@ -7,11 +7,12 @@ callback of the node). The bag recorder and the monitor's request intake both wo
 """
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 from rclpy.node import Node
 
-__all__ = ["never_called", "private_node", "take"]
+__all__ = ["clock_ns", "never_called", "private_node", "take"]
 
 
 def private_node(owner: Node, suffix: str) -> Node:
@@ -32,3 +33,11 @@ def take(sub: Any, *, raw: bool) -> tuple[Any, dict] | None:
 def never_called(*_: Any) -> None:  # pragma: no cover  (no executor spins a private node)
     """The callback of an entity taken from directly."""
     raise AssertionError("this entity is taken from directly, never spun")
+
+
+def clock_ns(data: bytes) -> int | None:
+    """The time in a CDR-serialised rosgraph_msgs/Clock, ns (None if it is not one)."""
+    if len(data) < 12:
+        return None
+    sec, nanosec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
