@@ -220,6 +220,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     load_before = uptime()
     params = {"budget_clock": "steady", "watchdog_timeout_s": args.watchdog_s,
               "arm_timeout_s": 10.0}
+    if args.check_period_s is not None:
+        params["check_period_s"] = args.check_period_s
     log = Path(tempfile.gettempdir()) / f"monitor_keepup_{os.getpid()}.log"
     busy = None
     if args.busy:
@@ -288,7 +290,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                "pause_max_ms": num("gc_pause_max_ms"), "pause_total_ms": num("gc_pause_total_ms")},
         "monitor_state": after.get("state"), "fault": after.get("fault_reason", ""),
         "busy_loop": bool(args.busy), "rate_hz": args.rate_hz, "rt_priority": args.rt_priority,
-        "watchdog_timeout_s": args.watchdog_s, **sender,
+        "watchdog_timeout_s": args.watchdog_s, "check_period_s": args.check_period_s,
+        **sender,
         "load_before": load_before, "load_after": uptime(),
     }
 
@@ -326,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="the monitor's garbage collection: its policy, or Python's default")
     ap.add_argument("--watchdog-s", type=float, default=1.0,
                     help="the monitor's watchdog_timeout_s for the run (s)")
+    ap.add_argument("--check-period-s", type=float, default=None,
+                    help="the monitor's check_period_s (default: its own, 1 ms): how much of "
+                         "the delay is its 1 kHz check timer's")
     ap.add_argument("--rt-priority", type=int, default=0,
                     help="run the monitor under chrt -f at this priority (0: normal)")
     ap.add_argument("--domain", type=int, default=5, help="ROS_DOMAIN_ID")
