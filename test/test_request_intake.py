@@ -129,18 +129,27 @@ def test_collect_if_due_does_nothing_while_collection_is_automatic():
     del junk
 
 
-def test_collect_if_due_collects_young_first_and_escalates(manual_gc):
+def test_collections_escalate_as_cpythons_thresholds_do():
+    state = {"young": 0, "middle": 0}
+    generations = [gc_policy.next_generation(state) for _ in range(200)]
+    young, ratio1, ratio2 = gc_policy.THRESHOLDS
+    assert generations[:ratio1] == [0] * (ratio1 - 1) + [1]
+    assert generations.count(2) == 200 // (ratio1 * ratio2)          # 100 young each
+    assert generations.count(1) == 200 // ratio1 - generations.count(2)
+    assert generations[ratio1 * ratio2 - 1] == 2
+
+
+def test_collect_if_due_collects_once_the_young_threshold_is_passed(manual_gc):
     assert not gc.isenabled()
-    generations = []
-    keep = []
-    for _ in range(120):
-        keep.extend([] for _ in range(gc_policy.THRESHOLDS[0] + 1))
-        generations.append(gc_policy.collect_if_due())
-    assert None not in generations
-    assert generations.count(1) + generations.count(2) == 120 // gc_policy.THRESHOLDS[1]
-    assert generations.count(2) == 1               # 120 young = 12 middle = 1 old collection
-    assert generations.count(0) == 120 - 12
+    gc.collect()                                   # counts at 0
     assert gc_policy.collect_if_due() is None      # nothing allocated since
+    keep = [[] for _ in range(gc_policy.THRESHOLDS[0] + 1)]
+    with gc_policy.GcPauses() as pauses:
+        # another thread of the process may have collected in between (then not due)
+        generation = gc_policy.collect_if_due()
+    assert generation in (0, 1, 2) or gc.get_count()[0] < gc_policy.THRESHOLDS[0]
+    assert pauses.count >= (generation is not None)
+    del keep
 
 
 def test_gc_pauses_times_each_collection():

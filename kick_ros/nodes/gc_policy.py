@@ -19,7 +19,8 @@ import threading
 import time
 from typing import Any
 
-__all__ = ["GcPauses", "collect_if_due", "give_back", "manual", "take_over"]
+__all__ = ["GcPauses", "collect_if_due", "give_back", "manual", "next_generation",
+           "take_over"]
 
 #: Young-generation allocations before a collection, and the generation-1 and -2 ratios
 #: (CPython's defaults).
@@ -55,19 +56,27 @@ def collect_if_due() -> int | None:
     if not _lock.acquire(blocking=False):
         return None                        # another thread is collecting
     try:
-        generation = 0
-        _state["young"] += 1
-        if _state["young"] >= THRESHOLDS[1]:
-            _state["young"] = 0
-            _state["middle"] += 1
-            generation = 1
-            if _state["middle"] >= THRESHOLDS[2]:
-                _state["middle"] = 0
-                generation = 2
+        generation = next_generation(_state)
         gc.collect(generation)
         return generation
     finally:
         _lock.release()
+
+
+def next_generation(state: dict[str, Any]) -> int:
+    """The generation the next collection takes, as CPython's thresholds would have it
+    (every ``THRESHOLDS[1]``-th a middle one, every ``THRESHOLDS[2]``-th of those an old
+    one); advances the counters in ``state`` (keys ``young``, ``middle``)."""
+    generation = 0
+    state["young"] += 1
+    if state["young"] >= THRESHOLDS[1]:
+        state["young"] = 0
+        state["middle"] += 1
+        generation = 1
+        if state["middle"] >= THRESHOLDS[2]:
+            state["middle"] = 0
+            generation = 2
+    return generation
 
 
 class GcPauses:
