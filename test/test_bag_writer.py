@@ -283,7 +283,7 @@ def test_metadata_yaml_exists_from_open_and_tracks_flushes(tmp_path):
     doc = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert doc["message_count"] == 0 and doc["topics_with_message_count"] == []
     w.add_topic("/c", "std_msgs/msg/Float64MultiArray")
-    assert w.poll()  # a new topic is written out even before its first message
+    assert not w.poll()  # a new topic is in the file and the yaml at once, before any message
     doc = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert [t["topic_metadata"]["name"] for t in doc["topics_with_message_count"]] == ["/c"]
     raw = serialize_message(Float64MultiArray(data=[2.0]))
@@ -446,3 +446,88 @@ def test_background_thread_flushes_an_idle_chunk(tmp_path):
         assert w.durable_message_count == 5
         doc = yaml.safe_load((tmp_path / "idle" / "metadata.yaml").read_text())
         assert doc["rosbag2_bagfile_information"]["message_count"] == 5
+
+
+def test_write_refuses_a_log_time_before_the_previous_one(tmp_path):
+    """rosbags reads a bag without a summary in file order and refuses one whose log times
+    go back, so the writer takes messages in log-time order only; what was written stays."""
+    from rosbags.highlevel import AnyReader
+    from std_msgs.msg import Float64MultiArray
+
+    from kick_ros.bag import LogTimeError
+    raw = serialize_message(Float64MultiArray(data=[1.0]))
+    with BagWriter(tmp_path / "order") as w:
+        w.add_topic("/a", "std_msgs/msg/Float64MultiArray")
+        w.add_topic("/b", "std_msgs/msg/Float64MultiArray")
+        w.write("/a", raw, log_time_ns=100)
+        w.write("/b", raw, log_time_ns=100)  # equal times are in order
+        with pytest.raises(LogTimeError, match=r"topic /a: log_time_ns 99 is before the "
+                                               r"previous message's 100"):
+            w.write("/a", raw, log_time_ns=99)
+        w.write("/a", raw, log_time_ns=101)
+        assert w.last_log_time_ns == 101 and w.message_count == 3
+    with AnyReader([tmp_path / "order"]) as reader:
+        assert [t for _, t, _ in reader.messages()] == [100, 100, 101]
+
+
+def test_metadata_yaml_never_describes_more_than_the_file(tmp_path, monkeypatch):
+    """At every instant a reader can see (before and after each write of the file or of the
+    yaml), metadata.yaml lists every topic the file holds, with the file's type and QoS,
+    and counts no more messages than the file holds: rosbags (folder) reads it as it is."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+    from std_msgs.msg import Float64MultiArray
+
+    import kick_ros.bag.writer as writer_mod
+    bag = tmp_path / "consistent"
+    mcap_path = bag / "consistent_0.mcap"
+    seen = []
+
+    def check(when: str) -> None:
+        if not (bag / "metadata.yaml").exists():
+            return
+        doc = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        listed = {t["topic_metadata"]["name"]: t["message_count"]
+                  for t in doc["topics_with_message_count"]}
+        with open(mcap_path, "rb") as fh:
+            reader = make_reader(fh)
+            msgs = [(ch.topic, m.log_time) for _, ch, m in
+                    reader.iter_messages(log_time_order=False)]
+            channels = {c.topic for c in reader.get_summary().channels.values()} \
+                if reader.get_summary() else {t for t, _ in msgs}
+        held = {t: sum(1 for x, _ in msgs if x == t) for t in channels}
+        assert set(held) <= set(listed), f"{when}: file topics {held} not in yaml {listed}"
+        assert all(listed[t] <= held.get(t, 0) for t in listed), f"{when}: {listed} > {held}"
+        assert doc["message_count"] == sum(listed.values()) <= len(msgs)
+        with AnyReader([bag]) as r:
+            got = [(c.topic, t) for c, t, _ in r.messages()]
+        assert sorted(got) == sorted(msgs), when
+        seen.append((when, sum(listed.values()), len(msgs)))
+
+    real_pwrite, real_yaml = BagWriter._pwrite, writer_mod.write_metadata_yaml
+
+    def pwrite(self, data, offset):
+        check("before pwrite")
+        real_pwrite(self, data, offset)
+        check("after pwrite")
+
+    def write_yaml(path, summary):
+        check("before yaml")
+        real_yaml(path, summary)
+        check("after yaml")
+    monkeypatch.setattr(BagWriter, "_pwrite", pwrite)
+    monkeypatch.setattr(writer_mod, "write_metadata_yaml", write_yaml)
+    now = [0]
+    raw = serialize_message(Float64MultiArray(data=[3.0]))
+    w = BagWriter(bag, background_flush=False, clock_ns=lambda: now[0])
+    w.open()
+    w.add_topic("/a", "std_msgs/msg/Float64MultiArray")
+    for i in range(30):
+        if i == 12:
+            w.add_topic("/b", "std_msgs/msg/Float64MultiArray")  # a topic added mid-way
+        w.write("/b" if i > 12 and i % 2 else "/a", raw, log_time_ns=1000 + i)
+        now[0] += 50_000_000
+    w.close()
+    check("closed")
+    # the yaml lagged the file somewhere (between a flush and its yaml) and caught up
+    assert any(n < m for _, n, m in seen) and seen[-1][1] == seen[-1][2] == 30

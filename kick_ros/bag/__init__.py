@@ -14,6 +14,7 @@ from .errors import (
     BagFormatError,
     BagNotFoundError,
     BagWriteError,
+    LogTimeError,
     MessageTypeError,
     QosError,
     TopicError,
@@ -29,5 +30,5 @@ __all__ = [
     "read_bag", "read_bag_raw", "count_messages", "BagMessage", "RawBagMessage",
     "bag_info", "format_info", "BagInfo", "TopicInfo", "recover_bag", "RecoverReport",
     "BagError", "BagExistsError", "BagFormatError", "BagNotFoundError", "BagWriteError",
-    "MessageTypeError", "QosError", "TopicError",
+    "LogTimeError", "MessageTypeError", "QosError", "TopicError",
 ]

@@ -15,6 +15,7 @@ __all__ = [
     "TopicError",
     "MessageTypeError",
     "QosError",
+    "LogTimeError",
 ]
 
 
@@ -48,3 +49,8 @@ class MessageTypeError(BagError, ValueError):
 
 class QosError(BagError, ValueError):
     """A QoS profile has a wrong type or an out-of-range value."""
+
+
+class LogTimeError(BagError, ValueError):
+    """A message's log time is before the previous message's: a bag's messages are kept in
+    log-time order (readers scan a bag without a summary in file order)."""

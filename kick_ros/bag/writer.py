@@ -18,7 +18,16 @@ rewrites the end of the file as DataEnd + Footer (no summary) + magic, so at eve
 instant between flushes the file is a complete MCAP that rosbags, the ``mcap`` reader
 and ``ros2 bag info`` read as it is (by a linear scan), and ``metadata.yaml`` (rewritten
 atomically after each flush) lists every topic with the counts flushed so far. A
-SIGKILL therefore loses only the chunk in progress. Only a kill inside the ``pwrite``
+linear scan yields messages in file order, and rosbags refuses a file without a summary
+whose messages are not in log-time order, so :meth:`BagWriter.write` takes messages in
+non-decreasing log time only (:class:`LogTimeError` otherwise; the recorder orders them).
+``metadata.yaml`` describes the file at every instant: :meth:`BagWriter.add_topic` writes
+the topic's schema and channel to the file at once and then lists the topic in the yaml
+(rosbags needs the schema of every listed topic), and the yaml's counts, start and
+duration are those of the messages already in the file; only between a flush's
+``pwrite`` and the yaml's rename (tens of microseconds) does it describe the file as it
+was before that flush (its prefix: the same topics, fewer messages). A SIGKILL therefore loses only the
+chunk in progress. Only a kill inside the ``pwrite``
 itself (microseconds per flush) or a power loss (no fsync unless ``fsync=True``) can
 leave a cut file; ``kick bag recover PATH`` (:mod:`kick_ros.bag.recover`) then rebuilds
 a valid file with a full summary from the readable prefix and rewrites
@@ -47,7 +56,7 @@ from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional
 
 from kick_ros import __version__ as _kick_version
 
-from .errors import BagExistsError, BagWriteError, TopicError
+from .errors import BagExistsError, BagWriteError, LogTimeError, TopicError
 from .mcapfile import (
     COMPRESSIONS,
     ChunkBuffer,
@@ -176,12 +185,14 @@ class BagWriter:
         self._state = McapState()
         self._chunk = ChunkBuffer()
         self._chunk_opened_ns = 0
-        self._pending: List[bytes] = []
-        self._dirty = False
         self._schema_ids: Dict[str, int] = {}
         self._channel_ids: Dict[str, int] = {}
         self._topics: Dict[str, TopicRecord] = {}
         self._durable_count = 0
+        # what metadata.yaml counts: the messages handed to the OS (per channel id)
+        self._durable_counts: Dict[int, int] = {}
+        self._durable_span = (0, 0)
+        self._last_log_time = 0
         self._flush_count = 0
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
@@ -233,7 +244,7 @@ class BagWriter:
         with self._lock:
             blob = self._take_pending()
             meta = self._state.add_metadata(name="rosbag2", metadata={
-                "serialized_metadata": serialized_metadata(self._summary())},
+                "serialized_metadata": serialized_metadata(self._summary(durable=False))},
                 offset=self._offset + len(blob))
             blob += meta
             end = closing_bytes(self._state, offset=self._offset + len(blob))
@@ -249,7 +260,7 @@ class BagWriter:
                     from None
             self._fd = None
             self._closed = True
-            self._durable_count = self._state.message_count
+            self._mark_durable()
             self._write_yaml()
 
     # ------------------------------------------------------------------ topics and messages
@@ -293,10 +304,14 @@ class BagWriter:
             self._state.channels[channel_id] = channel
             self._state.channel_counts.setdefault(channel_id, 0)
             records.append(record_bytes(channel))
-            self._pending.extend(records)
+            # the schema and channel reach the file at once, then metadata.yaml lists the
+            # topic: a rosbags reader of the folder needs the schema of every listed topic
+            blob = b"".join(records)
+            self._pwrite(blob + self._tail, self._offset)
+            self._offset += len(blob)
             self._topics[topic] = TopicRecord(name=topic, type=type_name, offered_qos=profiles,
                                               type_description_hash=definition.type_hash)
-            self._dirty = True
+            self._write_yaml()
 
     def write(self, topic: str, data: bytes | bytearray | memoryview, *, log_time_ns: int,
               publish_time_ns: Optional[int] = None, sequence: int = 0) -> None:
@@ -329,6 +344,11 @@ class BagWriter:
             channel_id = self._channel_ids.get(topic)
             if channel_id is None:
                 raise TopicError(f"topic {topic!r}: write() before add_topic()")
+            if log_time_ns < self._last_log_time:
+                raise LogTimeError(f"topic {topic}: log_time_ns {log_time_ns} is before the "
+                                   f"previous message's {self._last_log_time}; messages must "
+                                   "be written in log-time order")
+            self._last_log_time = log_time_ns
             now = self._clock()
             if self._chunk.count == 0:
                 self._chunk_opened_ns = now
@@ -337,6 +357,12 @@ class BagWriter:
             if len(self._chunk) >= self.chunk_size_bytes or \
                     now - self._chunk_opened_ns >= self._period_ns:
                 self._flush_locked()
+
+    @property
+    def last_log_time_ns(self) -> int:
+        """Log time of the newest message written, ns (0 before the first): the next
+        :meth:`write` must not be earlier."""
+        return self._last_log_time
 
     def flush(self) -> None:
         """Hand everything written so far to the operating system now."""
@@ -349,8 +375,7 @@ class BagWriter:
         with self._lock:
             if self._fd is None:
                 return False
-            if (self._chunk.count and self._clock() - self._chunk_opened_ns >= self._period_ns) \
-                    or (self._dirty and not self._chunk.count):
+            if self._chunk.count and self._clock() - self._chunk_opened_ns >= self._period_ns:
                 self._flush_locked()
                 return True
             return False
@@ -394,30 +419,32 @@ class BagWriter:
                 return
 
     def _take_pending(self) -> bytes:
-        parts = self._pending
-        self._pending = []
-        blob = b"".join(parts)
-        if self._chunk.count:
-            chunk, entry = self._chunk.encode(offset=self._offset + len(blob),
-                                              compression=self.compression)
-            self._state.chunks.append(entry)
-            self._chunk.reset()
-            blob += chunk
-        return blob
+        """The chunk in progress as file bytes (empty if it holds nothing); a new chunk."""
+        if not self._chunk.count:
+            return b""
+        chunk, entry = self._chunk.encode(offset=self._offset, compression=self.compression)
+        self._state.chunks.append(entry)
+        self._chunk.reset()
+        return chunk
 
     def _flush_locked(self) -> None:
         blob = self._take_pending()
-        if not blob and not self._dirty:
+        if not blob:
             return
-        if blob:
-            self._pwrite(blob + self._tail, self._offset)
-            self._offset += len(blob)
-            if self.fsync:
-                os.fsync(self._fd)  # type: ignore[arg-type]
+        self._pwrite(blob + self._tail, self._offset)
+        self._offset += len(blob)
+        if self.fsync:
+            os.fsync(self._fd)  # type: ignore[arg-type]
         self._flush_count += 1
-        self._dirty = False
+        self._mark_durable()
         self._write_yaml()
-        self._durable_count = self._state.message_count
+
+    def _mark_durable(self) -> None:
+        """Everything written so far is in the file: metadata.yaml may now count it."""
+        st = self._state
+        self._durable_count = st.message_count
+        self._durable_counts = dict(st.channel_counts)
+        self._durable_span = (st.start_time, st.end_time)
 
     def _pwrite(self, data: bytes, offset: int) -> None:
         view = memoryview(data)
@@ -429,18 +456,23 @@ class BagWriter:
         except OSError as exc:
             raise BagWriteError(f"bag {self.mcap_path}: write failed: {exc.strerror}") from None
 
-    def _summary(self) -> BagSummary:
+    def _summary(self, *, durable: bool = True) -> BagSummary:
+        """The bag's rosbag2 metadata: of the messages already in the file (``durable``,
+        what metadata.yaml says, so that it never counts more than the file holds), or of
+        every message written."""
         st = self._state
-        counts = {t: st.channel_counts.get(c, 0) for t, c in self._channel_ids.items()}
+        channel_counts = self._durable_counts if durable else st.channel_counts
+        total = self._durable_count if durable else st.message_count
+        start, end = self._durable_span if durable else (st.start_time, st.end_time)
+        counts = {t: channel_counts.get(c, 0) for t, c in self._channel_ids.items()}
         topics = [TopicRecord(name=t.name, type=t.type, offered_qos=t.offered_qos,
                               type_description_hash=t.type_description_hash,
                               message_count=counts.get(t.name, 0))
                   for t in self._topics.values()]
         return BagSummary(
             version=self.metadata_version, file_name=self.mcap_path.name, topics=topics,
-            message_count=st.message_count,
-            starting_time_ns=st.start_time if st.message_count else 0,
-            duration_ns=(st.end_time - st.start_time) if st.message_count else 0,
+            message_count=total, starting_time_ns=start if total else 0,
+            duration_ns=(end - start) if total else 0,
             ros_distro=self.ros_distro, custom_data=self.custom_data)
 
     def _write_yaml(self) -> None:
