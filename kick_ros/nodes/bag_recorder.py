@@ -1,11 +1,13 @@
 """Record the contract's topics to an MCAP rosbag2 bag from ``raw=True`` subscriptions.
 
 A :class:`BagRecorder` lives on a node (the monitor, through its ``recorder_factory``
-hook, or any other): it opens a :class:`kick_ros.bag.BagWriter`, registers each topic
-with the QoS its publishers offer (the contract's profiles when none is up yet), and
-writes every message's CDR bytes as it arrives, with the node's clock as the log time
-(sim time under ``use_sim_time``, as ``ros2 bag record --use-sim-time`` does), so the
-bag's times are times of the kick. :func:`recorder_factory` makes the monitor's hook.
+hook, the ``recorder`` executable, or any other): it opens a :class:`kick_ros.bag.BagWriter`,
+registers each topic with the QoS its publishers offer (the contract's profiles when none
+is up yet), and writes every message's CDR bytes in the order of reception, with log
+times from :class:`kick_ros.bag.logtime.LogTimeline`: under ``use_sim_time`` the sim time
+of the last ``/clock`` received before the message (as ``ros2 bag record --use-sim-time``
+reads the node clock), continued across a clock that goes back, so the bag's times are
+times of the kick and never go back. :func:`recorder_factory` makes the monitor's hook.
 """
 from __future__ import annotations
 
@@ -13,7 +15,6 @@ import bisect
 import struct
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -29,12 +30,12 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from ..bag import BagWriter
+from ..bag.logtime import LogTimeline
 from .common import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS
 
 __all__ = ["BagRecorder", "CONTRACT_TOPICS", "RecordedTopic", "recorder_factory"]
 
 CLOCK_TOPIC = "/clock"
-CLOCK_HISTORY = 10_000
 #: Depth of the recorder's own subscriptions: it must never be the one that drops.
 RECORD_DEPTH = 1000
 _CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -85,11 +86,17 @@ class BagRecorder:
     a thread of the recorder takes their messages directly (``take_message``, about 3 us a
     message here) every millisecond and writes them, instead of one executor callback per
     message (about 80 us here): at 1 kHz on every contract topic the callbacks alone would
-    keep the monitor's executor thread busy and the recorder's queues overflowed (issue 5's
-    load run lost 68 % of the state messages that way). Log times are ``node``'s clock.
+    keep the monitor's executor thread busy and the recorder's queues overflowed.
+
+    Order: each pass notes the system time, takes every queue empty, and writes the
+    messages received before that instant sorted by reception time (DDS's reception
+    timestamp); later ones wait for the next pass. Every message received before the
+    instant was in a queue by then, so the bag holds messages in reception order, and
+    their log times (:class:`~kick_ros.bag.logtime.LogTimeline`: ``node``'s clock type
+    decides sim time or reception time) never go back.
 
     Args:
-        node: the node whose clock stamps the log times (sim time under use_sim_time).
+        node: the node whose clock decides the log times (sim time under use_sim_time).
         path: bag folder to create (must not exist or be empty).
         topics: what to record (default :data:`CONTRACT_TOPICS`).
         poll_period_s: how long the thread sleeps when every queue is empty, s.
@@ -122,14 +129,14 @@ class BagRecorder:
                 topic.msg_class, topic.name, _never_called, _subscription_qos(topic),
                 raw=True)))
         self._await_matches(match_timeout_s)
-        self._clock_sub = dict(self._subs).get(CLOCK_TOPIC)
-        # reception time -> sim time of each /clock received (ns), for the log times; ten
-        # seconds of history at 1 kHz are far more than the take thread ever lags
-        self._clock_received: deque[int] = deque(maxlen=CLOCK_HISTORY)
-        self._clock_sim: deque[int] = deque(maxlen=CLOCK_HISTORY)
+        self.timeline = LogTimeline(sim_time=node.get_clock().ros_time_is_active)
+        # taken but received after the last pass's instant: (received ns, n, topic, cdr)
+        self._held: list[tuple[int, int, str, bytes]] = []
+        self._taken = 0
         self._thread = threading.Thread(target=self._run, name="bag_recorder", daemon=True)
         self._thread.start()
-        node.get_logger().info(f"recording {len(topics)} topics to {self.path}")
+        node.get_logger().info(f"recording {len(topics)} topics to {self.path} (log times: "
+                               f"{'sim time' if self.timeline.sim_time else 'reception time'})")
 
     def _await_matches(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -145,67 +152,43 @@ class BagRecorder:
                 return
             time.sleep(0.002)
 
-    def _drain(self) -> int:
-        """Take and write every message waiting on every subscription; how many."""
-        taken = self._drain_clock()
+    def _pass(self, *, final: bool = False) -> int:
+        """Take every waiting message, write those received before this pass began (all
+        of them if ``final``) in reception order; how many were taken."""
+        instant = time.time_ns()
+        batch = self._held
+        taken = 0
         for name, sub in self._subs:
-            if name == CLOCK_TOPIC:
-                continue
             while True:
                 got = _take(sub)
                 if got is None:
                     break
-                self.writer.write(name, got[0], log_time_ns=self._log_time(got[1]))
-                self.counts[name] += 1
+                data, info = got
+                received = int(info.get("received_timestamp") or 0) or time.time_ns()
+                self._taken += 1
+                batch.append((received, self._taken, name, data))
                 taken += 1
+        batch.sort()
+        cut = len(batch) if final else bisect.bisect_left(batch, (instant,))
+        ready, self._held = batch[:cut], batch[cut:]
+        timeline, clock = self.timeline, self.node.get_clock()
+        for received, _, name, data in ready:
+            if name == CLOCK_TOPIC:
+                sim_ns = _clock_ns(data)
+                if sim_ns is not None:
+                    timeline.clock(sim_ns)
+            fallback = max(0, clock.now().nanoseconds) if timeline.waiting_for_clock else 0
+            self.writer.write(name, data, log_time_ns=timeline.log_time(
+                received, fallback_ns=fallback))
+            self.counts[name] += 1
         return taken
-
-    def _drain_clock(self) -> int:
-        """Take /clock first: its receptions map reception times to sim time."""
-        if self._clock_sub is None:
-            return 0
-        taken = 0
-        while True:
-            got = _take(self._clock_sub)
-            if got is None:
-                return taken
-            data, info = got
-            received = int(info.get("received_timestamp") or 0)
-            sim_ns = _clock_ns(data)
-            if received and sim_ns is not None and (
-                    not self._clock_received or received >= self._clock_received[-1]):
-                self._clock_received.append(received)
-                self._clock_sim.append(sim_ns)
-            self.writer.write(CLOCK_TOPIC, data, log_time_ns=self._log_time(info))
-            self.counts[CLOCK_TOPIC] += 1
-            taken += 1
-
-    def _log_time(self, info: dict) -> int:
-        """The node's clock at the message's reception, ns (what a callback run at once
-        would read): under sim time the sim time of the last /clock received before it;
-        else the reception time itself."""
-        received = int(info.get("received_timestamp") or 0)
-        clock = self.node.get_clock()
-        if not received:
-            return max(0, clock.now().nanoseconds)
-        if not clock.ros_time_is_active:
-            return received
-        if self._clock_sub is not None and (
-                not self._clock_received or received > self._clock_received[-1]):
-            self._drain_clock()  # a /clock may have come in since the last drain
-        k = bisect.bisect_right(self._clock_received, received)
-        if k:
-            return self._clock_sim[k - 1]
-        if self._clock_received:  # before the oldest /clock known: the nearest estimate
-            return self._clock_sim[0]
-        return max(0, clock.now().nanoseconds)
 
     def _run(self) -> None:
         try:
             while not self._closed.is_set():
-                if not self._drain():
+                if not self._pass():
                     self._closed.wait(self.poll_period_s)
-            self._drain()  # what arrived before close()
+            self._pass(final=True)  # what arrived before close()
         except BaseException as exc:  # noqa: BLE001  (reported, and the bag stays readable)
             self.error = exc
             if not self._closed.is_set():
@@ -223,8 +206,14 @@ class BagRecorder:
             pass
         self._subs = []
         self.writer.close()
+        tl = self.timeline
+        notes = [f"{tl.clock_steps_back} step(s) back of /clock continued on the bag's "
+                 "timeline"] if tl.clock_steps_back else []
+        if tl.held_back:
+            notes.append(f"{tl.held_back} message(s) logged at the previous message's time")
         self.node.get_logger().info(
-            f"bag {self.path} closed: {sum(self.counts.values())} messages")
+            f"bag {self.path} closed: {sum(self.counts.values())} messages"
+            + (f" ({'; '.join(notes)})" if notes else ""))
 
 
 def _take(sub: Any) -> tuple[bytes, dict] | None:

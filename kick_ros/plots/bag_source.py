@@ -1,8 +1,12 @@
 """A recorded kick from a rosbag2 MCAP bag (the topics of shared/design/architecture.md).
 
 Reads with :func:`kick_ros.bag.read_bag` (rosbags). Times: every message is placed at its
-log (receive) time, the one clock the recorder used for all topics. When those times are
-sim time (below 1e6 s; sim time starts at 0 with the kick) they are kept as they are;
+log (receive) time, the one clock the recorder used for all topics, and a stamped sample
+(joint states, wrenches) at its header stamp on that clock. When those times are sim time
+(below 1e6 s; sim time starts at 0 with the kick) they are kept as they are; if the
+simulator's clock went back during the recording (a reset, a second kick), the recorder
+continued the log time (:mod:`kick_ros.bag.logtime`), and each stamp is put on the log
+timeline with its segment's offset, found from the ``/clock`` messages;
 otherwise (a recorder on the wall clock) they are mapped to sim time through the
 ``/clock`` messages (median offset), or, without ``/clock``, counted from the first
 nonzero command on ``/effort_controller/commands``.
@@ -12,7 +16,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 
@@ -21,6 +25,9 @@ from kick_ros.core.params import RobotParams
 
 from .data import Fault, KickSeries, PlanPoints, Recording, Signal
 from .errors import MissingDataError
+
+if TYPE_CHECKING:
+    from kick_ros.bag.logtime import ClockSegment
 
 __all__ = ["CONTRACT_TOPICS", "KICK_TOPICS", "load_recording", "detect_takeoff"]
 
@@ -46,13 +53,16 @@ def _stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _sample_ns(log_ns: int, msg: Any) -> int:
+def _sample_ns(log_ns: int, msg: Any, segments: Sequence["ClockSegment"] = ()) -> int:
     """When a stamped sample was taken: its header stamp when that is on the log times'
-    clock (both sim time, or both wall time), else its log time. A recorder logs the
-    reception (a state arrives just before the /clock of its own instant), the stamp is
-    the sample's own time."""
+    clock (both sim time, or both wall time; on sim time with the offset of its clock
+    segment), else its log time. A recorder logs the reception (a state arrives just
+    before the /clock of its own instant), the stamp is the sample's own time."""
     stamp = _stamp_ns(msg.header.stamp)
     if stamp and (stamp < _SIM_TIME_LIMIT_NS) == (log_ns < _SIM_TIME_LIMIT_NS):
+        if segments:
+            from kick_ros.bag.logtime import place_stamp
+            return place_stamp(list(segments), stamp, log_ns)
         return stamp
     return log_ns
 
@@ -162,6 +172,11 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
         warnings.append(f"{path}: bag lacks topic(s) {', '.join(missing)}")
 
     to_s, time_base = _time_base(raw)
+    segments = _segments(raw)
+    if len(segments) > 1:
+        warnings.append(f"{path}: the simulator's clock went back {len(segments) - 1} time(s) "
+                        "(a reset or another kick); the kicks follow one another on the "
+                        "bag's log time")
 
     # /joint_states -> angles, rail, rates, effort
     joint_angles = joint_rates = joint_effort = None
@@ -174,7 +189,7 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
                             f"{list(JOINTS)}; joint figures skipped")
         else:
             cols = [index[j] for j in JOINTS] + ([index[RAIL]] if RAIL in index else [])
-            t = np.array([to_s(_sample_ns(ns, m)) for ns, m in js])
+            t = np.array([to_s(_sample_ns(ns, m, segments)) for ns, m in js])
             pos = np.array([_rows(m.position, len(names))[cols] if len(m.position) else
                             np.full(len(cols), math.nan) for _, m in js])
             vel = np.array([_rows(m.velocity, len(names))[cols] if len(m.velocity) else
@@ -195,7 +210,7 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
     force = None
     wr = raw.get("/toe_force/wrench", [])
     if wr:
-        t = np.array([to_s(_sample_ns(ns, m)) for ns, m in wr])
+        t = np.array([to_s(_sample_ns(ns, m, segments)) for ns, m in wr])
         order = np.argsort(t, kind="stable")
         f = np.array([[m.wrench.force.y, m.wrench.force.x] for _, m in wr], dtype=float)
         force = Signal(t[order], f[order])
@@ -234,6 +249,18 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
                     requests=requests, plan_points=plan_points, faults=faults,
                     budget_used=budget_used, diagnostics=diagnostics, time_base=time_base)
     return rec, warnings
+
+
+def _segments(raw: dict[str, list[tuple[int, Any]]]) -> list["ClockSegment"]:
+    """The clock segments of a bag on sim time (none for a bag on the wall clock, or
+    one segment with no offset: stamps are then log times as they are)."""
+    from kick_ros.bag.logtime import clock_segments
+
+    clock = raw.get("/clock", [])
+    if not clock or max(ns for ns, _ in clock) >= _SIM_TIME_LIMIT_NS:
+        return []
+    segments = clock_segments((ns, _stamp_ns(m.clock)) for ns, m in clock)
+    return segments if len(segments) > 1 or segments[0].offset_ns else []
 
 
 def _time_base(raw: dict[str, list[tuple[int, Any]]]):
