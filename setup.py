@@ -53,6 +53,7 @@ setup(
             "playback = kick_ros.nodes.playback_node:main",
             "bringup = kick_ros.nodes.bringup:main",
             "monitor = kick_ros.nodes.monitor_node:main",
+            "recorder = kick_ros.nodes.recorder_node:main",
         ],
     },
 )

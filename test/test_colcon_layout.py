@@ -20,7 +20,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).with_name("colcon")
 #: The executables of the architecture (architecture.md, issue 4).
-NODE_EXECUTABLES = {"sim_node", "optimizer", "monitor", "playback", "bringup"}
+NODE_EXECUTABLES = {"sim_node", "optimizer", "monitor", "playback", "bringup", "recorder"}
 
 
 def _console_scripts() -> list[str]:

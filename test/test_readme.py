@@ -22,11 +22,12 @@ def readme_section(title: str) -> str:
 def _params(node: str):
     pytest.importorskip("rclpy")
     module = {"sim_node": "sim_node", "optimizer": "optimizer_node",
-              "monitor": "monitor_node", "playback": "playback_node"}[node]
+              "monitor": "monitor_node", "playback": "playback_node",
+              "recorder": "recorder_node"}[node]
     return __import__(f"kick_ros.nodes.{module}", fromlist=["PARAMS"]).PARAMS
 
 
-@pytest.mark.parametrize("node", ["sim_node", "optimizer", "monitor", "playback"])
+@pytest.mark.parametrize("node", ["sim_node", "optimizer", "monitor", "playback", "recorder"])
 def test_every_parameter_is_documented_with_its_unit(node):
     section = readme_section(node)
     assert "#### Parameters" in section
