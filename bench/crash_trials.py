@@ -70,8 +70,9 @@ import tempfile
 import threading
 import time
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from stress_monitor import ROOT, NodeProcess, Spinner, Received, isolate, wait_for  # noqa: E402
@@ -457,6 +458,88 @@ def _canonical(topic: str, data: bytes) -> bytes | None:
         return None
 
 
+@dataclass
+class BagComparison:
+    """What :func:`compare_bag` found (times on this process's steady clock, s).
+
+    Attributes:
+        problems: one line per kind of loss (empty: nothing lost or altered).
+        checked_probes: probes published in the window and older than the bound.
+        checked_messages: contract messages seen here in the window, older than the bound.
+        newest_ok: publish time of the newest probe found in the bag.
+        unseen: messages in the bag this watcher never saw (decoded).
+        missing: ``(t, topic, canonical)`` of the messages missing from the bag.
+    """
+
+    problems: list
+    checked_probes: int
+    checked_messages: int
+    newest_ok: float
+    unseen: int
+    missing: list
+
+
+def compare_bag(h: Harness, msgs: Sequence[tuple[str, bytes]], *, t_up: float, t_kill: float,
+                t_start: float, bound_s: float | None = None,
+                matched: Callable[[str, bytes | None], bool] | None = None) -> BagComparison:
+    """The bag's messages ``msgs`` against what this watcher saw: every probe and every
+    contract message (of a publisher for which ``matched`` holds; default
+    :func:`_from_matched_publisher`) seen between ``t_up`` and ``bound_s`` (default
+    :data:`WRITER_BOUND_S`) before ``t_kill`` must be in it, decoded by value."""
+    bound = WRITER_BOUND_S if bound_s is None else bound_s
+    matched = _from_matched_publisher if matched is None else matched
+    problems: list[str] = []
+    canon: dict[tuple[str, bytes], bytes | None] = {}
+
+    def c(topic: str, data: bytes) -> tuple[str, bytes | None]:
+        key = (topic, data)
+        if key not in canon:
+            canon[key] = _canonical(topic, data)
+        return topic, canon[key]
+
+    undecodable = [topic for topic, data in msgs if c(topic, data)[1] is None]
+    in_bag = Counter(c(topic, data) for topic, data in msgs)
+    # 1. The probe (unique messages from a publisher matched long before): every one
+    # published more than the bound before the kill must be in the bag.
+    with h.lock:
+        probes = list(h.probes)
+    in_bag_seqs = Counter(_probe_seqs(msgs))
+    checked = [(t, q) for t, q in probes if t_up <= t < t_kill - bound]
+    missing_probes = [t for t, q in checked if in_bag_seqs[q] == 0]
+    newest_ok = max((t for t, q in probes if in_bag_seqs[q] > 0), default=t_up)
+    if missing_probes:
+        problems.append(f"{len(missing_probes)} of {len(checked)} probe messages older than "
+                        f"{bound:g} s missing (oldest {t_kill - min(missing_probes):.3f}"
+                        " s before the kill)")
+    sent = {q for _, q in probes}
+    fake = [q for q in in_bag_seqs if q not in sent or in_bag_seqs[q] > 1]
+    if fake:
+        problems.append(f"{len(fake)} probe messages in the bag not sent (or twice)")
+    # 2. The contract's messages seen here more than the bound before the kill, from
+    # publishers matched before the window (the simulator's, the monitor's own): each in
+    # the bag at least as many times as seen. (The optimiser's are left out: a new
+    # participant is discovered by the monitor up to ~1 s after this watcher, measured.)
+    seen = [(t, *c(topic, data)) for t, topic, data in h.since("raw", t_up)]
+    old = [(t, topic, data) for t, topic, data in seen if t < t_kill - bound
+           and matched(topic, data)]
+    short = Counter((topic, data) for _, topic, data in old) - in_bag
+    missing = [(t, topic, data) for t, topic, data in old if short[(topic, data)] > 0]
+    if short:
+        problems.append(f"{sum(short.values())} of {len(old)} contract messages older than "
+                        f"{bound:g} s missing "
+                        f"({dict(Counter(_describe(tp, d) for tp, d in short.elements()))})")
+    if undecodable:
+        problems.append(f"{len(undecodable)} messages in the bag that do not decode "
+                        f"({dict(Counter(undecodable))})")
+    # 3. Nothing in the bag that was not published (compared decoded; the watcher misses
+    # what the new monitor sent before their match: its activation zeros, diagnostics).
+    published = Counter(c(topic, data) for _, topic, data in h.since("raw", t_start - 1.0))
+    unseen = sum((in_bag - published).values())
+    return BagComparison(problems=problems, checked_probes=len(checked),
+                         checked_messages=len(old), newest_ok=newest_ok, unseen=unseen,
+                         missing=missing)
+
+
 def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int,
                   procs: dict) -> dict:
     from kick_ros.bag import recover_bag
@@ -527,56 +610,14 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
         report = recover_bag(bag)                        # completes the summary; no change
         if Counter(_read_bag_both(bag)) != Counter(msgs):
             problems.append("recover changed the messages")
-    canon: dict[tuple[str, bytes], bytes | None] = {}
-
-    def c(topic: str, data: bytes) -> tuple[str, bytes | None]:
-        key = (topic, data)
-        if key not in canon:
-            canon[key] = _canonical(topic, data)
-        return topic, canon[key]
-
-    undecodable = [topic for topic, data in msgs if c(topic, data)[1] is None]
-    in_bag = Counter(c(topic, data) for topic, data in msgs)
-    # 1. The probe (unique messages from a publisher matched long before): every one
-    # published more than the bound before the kill must be in the bag.
-    with h.lock:
-        probes = list(h.probes)
-    in_bag_seqs = Counter(_probe_seqs(msgs))
-    checked = [(t, q) for t, q in probes if t_up <= t < t_kill - WRITER_BOUND_S]
-    missing_probes = [t for t, q in checked if in_bag_seqs[q] == 0]
-    newest_ok = max((t for t, q in probes if in_bag_seqs[q] > 0), default=t_up)
-    if missing_probes:
-        problems.append(f"{len(missing_probes)} of {len(checked)} probe messages older than "
-                        f"{WRITER_BOUND_S:g} s missing (oldest {t_kill - min(missing_probes):.3f}"
-                        " s before the kill)")
-    sent = {q for _, q in probes}
-    fake = [q for q in in_bag_seqs if q not in sent or in_bag_seqs[q] > 1]
-    if fake:
-        problems.append(f"{len(fake)} probe messages in the bag not sent (or twice)")
-    # 2. The contract's messages seen here more than the bound before the kill, from
-    # publishers matched before the window (the simulator's, the monitor's own): each in
-    # the bag at least as many times as seen. (The optimiser's are left out: a new
-    # participant is discovered by the monitor up to ~1 s after this watcher, measured.)
-    seen = [(t, *c(topic, data)) for t, topic, data in h.since("raw", t_up)]
-    old = [(t, topic, data) for t, topic, data in seen if t < t_kill - WRITER_BOUND_S
-           and _from_matched_publisher(topic, data)]
-    short = Counter((topic, data) for _, topic, data in old) - in_bag
-    missing = [(t, topic, data) for t, topic, data in old if short[(topic, data)] > 0]
-    if short:
-        problems.append(f"{sum(short.values())} of {len(old)} contract messages older than "
-                        f"{WRITER_BOUND_S:g} s missing "
-                        f"({dict(Counter(_describe(tp, d) for tp, d in short.elements()))})")
-    if undecodable:
-        problems.append(f"{len(undecodable)} messages in the bag that do not decode "
-                        f"({dict(Counter(undecodable))})")
-    # 3. Nothing in the bag that was not published (compared decoded; the watcher misses
-    # what the new monitor sent before their match: its activation zeros, diagnostics).
-    published = Counter(c(topic, data) for _, topic, data in h.since("raw", t_start - 1.0))
-    unseen = sum((in_bag - published).values())
+    cmp = compare_bag(h, msgs, t_up=t_up, t_kill=t_kill, t_start=t_start)
+    problems += cmp.problems
+    checked, old, newest_ok, unseen, missing = (cmp.checked_probes, cmp.checked_messages,
+                                                cmp.newest_ok, cmp.unseen, cmp.missing)
     out = {"killed": "monitor", "kill_after_start_ms": 1e3 * (t_kill - start.t_rx),
            "bag_messages": len(msgs), "readable_as_is": readable_as_is,
            "recovered": not readable_as_is and not problems,
-           "checked_probes": len(checked), "checked_messages": len(old),
+           "checked_probes": checked, "checked_messages": old,
            "loss_window_ms": 1e3 * (t_kill - newest_ok),
            "in_bag_not_seen_by_watcher": unseen,
            "last_command_seen": last_cmd, "sim_effort_zero_after_last_command_ms": zero_ms,

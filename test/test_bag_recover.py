@@ -236,8 +236,13 @@ def test_cli_info_and_recover(closed_bag, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "cut off" in out and "metadata.yaml is out of date" in out
     assert main(["recover", str(mcap_path.parent)]) == 0
-    out = capsys.readouterr().out
-    assert "recovered" in out and "messages" in out
+    out = capsys.readouterr().out.splitlines()
+    # one line per kind of repair: the cut bytes, the summary, metadata.yaml; then the bag
+    assert "recovered" in out[0]
+    kinds = [line.split(":")[0].strip() for line in out[1:-1]]
+    assert kinds[0] == "cut" and "summary" in kinds and "metadata.yaml" in kinds, out
+    n = count_messages(mcap_path.parent)
+    assert out[-1].startswith(f"  now: {sum(n.values())} messages")
     assert main(["recover", str(mcap_path.parent)]) == 0
     assert "already complete" in capsys.readouterr().out
     for argv in (["info", str(tmp_path / "nope")], ["recover", str(tmp_path)], ["frob"]):

@@ -29,7 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Tuple
 
-__all__ = ["TrialResult", "run_trial", "TOPICS", "make_message", "make_payload", "main"]
+__all__ = ["TrialResult", "run_trial", "TOPICS", "make_message", "make_payload", "main",
+           "AsIsRead", "read_as_is"]
 
 TOPICS: Tuple[Tuple[str, str], ...] = (
     ("/clock", "rosgraph_msgs/msg/Clock"),
@@ -139,6 +140,82 @@ def _read_rosbags(folder: Path) -> List[Tuple[str, int, bytes]]:
         return [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
 
 
+@dataclass
+class AsIsRead:
+    """A bag read as a crash left it, before any recovery.
+
+    Attributes:
+        messages: ``(topic, log_time_ns, cdr)`` in file order (the mcap reader's).
+        opens: rosbags (the folder, with only the bag's own type definitions) and the mcap
+            reader both read every message, and agree.
+        in_log_order: the log times never go back in the file.
+        yaml_consistent: ``metadata.yaml`` lists every topic of the file with its type and
+            counts no more messages, per topic and in all, than the file holds.
+        summary: the file ends with a summary (the writer closed it).
+        problems: one line per failed check.
+    """
+
+    messages: List[Tuple[str, int, bytes]]
+    opens: bool
+    in_log_order: bool
+    yaml_consistent: bool
+    summary: bool
+    problems: List[str]
+
+
+def read_as_is(bag: Path) -> AsIsRead:
+    """Read the bag folder ``bag`` as it is with rosbags and the mcap reader and check it
+    (:class:`AsIsRead`); nothing is written."""
+    from mcap.reader import make_reader
+
+    from kick_ros.bag.metadata import read_metadata_yaml
+
+    problems: List[str] = []
+    mcap_path = next(bag.glob("*.mcap"))
+    direct: List[Tuple[str, int, bytes]] = []
+    types: dict = {}
+    summary = False
+    try:
+        with open(mcap_path, "rb") as fh:
+            reader = make_reader(fh)
+            summary = reader.get_summary() is not None
+            for schema, ch, msg in reader.iter_messages(log_time_order=False):
+                direct.append((ch.topic, msg.log_time, bytes(msg.data)))
+                types[ch.topic] = schema.name if schema else ""
+        via = [(t, stamp, data) for t, stamp, data in _read_rosbags(bag)]
+        opens = via == direct
+        if not opens:
+            problems.append(f"rosbags ({len(via)} messages) and the mcap reader "
+                            f"({len(direct)}) disagree")
+    except Exception as exc:  # noqa: BLE001 - any reader failure is the finding
+        opens = False
+        problems.append(f"does not open as it is: {type(exc).__name__}: "
+                        f"{str(exc).splitlines()[0] if str(exc) else ''}")
+    back = sum(1 for a, b in zip(direct, direct[1:]) if b[1] < a[1])
+    if back:
+        problems.append(f"log time goes back {back} times in the file")
+    held: dict = {}
+    for topic, _, _ in direct:
+        held[topic] = held.get(topic, 0) + 1
+    try:
+        meta = read_metadata_yaml(bag)
+        listed = {t.name: t for t in meta.topics}
+        bad = [f"{t} ({n} in the file) not listed" for t, n in held.items() if t not in listed]
+        bad += [f"{t.name} counts {t.message_count} > {held.get(t.name, 0)} in the file"
+                for t in meta.topics if t.message_count > held.get(t.name, 0)]
+        bad += [f"{t} is {types[t]} in the file, {listed[t].type} in the yaml"
+                for t in held if t in listed and types.get(t) and types[t] != listed[t].type]
+        if meta.message_count != sum(t.message_count for t in meta.topics) \
+                or meta.message_count > len(direct):
+            bad.append(f"message_count {meta.message_count} (file {len(direct)})")
+    except Exception as exc:  # noqa: BLE001
+        bad = [f"unreadable: {exc}"]
+    if bad:
+        problems.append("metadata.yaml: " + "; ".join(bad))
+    return AsIsRead(messages=direct, opens=opens, in_log_order=not back,
+                    yaml_consistent=not bad, summary=summary, problems=problems)
+
+
 def _check_content(msgs: List[Tuple[str, int, int, bytes]]) -> List[str]:
     """Each message must decode (rclpy) to exactly what the child wrote.
 
@@ -207,17 +284,11 @@ def run_trial(*, workdir: Path, seed: int, rate_hz: float = 1000.0,
     with open(mcap_path, "rb") as fh:
         fh.seek(-len(MAGIC), 2)
         cut_mid_write = fh.read() != MAGIC
-    readable = True
-    try:
-        direct = _read_mcap(mcap_path)
-        via_rosbags = _read_rosbags(bag)
-        if [(topic, stamp, data) for topic, _, stamp, data in direct] != via_rosbags:
-            problems.append("rosbags and the mcap reader disagree before recovery")
-    except Exception as exc:  # a cut file (kill inside pwrite): recovery must fix it
-        readable = False
-        direct = []
-        if not cut_mid_write:
-            problems.append(f"file ends cleanly but is not readable before recovery: {exc}")
+    as_is = read_as_is(bag)
+    readable = as_is.opens
+    direct = _read_mcap(mcap_path) if readable else []
+    if not cut_mid_write:  # a cut file (kill inside pwrite): recovery must fix it
+        problems += as_is.problems
     report = recover_bag(bag)
     after = _read_mcap(mcap_path)
     if readable and after != direct:

@@ -55,6 +55,7 @@ class RecoverReport:
         bytes_dropped: bytes cut from the end (unreadable remains).
         counts: messages per topic afterwards.
         duration_ns: last minus first log time.
+        changes: one line per kind of repair, ``kind: what`` (empty if ``complete``).
     """
 
     mcap_path: Path
@@ -65,6 +66,7 @@ class RecoverReport:
     bytes_dropped: int
     counts: Dict[str, int] = field(default_factory=dict)
     duration_ns: int = 0
+    changes: List[str] = field(default_factory=list)
 
 
 def summary_from_scan(scan: ScanResult, *, file_name: str) -> BagSummary:
@@ -151,8 +153,13 @@ def recover_bag(path: str | os.PathLike[str]) -> RecoverReport:
                                  counts={t.name: t.message_count for t in summary.topics},
                                  duration_ns=summary.duration_ns)
         cut = scan.prefix_end
+        changes: List[str] = []
+        if not scan.clean_end:
+            changes.append(f"cut: {scan.file_size - cut} bytes from offset {cut} that no "
+                           f"reader can use ({scan.problem})")
         blob = b""
         if scan.regenerate_last_index and st.chunks:
+            changes.append("message indexes: rewritten for the last chunk (theirs were cut)")
             mi, offsets = _message_indexes(scan.last_chunk_index, cut)
             last = st.chunks[-1]
             last.message_index_offsets = offsets
@@ -170,6 +177,19 @@ def recover_bag(path: str | os.PathLike[str]) -> RecoverReport:
                 for log_time, _ in entries:
                     st.count_message(cid, log_time)
             summary = summary_from_scan(scan, file_name=loc.mcap_path.name)
+            changes.append(f"salvaged: {salvaged} complete messages of a cut-off chunk "
+                           "re-packed into a new chunk")
+        if not scan.has_summary:
+            changes.append(f"summary: written ({st.message_count} messages, "
+                           f"{len(st.chunks)} chunk indexes, statistics)")
+        yaml_ok = _yaml_consistent(loc.folder, summary)
+        if not yaml_ok:
+            try:
+                was = f"it counted {read_metadata_yaml(loc.folder).message_count}"
+            except BagError:
+                was = "it was missing or unreadable"
+            changes.append(f"metadata.yaml: rewritten with {summary.message_count} messages "
+                           f"in {len(summary.topics)} topics ({was})")
         meta = st.add_metadata(name="rosbag2", metadata={
             "serialized_metadata": serialized_metadata(summary)}, offset=cut + len(blob))
         blob += meta
@@ -197,7 +217,7 @@ def recover_bag(path: str | os.PathLike[str]) -> RecoverReport:
             message_count=st.message_count, salvaged=salvaged,
             bytes_dropped=0 if scan.clean_end else scan.file_size - cut,
             counts={t.name: t.message_count for t in summary.topics},
-            duration_ns=summary.duration_ns)
+            duration_ns=summary.duration_ns, changes=changes)
     finally:
         os.close(fd)
 

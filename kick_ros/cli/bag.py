@@ -49,10 +49,11 @@ def _recover(args: argparse.Namespace) -> int:
               "nothing to do")
         return 0
     counts = ", ".join(f"{t}: {n}" for t, n in report.counts.items()) or "no topics"
-    extra = f", {report.salvaged} salvaged from a cut-off chunk" if report.salvaged else ""
-    dropped = f", {report.bytes_dropped} unreadable bytes dropped" if report.bytes_dropped else ""
-    print(f"{report.mcap_path}: recovered ({report.problem}); {report.message_count} messages"
-          f"{extra}{dropped}; duration {report.duration_ns / 1e9:.6f} s; {counts}")
+    print(f"{report.mcap_path}: recovered ({report.problem})")
+    for change in report.changes:
+        print(f"  {change}")
+    print(f"  now: {report.message_count} messages, duration {report.duration_ns / 1e9:.6f} s;"
+          f" {counts}")
     return 0
 
 
