@@ -21,8 +21,9 @@ messages.
   non-zero command at the actuators and the end of the kick (measured by one run first).
 * ``recorder``: ``sim_node`` (real-time factor 1) and ``monitor`` run throughout; per trial
   a ``recorder`` process (``use_sim_time``) starts a new bag, the optimiser runs the
-  default plan, and the recorder is SIGKILLed at a uniform random instant within the
-  plan's torque (0 to t_f after the first non-zero command). The optimiser's own topics
+  default plan, and the recorder is SIGKILLed at a uniform random instant from the first
+  non-zero command to 0.5 s after the plan's torque ends (t_f + 0.5 s: so that the kick's
+  own 1 kHz messages are older than the loss bound in most trials, and checked). The optimiser's own topics
   are left out of the comparison (a new participant is discovered up to ~1 s late).
 
 Prints one line per trial and the counts; ``--out`` writes them as JSON.
@@ -46,11 +47,11 @@ from typing import Any, Callable, Sequence
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from crash_trials import (  # noqa: E402
     DEFAULT_PLAN,
-    SETTLE_S,
     SIM_PARAMS,
     WRITER_BOUND_S,
     Harness,
     Void,
+    _probe_seqs,
     compare_bag,
     optimizer_params,
     wait_kick_start,
@@ -62,6 +63,9 @@ KINDS = ("kick_run", "recorder")
 #: loose enough that a stall of this loaded machine does not end the kick before the kill.
 MONITOR_PARAMS = {"use_sim_time": True, "watchdog_timeout_s": 0.2}
 MAX_ATTEMPTS = 10
+#: Recorder trials kill up to this long after the plan's torque ends, s: the kick's own
+#: 1 kHz messages are then older than the loss bound in most trials, and checked.
+AFTER_KICK_S = 0.5
 
 
 def _first_zero_after(h: Harness, t: float) -> float | None:
@@ -91,6 +95,8 @@ def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
             "checked_probes": cmp.checked_probes, "checked_messages": cmp.checked_messages,
             "loss_window_ms": 1e3 * (t_kill - cmp.newest_ok),
             "in_bag_not_seen_by_watcher": cmp.unseen,
+            "missing_seen_s_before_kill": [round(t_kill - t, 4) for t, _, _ in cmp.missing][:5]
+            + ([round(t_kill - cmp.missing[-1][0], 4)] if len(cmp.missing) > 5 else []),
             "recover_status": report.status, "recover_changes": list(report.changes),
             "problems": problems, "loss": bool(problems)}
 
@@ -144,6 +150,25 @@ def trial_kick_run(h: Harness, rng: random.Random, work: Path, i: int,
 
 
 # ---------------------------------------------------------------------------- recorder
+#: What a recorder must have recorded before a trial's window opens: the simulator's
+#: topics (it republishes its held state at 20 Hz) and this watcher's probes.
+SIM_TOPICS = ("/clock", "/joint_states", "/toe_force/wrench")
+
+
+def _recording(bag: Path) -> bool:
+    from kick_ros.bag.crashtrial import read_as_is
+
+    if not (bag / "metadata.yaml").is_file():
+        return False
+    try:
+        msgs = read_as_is(bag).messages
+    except Exception:                                    # noqa: BLE001 - not there yet
+        return False
+    topics = {t for t, _, _ in msgs}
+    return all(t in topics for t in SIM_TOPICS) and bool(_probe_seqs(
+        [(t, d) for t, _, d in msgs if t == "/diagnostics"]))
+
+
 def trial_recorder(h: Harness, rng: random.Random, work: Path, i: int,
                    t_f: float) -> dict[str, Any]:
     bag = work / f"bag_{i}"
@@ -152,14 +177,17 @@ def trial_recorder(h: Harness, rng: random.Random, work: Path, i: int,
     rec = NodeProcess("recorder", {"bag": str(bag), "use_sim_time": True},
                       log=work / f"recorder_{i}.log")
     try:
-        wait_for(lambda: (bag / "metadata.yaml").is_file(), "the recorder's bag", 60.0)
-        time.sleep(SETTLE_S)          # its subscriptions match every publisher up
+        # the window opens once the bag holds messages of every publisher compared (the
+        # bag reads as it is while recording): a new process on this loaded machine took
+        # up to ~10 s to start and match, and what it never got is no loss of the bag's
+        wait_for(lambda: _recording(bag), "the recorder's bag to hold every publisher's "
+                 "messages", 120.0)
         t_up = time.monotonic()
         opt = NodeProcess("optimizer", optimizer_params(DEFAULT_PLAN),
                           log=work / f"opt_{i}.log")
         try:
-            start = wait_kick_start(h, t_up)
-            time.sleep(rng.uniform(0.0, t_f))
+            start = wait_kick_start(h, t_up, timeout=120.0)
+            time.sleep(rng.uniform(0.0, t_f + AFTER_KICK_S))
             t_kill = time.monotonic()
             rec.kill()
             time.sleep(0.3)
@@ -198,8 +226,10 @@ def summarize(results: Sequence[dict[str, Any]], kind: str) -> dict[str, Any]:
 
 
 def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
-        keep: Path | None = None, progress: Callable[[str], None] = print) -> dict[str, Any]:
-    """Run ``trials`` trials of each kind in ``which``; the results (see module doc)."""
+        keep: Path | None = None, kick_s: float | None = None,
+        progress: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run ``trials`` trials of each kind in ``which``; the results (see module doc).
+    ``kick_s``: the kill window of ``kick_run`` trials, s (default: measured by a run)."""
     from kick_ros.core.plan import load_plan
 
     isolate(domain_id)
@@ -217,9 +247,10 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
         time.sleep(1.0)                                   # the watcher's discovery
         for kind in which:
             if kind == "kick_run":
-                kick_s = kick_duration(h, work)
-                extra["kick_run_kick_wall_s"] = kick_s
-                progress(f"kick run: the kick takes {kick_s:.2f} s of wall time here")
+                if kick_s is None:
+                    kick_s = kick_duration(h, work)
+                    progress(f"kick run: the kick takes {kick_s:.2f} s of wall time here")
+                extra["kick_run_kill_window_s"] = kick_s
             else:
                 procs["sim"] = NodeProcess("sim_node", SIM_PARAMS, log=work / "sim.log")
                 procs["monitor"] = NodeProcess("monitor", MONITOR_PARAMS,
