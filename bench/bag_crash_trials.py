@@ -63,6 +63,11 @@ KINDS = ("kick_run", "recorder")
 #: loose enough that a stall of this loaded machine does not end the kick before the kill.
 MONITOR_PARAMS = {"use_sim_time": True, "watchdog_timeout_s": 0.2}
 MAX_ATTEMPTS = 10
+#: The simulator of the recorder trials stops 1 s of sim time after the kick starts (the
+#: stream lasts 0.2 s): a free-running leg would flood every subscriber at 1 kHz until the
+#: next trial's reset (seen: this watcher then lagged by seconds and took the previous
+#: trial's messages, received late, for new ones the bag had missed).
+SIM_STOP_S = 1.0
 #: Recorder trials kill up to this long after the plan's torque ends, s: the kick's own
 #: 1 kHz messages are then older than the loss bound in most trials, and checked.
 AFTER_KICK_S = 0.5
@@ -81,7 +86,13 @@ def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
     as_is = read_as_is(bag)
     problems = list(as_is.problems)
     msgs = [(topic, data) for topic, _, data in as_is.messages]
-    cmp = compare_bag(h, msgs, t_up=t_up, t_kill=t_kill, t_start=t_start, matched=matched)
+    t_end = t_kill
+    if as_is.summary:
+        # the recording was closed before the kill: it ends with its newest probe
+        kept = set(_probe_seqs(msgs))
+        with h.lock:
+            t_end = max((t for t, q in h.probes if q in kept), default=t_up)
+    cmp = compare_bag(h, msgs, t_up=t_up, t_kill=t_end, t_start=t_start, matched=matched)
     problems += cmp.problems
     report = recover_bag(bag)
     after = read_as_is(bag)
@@ -93,10 +104,10 @@ def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
             "in_log_order": as_is.in_log_order, "yaml_consistent": as_is.yaml_consistent,
             "closed_with_summary": as_is.summary,
             "checked_probes": cmp.checked_probes, "checked_messages": cmp.checked_messages,
-            "loss_window_ms": 1e3 * (t_kill - cmp.newest_ok),
+            "loss_window_ms": None if as_is.summary else 1e3 * (t_kill - cmp.newest_ok),
             "in_bag_not_seen_by_watcher": cmp.unseen,
-            "missing_seen_s_before_kill": [round(t_kill - t, 4) for t, _, _ in cmp.missing][:5]
-            + ([round(t_kill - cmp.missing[-1][0], 4)] if len(cmp.missing) > 5 else []),
+            "missing_messages": len(cmp.missing),
+            "oldest_missing_s": max((t_end - t for t, _, _ in cmp.missing), default=None),
             "recover_status": report.status, "recover_changes": list(report.changes),
             "problems": problems, "loss": bool(problems)}
 
@@ -179,9 +190,16 @@ def trial_recorder(h: Harness, rng: random.Random, work: Path, i: int,
     try:
         # the window opens once the bag holds messages of every publisher compared (the
         # bag reads as it is while recording): a new process on this loaded machine took
-        # up to ~10 s to start and match, and what it never got is no loss of the bag's
-        wait_for(lambda: _recording(bag), "the recorder's bag to hold every publisher's "
-                 "messages", 120.0)
+        # up to ~10 s to start and match, and what it never got is no loss of the bag's.
+        # Polled slowly, and 1 s more: reading the bag here delays this watcher's own
+        # callbacks, which must not see old messages as new ones.
+        deadline = time.monotonic() + 120.0
+        while not _recording(bag):
+            if time.monotonic() > deadline:
+                raise RuntimeError("the recorder's bag holds no message of the simulator or "
+                                   "of the probe after 120 s")
+            time.sleep(0.25)
+        time.sleep(1.0)
         t_up = time.monotonic()
         opt = NodeProcess("optimizer", optimizer_params(DEFAULT_PLAN),
                           log=work / f"opt_{i}.log")
@@ -205,7 +223,7 @@ def trial_recorder(h: Harness, rng: random.Random, work: Path, i: int,
 # ---------------------------------------------------------------------------- main
 def summarize(results: Sequence[dict[str, Any]], kind: str) -> dict[str, Any]:
     rs = [r for r in results if r["kind"] == kind]
-    windows = sorted(r["loss_window_ms"] for r in rs)
+    windows = sorted(r["loss_window_ms"] for r in rs if r["loss_window_ms"] is not None)
     out: dict[str, Any] = {
         "trials": len(rs),
         "opened_as_is": sum(r["opens_as_is"] for r in rs),
@@ -222,6 +240,11 @@ def summarize(results: Sequence[dict[str, Any]], kind: str) -> dict[str, Any]:
     if windows:
         out["loss_window_ms"] = {"min": windows[0], "median": windows[len(windows) // 2],
                                  "max": windows[-1]}
+    oldest = [r["oldest_missing_s"] for r in rs if r.get("oldest_missing_s") is not None]
+    out["oldest_missing_s"] = max(oldest, default=None)
+    out["missing_messages"] = sum(r.get("missing_messages", 0) for r in rs)
+    out["load_average_1min"] = [min((r["load_average_1min"] for r in rs), default=None),
+                                max((r["load_average_1min"] for r in rs), default=None)]
     return out
 
 
@@ -252,7 +275,8 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
                     progress(f"kick run: the kick takes {kick_s:.2f} s of wall time here")
                 extra["kick_run_kill_window_s"] = kick_s
             else:
-                procs["sim"] = NodeProcess("sim_node", SIM_PARAMS, log=work / "sim.log")
+                procs["sim"] = NodeProcess("sim_node", dict(SIM_PARAMS, stop_time_s=SIM_STOP_S),
+                                           log=work / "sim.log")
                 procs["monitor"] = NodeProcess("monitor", MONITOR_PARAMS,
                                                log=work / "monitor.log")
                 wait_for(lambda: h.diag("kick_ros/monitor", t0), "the monitor", 60.0)
@@ -268,6 +292,7 @@ def run(*, trials: int, seed: int, which: Sequence[str], domain_id: int,
                         progress(f"{kind} trial {i + 1}: void ({exc}), again")
                 else:
                     raise RuntimeError(f"{kind} trial {i + 1}: void {MAX_ATTEMPTS} times")
+                r["load_average_1min"] = os.getloadavg()[0]
                 results.append(r)
                 progress(f"{kind} trial {i + 1}/{trials}: killed {r['kill_after_start_ms']:.0f}"
                          f" ms into the kick, {r['bag_messages']} messages, opens as is "
@@ -321,8 +346,10 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"/{s['trials']}, log times in order {s['in_log_order']}/{s['trials']}, "
               f"metadata.yaml consistent {s['yaml_consistent']}/{s['trials']}, "
               f"messages older than {WRITER_BOUND_S:g} s lost in {s['losses']} "
-              f"({s['checked_probes']} probes + {s['checked_messages']} messages checked); "
-              f"loss window {s.get('loss_window_ms')} ms; recover: {s['recover_changes']}")
+              f"({s['missing_messages']} of {s['checked_messages']} messages, probes "
+              f"included; oldest missing {s['oldest_missing_s']} s before the kill); "
+              f"newest kept before the kill {s.get('loss_window_ms')} ms; recover: "
+              f"{s['recover_changes']}; load {s['load_average_1min']}")
     print(f"load average at the end {out['load_average_1_5_15']}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
