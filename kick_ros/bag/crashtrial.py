@@ -5,7 +5,9 @@ A child process records three contract topics at a fixed rate with :class:`BagWr
 and prints ``D <durable_count>`` whenever a flush has handed messages to the OS. The
 parent kills it with SIGKILL at a random moment after a few flushes and then checks:
 
-* the bag opens as it is (rosbags ``AnyReader`` on the folder and the ``mcap`` reader);
+* the bag opens as it is (rosbags ``AnyReader`` on the folder and the ``mcap`` reader),
+  its log times never go back and ``metadata.yaml`` counts no more than the file holds
+  (:func:`read_as_is`, also used by ``bench/bag_crash_trials.py`` on the nodes' bags);
 * it holds exactly the first N messages written, in order, each decoding to exactly
   the message written, with N >= the last durable count the child reported (nothing flushed is lost,
   nothing is corrupted);

@@ -25,8 +25,8 @@ non-decreasing log time only (:class:`LogTimeError` otherwise; the recorder orde
 the topic's schema and channel to the file at once and then lists the topic in the yaml
 (rosbags needs the schema of every listed topic), and the yaml's counts, start and
 duration are those of the messages already in the file; only between a flush's
-``pwrite`` and the yaml's rename (tens of microseconds) does it describe the file as it
-was before that flush (its prefix: the same topics, fewer messages). A SIGKILL therefore loses only the
+``pwrite`` and the yaml's rename does it describe the file as it was before that flush
+(its prefix: the same topics, fewer messages, which rosbags reads as well). A SIGKILL therefore loses only the
 chunk in progress. Only a kill inside the ``pwrite``
 itself (microseconds per flush) or a power loss (no fsync unless ``fsync=True``) can
 leave a cut file; ``kick bag recover PATH`` (:mod:`kick_ros.bag.recover`) then rebuilds
