@@ -26,8 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .model import (FREE, N_MECH, N_STATE, N_WORK, SLIDE_NEG, SLIDE_POS, STICK, cog_velocity_y,
-                    cog_y, dynamics, dynamics_ws, toe)
+from .model import (FREE, N_MECH, N_STATE, N_WORK, SINCOS, SLIDE_NEG, SLIDE_POS, STICK,
+                    cog_velocity_y, cog_y, dynamics, dynamics_ws, toe, toe_ws)
 
 __all__ = ["integrate", "UNDECIDED", "TORQUE_FOURIER", "TORQUE_CONSTANT", "STATUS", "STAT",
            "N_STATS"]
@@ -72,6 +72,7 @@ _ACC = N_STATE + 8
 _WS = _ACC + 4
 _BUF = _WS + N_WORK
 _MAX_EVENTS_AT_ONCE = 16
+_F_LAST = SINCOS + 6  # ws slots where _rk_step leaves (f_N, f_T) of its last stage, f(t + h, xnew)
 _SLIP_EPS = 1e-12  # m/s: a slip speed below this at a contact start counts as zero
 
 
@@ -127,7 +128,8 @@ def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
         dx[9] = 0.0
     else:
         l1 = pre[13]; l2 = pre[14]; l3 = pre[15]
-        dgT = l1 * math.cos(x[1]) * x[5] + l2 * math.cos(x[2]) * x[6] + l3 * math.cos(x[3]) * x[7]
+        dgT = (l1 * ws[SINCOS + 3] * x[5] + l2 * ws[SINCOS + 4] * x[6]
+               + l3 * ws[SINCOS + 5] * x[7])
         dx[9] = fT * dgT
     dx[10] = tau0 * tau0 + tau1 * tau1 + tau2 * tau2
     dx[11] = fN
@@ -149,7 +151,9 @@ def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws)
         for j in range(6):
             v += h * _B[j] * K[j, i]
         xnew[i] = v
-    rhs(t + h, xnew, mode, pre, tk, tf, A, tconst, K[6], ws)
+    fN, fT = rhs(t + h, xnew, mode, pre, tk, tf, A, tconst, K[6], ws)
+    ws[_F_LAST] = fN
+    ws[_F_LAST + 1] = fT
     acc = 0.0
     for i in range(N_MECH):  # quadratures are not error-controlled
         e = 0.0
@@ -176,6 +180,64 @@ def _interp(x, h, K, theta, out, n):
         for j in range(7):
             v += b[j] * K[j, i]
         out[i] = x[i] + h * v
+
+
+@njit(cache=True)
+def _scan_weights():
+    """Dense-output weights at the scan points _THETAS, (4, 7): the arithmetic of
+    :func:`_interp`, so interpolating with them gives the same bits."""
+    W = np.empty((4, 7))
+    for s in range(4):
+        theta = _THETAS[s]
+        t2 = theta * theta
+        for j in range(7):
+            W[s, j] = theta * _P[j, 0] + t2 * _P[j, 1] + t2 * theta * _P[j, 2] + t2 * t2 * _P[j, 3]
+    return W
+
+
+@njit(cache=True)
+def _interp_w(x, h, K, W, s, out, n):
+    """:func:`_interp` at the scan point _THETAS[s] from the weights table W."""
+    for i in range(n):
+        v = 0.0
+        for j in range(7):
+            v += W[s, j] * K[j, i]
+        out[i] = x[i] + h * v
+
+
+@njit(cache=True)
+def _interp_one(x, h, K, W, s, i):
+    """Entry i of the dense output at the scan point _THETAS[s] (as :func:`_interp_w`)."""
+    v = 0.0
+    for j in range(7):
+        v += W[s, j] * K[j, i]
+    return x[i] + h * v
+
+
+# Largest |b_j(theta)| of the dense-output weights over theta in [0, 1] (a grid maximum plus
+# 0.01: |b_j'| <= sum_k |P_jk| (k+1) < 60, so between grid points 1e-4 apart the maximum
+# exceeds the grid's by less than 3e-3).
+_B_MAX = np.empty(7)
+for _j in range(7):
+    _g = np.linspace(0.0, 1.0, 10001)
+    _B_MAX[_j] = np.max(np.abs(_g * _P[_j, 0] + _g ** 2 * _P[_j, 1] + _g ** 3 * _P[_j, 2]
+                               + _g ** 4 * _P[_j, 3])) + 0.01
+_GAP_MARGIN = 1e-12  # m: above the rounding of g_N (~1e-16 m)
+
+
+@njit(cache=True)
+def _gap_change_bound(h, K, pre):
+    """Upper bound in m of |g_N(theta) - g_N(0)| on the dense output of a step, theta in [0, 1].
+
+    Each position entry moves by at most |h| sum_j max|b_j| |K_j| on the interpolant, and
+    g_N = y4 - sum l_k cos phi_k by at most |dy4| + sum l_k |dphi_k| (cos is 1-Lipschitz).
+    """
+    d0 = 0.0; d1 = 0.0; d2 = 0.0; d3 = 0.0
+    for j in range(7):
+        b = _B_MAX[j]
+        d0 += b * abs(K[j, 0]); d1 += b * abs(K[j, 1])
+        d2 += b * abs(K[j, 2]); d3 += b * abs(K[j, 3])
+    return abs(h) * (d0 + pre[13] * d1 + pre[14] * d2 + pre[15] * d3)
 
 
 # Event functions, all evaluated on the dense output. kind:
@@ -404,6 +466,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     gv = np.empty(4)
     dgv = np.empty(4)
     ev = np.empty(4)
+    dp = np.empty(4)  # dphi_1/dt at the scan points
+    W = _scan_weights()
     t = t0
     if mode == UNDECIDED:
         mode = _initial_mode(x, t, pre, tk, tf, A, tconst)
@@ -411,6 +475,9 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             stats[4] = t
             stats[16] = 1.0
     fN, fT = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
+    # toe kinematics and wall forces at x, from the right-hand side evaluated there (K[0])
+    _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
+    fN0 = fN; fT0 = fT; t_k0 = t
     h = h0 if h0 > 0.0 else 1e-6
     n_steps = 0
     events_here = 0
@@ -437,6 +504,9 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             at_stop = True
         err = _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws)
         n_steps += 1
+        # K[6] is f(t + h, xnew): keep its toe kinematics and forces for the next step
+        _, g1, dgT1, dg1 = toe_ws(xnew, pre, ws)
+        fN1 = ws[_F_LAST]; fT1 = ws[_F_LAST + 1]
         if not (err <= 1.0):
             if not math.isfinite(err) and h < 1e-13:
                 status = 4
@@ -450,19 +520,28 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             continue
         stats[9] += 1.0
         # ---- scan the accepted step for events -----------------------------------
-        for s in range(4):
-            _interp(x, h, K, _THETAS[s], buf, N_MECH)
-            gT, gN, dgT, dgN = toe(buf, pre)
-            gv[s] = gN
-            dgv[s] = dgN
-            if mode == SLIDE_POS:
-                ev[s] = dgT
-            elif mode == SLIDE_NEG:
-                ev[s] = -dgT
-        _, g0, dgT0, dg0 = toe(x, pre)
         th_ev = 2.0
         kind_ev = -1
-        if mode == FREE:
+        far = mode == FREE and g0 > _gap_change_bound(h, K, pre) + _GAP_MARGIN
+        if far:
+            # the toe cannot reach the wall on this step's dense output: no event, and
+            # only dphi_1/dt is needed at the scan points
+            for s in range(4):
+                dp[s] = _interp_one(x, h, K, W, s, 5)
+        else:
+            for s in range(4):
+                _interp_w(x, h, K, W, s, buf, N_MECH)
+                gT, gN, dgT, dgN = toe(buf, pre)
+                gv[s] = gN
+                dgv[s] = dgN
+                dp[s] = buf[5]
+                if mode == SLIDE_POS:
+                    ev[s] = dgT
+                elif mode == SLIDE_NEG:
+                    ev[s] = -dgT
+        if far:
+            pass
+        elif mode == FREE:
             th = _first_crossing(0, False, gv, max(g0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
                                  tconst, buf, 1.0)
             th2 = _extremum_crossing(True, gv, dgv, max(g0, 0.0), dg0, x, h, K, t, mode, pre,
@@ -484,8 +563,11 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 for s in range(4):
                     ev[s] = _event_value(3, _THETAS[s], x, h, K, t, mode, pre, tk, tf, A,
                                          tconst, buf)
-                q0, q1, q2 = torque3(t, tk, tf, A, tconst)
-                fN0, _, fs0 = dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
+                if t_k0 == t:
+                    fs0 = fT0  # K[0] = f(t, x) in STICK mode: its f_T is the holding force
+                else:
+                    q0, q1, q2 = torque3(t, tk, tf, A, tconst)
+                    fN0, _, fs0 = dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
                 th3 = _first_crossing(3, False, ev, max(pre[20] * fN0 - abs(fs0), 0.0), x, h,
                                       K, t, mode, pre, tk, tf, A, tconst, buf, min(th_ev, 1.0))
             else:
@@ -504,6 +586,10 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                     th_s = _THETAS[s]
                     g_s = gv[s]
                     dg_s = dgv[s]
+                elif lim == 1.0:
+                    th_s = lim
+                    g_s = gv[3]
+                    dg_s = dgv[3]
                 else:
                     th_s = lim
                     g_s = _event_value(0, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
@@ -523,10 +609,9 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             for s in range(4):
                 if _THETAS[s] > lim:
                     break
-                _interp(x, h, K, _THETAS[s], buf, N_MECH)
-                stats[6] = max(stats[6], buf[5])
-                stats[7] = min(stats[7], buf[5])
-                if buf[5] > 0.0 and stats[18] < 0.0:
+                stats[6] = max(stats[6], dp[s])
+                stats[7] = min(stats[7], dp[s])
+                if dp[s] > 0.0 and stats[18] < 0.0:
                     stats[18] = t + _THETAS[s] * h
             if stop_dphi1_positive and stats[18] >= 0.0:
                 break
@@ -545,6 +630,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 x[i] = xnew[i]
             for i in range(N_STATE):
                 K[0, i] = K[6, i]
+            g0 = g1; dgT0 = dgT1; dg0 = dg1
+            fN0 = fN1; fT0 = fT1; t_k0 = t + h
             t = t_piece
             if not takeoff_seen:
                 stats[6] = max(stats[6], x[5])
@@ -604,7 +691,9 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             acc = np.empty(4)
             fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
             mode = SLIDE_NEG if fstick > 0.0 else SLIDE_POS
-        rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
+        fN0, fT0 = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
+        _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
+        t_k0 = t
     if status == 0:
         for i in range(N_STATE):
             if not math.isfinite(x[i]):

@@ -29,7 +29,7 @@ from numba import njit
 from .params import RobotParams
 
 __all__ = [
-    "precompute", "initial_state", "dynamics", "dynamics_ws", "N_WORK", "toe", "cog_y", "cog_velocity_y",
+    "precompute", "initial_state", "dynamics", "dynamics_ws", "N_WORK", "SINCOS", "toe", "toe_ws", "cog_y", "cog_velocity_y",
     "kinetic_energy", "joint_reactions", "body_points", "body_cogs",
     "joint_from_absolute", "absolute_from_joint", "N_STATE", "N_MECH", "QUAD",
     "FREE", "SLIDE_POS", "SLIDE_NEG", "STICK",
@@ -86,6 +86,8 @@ def initial_state(params: RobotParams, phi0) -> np.ndarray:
 
 #: Size of the scratch vector the compiled dynamics work in (no heap allocation per call).
 N_WORK = 64
+#: Where :func:`dynamics_ws` leaves sin phi_1..3, cos phi_1..3 of the state it was given.
+SINCOS = 40
 
 
 @njit(cache=True)
@@ -153,6 +155,9 @@ def dynamics_ws(x, tau0, tau1, tau2, mode, pre, acc, ws):
     sn = (s1, s2, s3)
     cs = (c1, c2, c3)
     w = (x[5], x[6], x[7])
+    # the angles' sines and cosines stay in ws for the caller (toe kinematics without trig)
+    ws[SINCOS] = s1; ws[SINCOS + 1] = s2; ws[SINCOS + 2] = s3
+    ws[SINCOS + 3] = c1; ws[SINCOS + 4] = c2; ws[SINCOS + 5] = c3
     M, R, U = 0, 16, 20  # M (4x4), right-hand side and solution blocks of ws
     ws[M] = pre[_MTOT]
     b0 = 0.0
@@ -217,6 +222,20 @@ def toe(x, pre):
     l1 = pre[_L]; l2 = pre[_L + 1]; l3 = pre[_L + 2]
     s1 = math.sin(x[1]); s2 = math.sin(x[2]); s3 = math.sin(x[3])
     c1 = math.cos(x[1]); c2 = math.cos(x[2]); c3 = math.cos(x[3])
+    gT = l1 * s1 + l2 * s2 + l3 * s3
+    gN = x[0] - (l1 * c1 + l2 * c2 + l3 * c3)
+    dgT = l1 * c1 * x[5] + l2 * c2 * x[6] + l3 * c3 * x[7]
+    dgN = x[4] + l1 * s1 * x[5] + l2 * s2 * x[6] + l3 * s3 * x[7]
+    return gT, gN, dgT, dgN
+
+
+@njit(cache=True)
+def toe_ws(x, pre, ws):
+    """:func:`toe` from the sines and cosines a :func:`dynamics_ws` call on ``x`` left in ``ws``
+    (the same arithmetic, so the same bits, without the six trigonometric calls)."""
+    l1 = pre[_L]; l2 = pre[_L + 1]; l3 = pre[_L + 2]
+    s1 = ws[SINCOS]; s2 = ws[SINCOS + 1]; s3 = ws[SINCOS + 2]
+    c1 = ws[SINCOS + 3]; c2 = ws[SINCOS + 4]; c3 = ws[SINCOS + 5]
     gT = l1 * s1 + l2 * s2 + l3 * s3
     gN = x[0] - (l1 * c1 + l2 * c2 + l3 * c3)
     dgT = l1 * c1 * x[5] + l2 * c2 * x[6] + l3 * c3 * x[7]

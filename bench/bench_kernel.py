@@ -1,0 +1,330 @@
+#!/usr/bin/env python3
+"""The kick kernel's speed per kick and per DE run, against baselines run in the same process.
+
+``kicks`` (default): two populations, each simulated in interleaved rounds (one thread each,
+the same rows) by
+
+* ``project``: :func:`kick_ros.core.simulate.evaluate_batch` (the DE's path), at rtol 1e-8 and
+  at each ``--rtols``;
+* ``frozen``: the kernel as it stood before the speed work, a verbatim copy kept in
+  bench/kernel_baseline/ (every "x frozen" ratio is measured in this run against it);
+* ``plain``: a textbook numba DOPRI5 of the same model without events (bench/plain_dopri.py;
+  friction regularised over 1e-4 m/s, take-off at the first step end past the wall), rtol 1e-8;
+* ``scipy``: kick_ros.core.reference (numpy right-hand side, solve_ivp RK45, rtol 1e-8,
+  contact events), on a seeded subset of ``--scipy-n`` rows (the project is timed on the same
+  subset for its ratio).
+
+and prints per-kick times, steps, the ratios, and each one's take-off velocity error against
+the frozen kernel at rtol 1e-12 (atol 1e-14, hmax 0.1 ms). Populations:
+
+* ``random``: ``--n`` DE-like kicks (coefficients uniform in [-2.5, 2.5] scaled to J = 0.12,
+  t_f in [0.05, 0.1] s, initial angles uniform in the ranges (19)), horizon 0.15 s;
+* ``push``: ``--n`` trials the Case 2 DE itself simulated in generations 101-200 of
+  ``kick optimize --case push --preset paper --seed 1`` (the DE's early stop at dphi1/dt > 0
+  on, as in the run), horizon 0.2 s; 1,000 of them (seeded) are recorded once into
+  bench/data/push_trials.npz (``--make-pushes`` re-records it).
+
+``run``: whole paper-scale DE runs (``kick optimize``'s code path: run_optimize, 2 workers) of
+each case with the frozen kernel and with the project's, back to back, ``--repeat`` times
+alternating, printing the DE time of each, the ratio, and whether the two runs agree
+(best velocity, and the generation where the best histories first differ).
+
+    .venv/bin/python bench/bench_kernel.py [kicks] [--n 200] [--rounds 5] [--rtols 1e-7]
+        [--scipy-n 10] [--populations random,push] [--out FILE.json]
+    .venv/bin/python bench/bench_kernel.py run [--cases push,impact] [--exact-budget]
+        [--set crossover_rate=0.5] [--seed 1] [--workers 2] [--repeat 1] [--out FILE.json]
+
+A benchmark, not a test: the machine is shared; the load (uptime) is printed before and after.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from kernel_baseline.batch import evaluate_batch_baseline  # noqa: E402
+from plain_dopri import plain_batch  # noqa: E402
+
+from kick_ros.core.budget import scale_to_budget  # noqa: E402
+from kick_ros.core.plan import PHI0_BOUNDS  # noqa: E402
+from kick_ros.core.reference import reference_simulate  # noqa: E402
+from kick_ros.core.simulate import evaluate_batch, plan_from_design, precompute  # noqa: E402
+from kick_ros.core.params import RobotParams  # noqa: E402
+
+H = 10
+#: m/s: take-off velocity errors are relative to max(|v_ref|, V_SCALE) (some random kicks
+#: leave the wall at nearly 0 m/s, where a relative error means nothing)
+V_SCALE = 0.01
+PUSH_FILE = ROOT / "bench" / "data" / "push_trials.npz"
+
+
+def load() -> str:
+    return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+
+
+def random_population(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    X = np.empty((n, 3 * H + 4))
+    X[:, :3 * H] = rng.uniform(-2.5, 2.5, (n, 3 * H))
+    X[:, 3 * H] = rng.uniform(0.05, 0.1, n)
+    for i, (lo, hi) in enumerate(PHI0_BOUNDS):
+        X[:, 3 * H + 1 + i] = rng.uniform(lo, hi, n)
+    return scale_to_budget(X, h=H, alpha=0.12)
+
+
+def make_pushes(path: Path, seed: int = 1) -> None:
+    """Record the trials of a Case 2 paper-preset DE run (generations 101-200) into ``path``."""
+    from kick_ros.core.design import load_preset
+    from kick_ros.core.optimize_run import KickEvaluator, run_optimize
+
+    class Recorder(KickEvaluator):
+        rows: list = []
+
+        def __call__(self, X):
+            self.rows.append(np.array(X, copy=True))
+            return super().__call__(X)
+
+    ev = Recorder(h=H, workers=2, stop_when_dphi1_positive=True)
+    gens: list[int] = []
+    out = run_optimize("push", load_preset("paper"), seed=seed, evaluator=ev,
+                       progress=lambda info: gens.append(len(ev.rows)))
+    # calls after generation 100's last one belong to generations 101-200
+    late = np.concatenate(ev.rows[gens[99]:], axis=0)
+    keep = np.sort(np.random.default_rng(seed).choice(late.shape[0], size=min(1000, late.shape[0]),
+                                                      replace=False))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, X=late[keep], seed=seed)
+    print(f"{path}: {keep.size} of the {late.shape[0]} trials of generations 101-200 (run best "
+          f"{out.velocity:.6f} m/s, {out.result.n_simulations} kicks)")
+
+
+def push_population(n: int, seed: int) -> np.ndarray:
+    if not PUSH_FILE.exists():
+        make_pushes(PUSH_FILE)
+    X = np.load(PUSH_FILE)["X"]
+    rng = np.random.default_rng(seed)
+    return X[np.sort(rng.choice(X.shape[0], size=min(n, X.shape[0]), replace=False))]
+
+
+def project(X, horizon, stop, rtol, atol=None):
+    r = evaluate_batch(X, h=H, horizon=horizon, workers=1, rtol=rtol,
+                       atol=atol if atol is not None else rtol * 1e-2, stop_when_dphi1_positive=stop)
+    return r.takeoff, r.takeoff_velocity, r.n_steps
+
+
+def frozen(X, horizon, stop, rtol, atol=None, hmax=1e-3):
+    r = evaluate_batch_baseline(X, h=H, horizon=horizon, workers=1, rtol=rtol,
+                                atol=atol if atol is not None else rtol * 1e-2, hmax=hmax,
+                                stop_when_dphi1_positive=stop)
+    return r.takeoff, r.takeoff_velocity, r.n_steps
+
+
+def plain(X, horizon, stop, rtol):
+    out = np.zeros((X.shape[0], 4))
+    plain_batch(X, H, precompute(RobotParams()), horizon, rtol, rtol * 1e-2, 1e-3, out)
+    return out[:, 0] > 0, out[:, 2], out[:, 3].astype(np.int64)
+
+
+def scipy_rows(X, horizon):
+    to, v, n = [], [], []
+    for row in X:
+        r = reference_simulate(plan_from_design(row, H), horizon=horizon, rtol=1e-8)
+        to.append(r.takeoff_velocity is not None)
+        v.append(np.nan if r.takeoff_velocity is None else r.takeoff_velocity)
+        n.append(r.n_rhs)
+    return np.array(to), np.array(v), np.array(n)
+
+
+def errors(takeoff, v, ref_takeoff, ref_v) -> dict[str, Any]:
+    both = takeoff & ref_takeoff
+    rel = np.abs(v[both] - ref_v[both]) / np.maximum(np.abs(ref_v[both]), V_SCALE)
+    return {"median_err": float(np.median(rel)) if rel.size else math.nan,
+            "max_err": float(np.max(rel)) if rel.size else math.nan,
+            "takeoff_disagree": int(np.sum(takeoff != ref_takeoff)), "compared": int(both.sum())}
+
+
+def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, rounds: int,
+                     rtols: list[float], scipy_n: int, seed: int) -> dict[str, Any]:
+    n = X.shape[0]
+    ref_to, ref_v, _ = frozen(X, horizon, stop, 1e-12, 1e-14, 1e-4)
+    methods: dict[str, Callable] = {"frozen@1e-8": lambda: frozen(X, horizon, stop, 1e-8),
+                                    "project@1e-8": lambda: project(X, horizon, stop, 1e-8)}
+    for r in rtols:
+        methods[f"project@{r:g}"] = (lambda r=r: project(X, horizon, stop, r))
+    methods["plain@1e-8"] = lambda: plain(X, horizon, stop, 1e-8)
+    rng = np.random.default_rng(seed + 1)
+    sub = np.sort(rng.choice(n, size=min(scipy_n, n), replace=False)) if scipy_n else np.zeros(0, int)
+    Xs = X[sub]
+    if sub.size:
+        methods["project@1e-8 (scipy subset)"] = lambda: project(Xs, horizon, stop, 1e-8)
+        methods["scipy@1e-8 (subset)"] = lambda: scipy_rows(Xs, horizon)
+    outs = {k: f() for k, f in methods.items()}  # warm-up (compilation) and the results
+    times: dict[str, list[float]] = {k: [] for k in methods}
+    for rd in range(rounds):
+        for k, f in methods.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+        print(f"  {name}: round {rd + 1}/{rounds} done (load {load()})", flush=True)
+    rows: dict[str, Any] = {}
+    for k in methods:
+        rows_n = sub.size if "subset" in k else n
+        per = [t / rows_n for t in times[k]]
+        to, v, steps = outs[k]
+        e = errors(to, v, ref_to[sub] if "subset" in k else ref_to, ref_v[sub] if "subset" in k else ref_v)
+        rows[k] = {"us_per_kick_median": 1e6 * statistics.median(per), "us_per_kick_min": 1e6 * min(per),
+                   "steps_median": float(np.median(steps)), "steps_mean": float(np.mean(steps)),
+                   "takeoffs": int(np.sum(to)), **e}
+        if "scipy" not in k:
+            rows[k]["us_per_step"] = 1e6 * statistics.median(times[k]) / max(1, int(np.sum(steps)))
+
+    def ratio(a: str, b: str) -> float:  # median over rounds of time(b) / time(a)
+        return statistics.median(tb / ta for ta, tb in zip(times[a], times[b]))
+
+    print(f"\n{name}: {n} kicks, horizon {horizon} s, early stop at dphi1/dt > 0: {stop}; "
+          f"reference: frozen kernel at rtol 1e-12 ({int(ref_to.sum())} take-offs)")
+    print(f"| method | us/kick (median of {rounds} rounds) | steps median (mean) | us/step | "
+          f"take-offs | v error median / max | x frozen@1e-8 | x plain@1e-8 |")
+    print("|---|---:|---:|---:|---:|---|---:|---:|")
+    for k, r in rows.items():
+        xf = ratio(k, "frozen@1e-8") if "subset" not in k else math.nan
+        xp = ratio(k, "plain@1e-8") if "subset" not in k else math.nan
+        r["x_frozen"], r["x_plain"] = xf, xp
+        print(f"| {k} | {r['us_per_kick_median']:.1f} | {r['steps_median']:.0f} ({r['steps_mean']:.0f}) | "
+              f"{r.get('us_per_step', math.nan):.2f} | {r['takeoffs']}"
+              f"{'' if not r['takeoff_disagree'] else ' (' + str(r['takeoff_disagree']) + ' differ)'} | "
+              f"{r['median_err']:.1e} / {r['max_err']:.1e} | {xf:.2f} | {xp:.2f} |")
+    if sub.size:
+        xs = ratio("project@1e-8 (scipy subset)", "scipy@1e-8 (subset)")
+        print(f"scipy subset ({sub.size} rows): project@1e-8 {xs:.0f}x faster per kick than scipy RK45")
+        rows["x_scipy"] = xs
+    return {"n": n, "horizon": horizon, "early_stop": stop, "rounds": rounds, "methods": rows}
+
+
+def kicks(args) -> dict[str, Any]:
+    import numba
+    numba.set_num_threads(1)
+    out: dict[str, Any] = {"load_before": load()}
+    for pop in args.populations.split(","):
+        if pop == "random":
+            X, horizon, stop = random_population(args.n, args.seed), 0.15, False
+        elif pop == "push":
+            X, horizon, stop = push_population(args.n, args.seed), 0.2, True
+        else:
+            raise SystemExit(f"--populations: unknown population {pop!r} (random, push)")
+        out[pop] = bench_population(pop, X, horizon, stop, args.rounds, args.rtols, args.scipy_n, args.seed)
+    out["load_after"] = load()
+    print(f"\nload average before {out['load_before']}, after {out['load_after']} (shared machine)")
+    return out
+
+
+def whole_runs(args) -> dict[str, Any]:
+    from kick_ros.cli.optimize import _assignment, settings_for
+    from kick_ros.core.optimize_run import KickEvaluator, run_optimize
+
+    class FrozenEvaluator(KickEvaluator):
+        def __call__(self, X):
+            t0 = time.perf_counter()
+            out = evaluate_batch_baseline(X, h=self.h, params=self.params, horizon=self.horizon,
+                                          workers=self.workers, rtol=self.rtol, atol=self.atol,
+                                          hmax=self.hmax,
+                                          stop_when_dphi1_positive=self.stop_when_dphi1_positive)
+            self.seconds += time.perf_counter() - t0
+            self.n_kicks += int(np.shape(X)[0])
+            self.n_calls += 1
+            return out
+
+    settings = settings_for(argparse.Namespace(
+        config=None, preset="paper", exact_budget=args.exact_budget,
+        overrides=[_assignment(s) for s in (args.set or [])]))
+    # compile both kernels before timing
+    X0 = random_population(4, 0)
+    evaluate_batch(X0, h=H, workers=args.workers)
+    evaluate_batch_baseline(X0, h=H, workers=args.workers)
+    res: dict[str, Any] = {"load_before": load(), "settings": settings.to_mapping(), "runs": []}
+    for case in args.cases.split(","):
+        for rep in range(args.repeat):
+            order = ("frozen", "project") if rep % 2 == 0 else ("project", "frozen")
+            got = {}
+            for kind in order:
+                cls = FrozenEvaluator if kind == "frozen" else KickEvaluator
+                ev = cls(h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
+                         stop_when_dphi1_positive=case == "push")
+                t0 = time.perf_counter()
+                o = run_optimize(case, settings, seed=args.seed, workers=args.workers, evaluator=ev)
+                wall = time.perf_counter() - t0
+                hist = [g.best_velocity for g in o.result.history]
+                got[kind] = {"de_s": o.de_time_s, "wall_s": wall, "sim_s": ev.seconds,
+                             "kicks": ev.n_kicks, "velocity": o.velocity,
+                             "de_best": o.result.velocity, "history": hist, "load": load()}
+                print(f"{case} seed {args.seed} {kind}: DE {o.de_time_s:.1f} s (simulation "
+                      f"{ev.seconds:.1f} s, {ev.n_kicks} kicks), DE best {o.result.velocity:.12f} m/s, "
+                      f"load {load()}", flush=True)
+            hf, hp = got["frozen"]["history"], got["project"]["history"]
+            first = next((i + 1 for i, (a, b) in enumerate(zip(hf, hp))
+                          if not (a == b or (math.isnan(a) and math.isnan(b)))), None)
+            row = {"case": case, "repeat": rep, "frozen": got["frozen"], "project": got["project"],
+                   "ratio_de": got["frozen"]["de_s"] / got["project"]["de_s"],
+                   "ratio_sim": got["frozen"]["sim_s"] / got["project"]["sim_s"],
+                   "best_rel_diff": abs(got["frozen"]["de_best"] - got["project"]["de_best"])
+                   / abs(got["frozen"]["de_best"]),
+                   "first_differing_generation": first}
+            res["runs"].append(row)
+            print(f"  ratio frozen / project: DE {row['ratio_de']:.2f}x, simulation "
+                  f"{row['ratio_sim']:.2f}x; best velocities differ by {row['best_rel_diff']:.1e} "
+                  f"relative; best histories {'identical' if first is None else 'differ from generation ' + str(first)}")
+    res["load_after"] = load()
+    print(f"load average before {res['load_before']}, after {res['load_after']} (shared machine)")
+    for r in res["runs"]:
+        for k in ("frozen", "project"):
+            r[k].pop("history")
+    return res
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("mode", nargs="?", default="kicks", choices=("kicks", "run"))
+    ap.add_argument("--n", type=int, default=200, help="kicks per population")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds")
+    ap.add_argument("--rtols", type=lambda s: [float(v) for v in s.split(",") if v], default=[],
+                    help="extra tolerances of the project's kernel, comma separated")
+    ap.add_argument("--scipy-n", type=int, default=10, help="rows of each population for scipy (0: none)")
+    ap.add_argument("--populations", default="random,push")
+    ap.add_argument("--make-pushes", action="store_true", help="re-record bench/data/push_trials.npz")
+    ap.add_argument("--cases", default="push,impact")
+    ap.add_argument("--exact-budget", action="store_true")
+    ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="optimiser setting (run mode)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--out", type=Path, help="write the figures as JSON")
+    args = ap.parse_args()
+    if args.n < 1 or args.rounds < 1 or args.scipy_n < 0 or args.repeat < 1 or args.workers < 1:
+        print("bench_kernel: --n, --rounds, --repeat, --workers must be >= 1 and --scipy-n >= 0",
+              file=sys.stderr)
+        return 2
+    if args.make_pushes:
+        make_pushes(PUSH_FILE)
+    print(f"load average {load()}; {os.cpu_count()} cores (shared machine); one thread per method"
+          if args.mode == "kicks" else f"load average {load()}; {args.workers} workers")
+    res = kicks(args) if args.mode == "kicks" else whole_runs(args)
+    if args.out:
+        args.out.write_text(json.dumps(res, indent=1, default=float))
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,618 @@
+"""Compiled Dormand-Prince 5(4) integrator of the leg with exact contact events.
+
+One call of :func:`integrate` advances the 12-entry state (8 mechanical + 4 quadratures,
+:mod:`kick_ros.core.model`) from ``t0`` to ``t_end`` (or to the first take-off), switching
+the contact mode at located events:
+
+* FREE -> contact when the toe's gap ``g_N`` becomes negative, *including a dip that starts
+  and ends inside one step*: every accepted step is scanned on its dense output at
+  theta = 1/4, 1/2, 3/4, 1 for ``g_N < 0`` and for a minimum of ``g_N`` (a sign change of
+  ``dg_N/dt``), whose depth is then found by root finding on ``dg_N/dt``;
+* contact -> FREE (take-off) when ``g_N`` becomes positive, scanned the same way;
+* sliding -> stick/reverse when the slip speed ``dg_T/dt`` reaches 0 (Filippov: stick if the
+  tangential force that holds the toe satisfies ``|f_T| <= mu f_N``, else slide on in the
+  direction the toe tends to go);
+* stick -> sliding when ``|f_stick| = mu f_N``.
+
+The torque switch-off at ``t_f`` is a step boundary (the torque's derivative jumps there).
+An event is located on the dense output (Illinois root finding) and the state at the event
+is then recomputed by a Runge-Kutta step of the shortened length from the step's start, so
+the event state is as accurate as an accepted step.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .model import (FREE, N_MECH, N_STATE, N_WORK, SLIDE_NEG, SLIDE_POS, STICK, cog_velocity_y,
+                    cog_y, dynamics, dynamics_ws, toe)
+
+__all__ = ["integrate", "UNDECIDED", "TORQUE_FOURIER", "TORQUE_CONSTANT", "STATUS", "STAT",
+           "N_STATS"]
+
+UNDECIDED = -9
+TORQUE_FOURIER = 0
+TORQUE_CONSTANT = 1
+
+#: Status codes of a run.
+STATUS = {0: "ok", 1: "step budget exhausted", 2: "event storm (too many mode switches at one instant)",
+          3: "step size underflow", 4: "non-finite state"}
+#: Index of each entry of the statistics vector.
+STAT = {"status": 0, "takeoff": 1, "takeoff_time": 2, "takeoff_velocity": 3, "contact_start": 4,
+        "peak_fN": 5, "max_dphi1": 6, "min_dphi1": 7, "G_y_takeoff": 8, "n_accepted": 9,
+        "n_rejected": 10, "n_events": 11, "t_final": 12, "impulse_takeoff": 13, "h_last": 14,
+        "mode_final": 15, "n_contacts": 16, "t_first_event": 17, "t_dphi1_positive": 18}
+N_STATS = 19
+
+# Dormand-Prince 5(4) tableau and its 4th-order continuous extension (as in scipy's RK45).
+_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
+_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [1 / 5, 0.0, 0.0, 0.0, 0.0],
+    [3 / 40, 9 / 40, 0.0, 0.0, 0.0],
+    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]])
+_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
+_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
+_P = np.array([
+    [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
+    [0.0, 0.0, 0.0, 0.0],
+    [0.0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
+    [0.0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
+    [0.0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
+    [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+    [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
+
+_THETAS = np.array([0.25, 0.5, 0.75, 1.0])
+# Scratch layout of the integrator's buffer: state, interpolation weights, accelerations, work.
+_ACC = N_STATE + 8
+_WS = _ACC + 4
+_BUF = _WS + N_WORK
+_MAX_EVENTS_AT_ONCE = 16
+_SLIP_EPS = 1e-12  # m/s: a slip speed below this at a contact start counts as zero
+
+
+@njit(cache=True)
+def torque3(t, tk, tf, A, tconst):
+    """Joint torques (ankle, knee, hip) in N m at time t: Fourier sine plan on [0, t_f)
+    (zero after) or a constant."""
+    if tk == TORQUE_CONSTANT:
+        return tconst[0], tconst[1], tconst[2]
+    if t <= 0.0 or t >= tf:
+        return 0.0, 0.0, 0.0
+    x = math.pi * t / tf
+    c2 = 2.0 * math.cos(x)
+    s_prev = 0.0
+    s_cur = math.sin(x)
+    t0 = 0.0; t1 = 0.0; t2 = 0.0
+    for j in range(A.shape[0]):
+        t0 += A[j, 0] * s_cur
+        t1 += A[j, 1] * s_cur
+        t2 += A[j, 2] * s_cur
+        s_next = c2 * s_cur - s_prev  # sin((j+2)x) from the Chebyshev recurrence
+        s_prev = s_cur
+        s_cur = s_next
+    return t0, t1, t2
+
+
+@njit(cache=True)
+def torque_at(t, tk, tf, A, tconst, out):
+    """:func:`torque3` into the array ``out`` (3,)."""
+    out[0], out[1], out[2] = torque3(t, tk, tf, A, tconst)
+
+
+@njit(cache=True)
+def torque_rate_at_zero(tf, A, out):
+    """d tau / dt at t = 0 of a Fourier plan: sum_j a_j (j pi / t_f)."""
+    out[0] = 0.0; out[1] = 0.0; out[2] = 0.0
+    for j in range(A.shape[0]):
+        f = (j + 1) * math.pi / tf
+        out[0] += A[j, 0] * f
+        out[1] += A[j, 1] * f
+        out[2] += A[j, 2] * f
+
+
+@njit(cache=True)
+def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
+    """Time derivative of the 12-entry state (``ws``: scratch of N_WORK); returns (f_N, f_T)."""
+    tau0, tau1, tau2 = torque3(t, tk, tf, A, tconst)
+    fN, fT, _ = dynamics_ws(x, tau0, tau1, tau2, mode, pre, dx[4:8], ws)
+    for i in range(4):
+        dx[i] = x[4 + i]
+    dx[8] = tau0 * (x[5] - x[6]) + tau1 * (x[6] - x[7]) + tau2 * x[7]
+    if mode == FREE:
+        dx[9] = 0.0
+    else:
+        l1 = pre[13]; l2 = pre[14]; l3 = pre[15]
+        dgT = l1 * math.cos(x[1]) * x[5] + l2 * math.cos(x[2]) * x[6] + l3 * math.cos(x[3]) * x[7]
+        dx[9] = fT * dgT
+    dx[10] = tau0 * tau0 + tau1 * tau1 + tau2 * tau2
+    dx[11] = fN
+    return fN, fT
+
+
+@njit(cache=True)
+def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws):
+    """One Dormand-Prince step from (t, x) with K[0] = f(t, x) given; returns the error norm."""
+    for s in range(1, 6):
+        for i in range(N_STATE):
+            v = x[i]
+            for j in range(s):
+                v += h * _A[s, j] * K[j, i]
+            xs[i] = v
+        rhs(t + _C[s] * h, xs, mode, pre, tk, tf, A, tconst, K[s], ws)
+    for i in range(N_STATE):
+        v = x[i]
+        for j in range(6):
+            v += h * _B[j] * K[j, i]
+        xnew[i] = v
+    rhs(t + h, xnew, mode, pre, tk, tf, A, tconst, K[6], ws)
+    acc = 0.0
+    for i in range(N_MECH):  # quadratures are not error-controlled
+        e = 0.0
+        for j in range(7):
+            e += _E[j] * K[j, i]
+        e *= h
+        sc = atol + rtol * max(abs(x[i]), abs(xnew[i]))
+        acc += (e / sc) ** 2
+    return math.sqrt(acc / N_MECH)
+
+
+@njit(cache=True)
+def _interp(x, h, K, theta, out, n):
+    """Dense output (4th order) of the first n state entries at fraction theta of the step.
+
+    ``out`` needs N_STATE + 7 entries: the weights go after the state.
+    """
+    b = out[N_STATE:N_STATE + 7]
+    t2 = theta * theta
+    for j in range(7):
+        b[j] = theta * _P[j, 0] + t2 * _P[j, 1] + t2 * theta * _P[j, 2] + t2 * t2 * _P[j, 3]
+    for i in range(n):
+        v = 0.0
+        for j in range(7):
+            v += b[j] * K[j, i]
+        out[i] = x[i] + h * v
+
+
+# Event functions, all evaluated on the dense output. kind:
+# 0 g_N, 1 dg_N/dt, 2 slip speed along the sliding direction, 3 stick margin mu f_N - |f_stick|
+@njit(cache=True)
+def _event_value(kind, theta, x, h, K, t0, mode, pre, tk, tf, A, tconst, buf):
+    _interp(x, h, K, theta, buf, N_MECH)
+    if kind <= 2:
+        gT, gN, dgT, dgN = toe(buf, pre)
+        if kind == 0:
+            return gN
+        if kind == 1:
+            return dgN
+        return dgT if mode == SLIDE_POS else -dgT
+    tau0, tau1, tau2 = torque3(t0 + theta * h, tk, tf, A, tconst)
+    fN, fT, fstick = dynamics_ws(buf, tau0, tau1, tau2, STICK, pre, buf[_ACC:_ACC + 4],
+                                 buf[_WS:_WS + N_WORK])
+    return pre[20] * fN - abs(fstick)
+
+
+@njit(cache=True)
+def _root(kind, lo, hi, flo, fhi, x, h, K, t0, mode, pre, tk, tf, A, tconst, buf):
+    """Illinois root of an event function between theta lo and hi (sign change given)."""
+    if flo == 0.0:
+        return lo
+    side = 0
+    for _ in range(100):
+        if hi - lo <= 1e-14:
+            break
+        m = (lo * fhi - hi * flo) / (fhi - flo)
+        if not (lo < m < hi):
+            m = 0.5 * (lo + hi)
+        fm = _event_value(kind, m, x, h, K, t0, mode, pre, tk, tf, A, tconst, buf)
+        if fm == 0.0:
+            return m
+        if (fm > 0.0) == (fhi > 0.0):
+            hi = m; fhi = fm
+            if side == 1:
+                flo *= 0.5
+            side = 1
+        else:
+            lo = m; flo = fm
+            if side == -1:
+                fhi *= 0.5
+            side = -1
+    return hi
+
+
+@njit(cache=True)
+def _first_crossing(kind, want_positive, values_at, v0, x, h, K, t0, mode, pre, tk, tf, A,
+                    tconst, buf, limit):
+    """Earliest theta in (0, limit] where an event function crosses to the wanted sign.
+
+    ``values_at`` holds the function at _THETAS; ``v0`` at theta = 0 (clamped to the
+    starting side). Returns 2.0 when there is no crossing.
+    """
+    prev_t = 0.0
+    prev_v = v0
+    for s in range(4):
+        th = _THETAS[s]
+        if th > limit:
+            break
+        v = values_at[s]
+        crossed = v > 0.0 if want_positive else v < 0.0
+        if crossed:
+            if kind == 0 and prev_t == 0.0 and prev_v == 0.0:
+                # the step starts on the wall (just after an event): if g_N first moved the
+                # other way, the crossing is after the turning point, not at theta = 0
+                d0 = _event_value(1, 0.0, x, h, K, t0, mode, pre, tk, tf, A, tconst, buf)
+                d1 = _event_value(1, th, x, h, K, t0, mode, pre, tk, tf, A, tconst, buf)
+                away = d0 < 0.0 < d1 if want_positive else d0 > 0.0 > d1
+                if away:
+                    tm = _root(1, 0.0, th, d0, d1, x, h, K, t0, mode, pre, tk, tf, A, tconst,
+                               buf)
+                    gm = _event_value(0, tm, x, h, K, t0, mode, pre, tk, tf, A, tconst, buf)
+                    if (gm < 0.0) if want_positive else (gm > 0.0):
+                        return _root(0, tm, th, gm, v, x, h, K, t0, mode, pre, tk, tf, A,
+                                     tconst, buf)
+            return _root(kind, prev_t, th, prev_v, v, x, h, K, t0, mode, pre, tk, tf, A, tconst,
+                         buf)
+        prev_t = th
+        prev_v = v
+    return 2.0
+
+
+@njit(cache=True)
+def _extremum_crossing(into_wall, gvals, dgvals, g0, dg0, x, h, K, t0, mode, pre, tk, tf, A,
+                       tconst, buf):
+    """A dip (FREE) or a lift (contact) of g_N between two scan points.
+
+    Finds an interior extremum of g_N (sign change of dg_N/dt between scan points) whose
+    value is past the wall, and returns the theta where g_N first crosses 0 before it
+    (2.0 when there is none). ``into_wall`` True looks for a minimum below 0.
+    """
+    prev_t = 0.0
+    prev_g = g0
+    prev_dg = dg0
+    for s in range(4):
+        th = _THETAS[s]
+        dg = dgvals[s]
+        turns = (prev_dg < 0.0 < dg) if into_wall else (prev_dg > 0.0 > dg)
+        if turns:
+            tm = _root(1, prev_t, th, prev_dg, dg, x, h, K, t0, mode, pre, tk, tf, A, tconst,
+                       buf)
+            gm = _event_value(0, tm, x, h, K, t0, mode, pre, tk, tf, A, tconst, buf)
+            past = gm < 0.0 if into_wall else gm > 0.0
+            if past:
+                glo = min(prev_g, 0.0) if not into_wall else max(prev_g, 0.0)
+                return _root(0, prev_t, tm, glo, gm, x, h, K, t0, mode, pre, tk, tf, A, tconst,
+                             buf)
+        prev_t = th
+        prev_g = gvals[s]
+        prev_dg = dg
+    return 2.0
+
+
+@njit(cache=True)
+def _contact_mode(x, t, pre, tk, tf, A, tconst, at_rest_rate, use_slip):
+    """Friction mode at the start of a contact (or at a zero slip speed), Filippov rule.
+
+    With ``use_slip`` a slip speed above _SLIP_EPS decides the direction; otherwise the toe
+    sticks if the force that holds it is within the friction cone, else slides the way the
+    frictionless toe would accelerate.
+    """
+    gT, gN, dgT, dgN = toe(x, pre)
+    if use_slip and abs(dgT) > _SLIP_EPS:
+        return SLIDE_POS if dgT > 0.0 else SLIDE_NEG
+    tau = np.empty(3)
+    torque_at(t, tk, tf, A, tconst, tau)
+    if at_rest_rate:
+        torque_rate_at_zero(tf, A, tau)
+    acc = np.empty(4)
+    fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
+    if abs(fstick) <= pre[20] * fN:
+        return STICK
+    return SLIDE_NEG if fstick > 0.0 else SLIDE_POS
+
+
+@njit(cache=True)
+def _initial_mode(x, t, pre, tk, tf, A, tconst):
+    """Mode at the start: by the sign of the first nonzero time derivative of g_N."""
+    gT, gN, dgT, dgN = toe(x, pre)
+    into = 0
+    if gN < 0.0:
+        into = 1
+    elif gN > 0.0:
+        into = -1
+    elif dgN < 0.0:
+        into = 1
+    elif dgN > 0.0:
+        into = -1
+    rate = False
+    if into == 0:
+        tau = np.empty(3)
+        torque_at(t, tk, tf, A, tconst, tau)
+        if tau[0] == 0.0 and tau[1] == 0.0 and tau[2] == 0.0 and tk == TORQUE_FOURIER and t == 0.0:
+            # at rest with tau(0) = 0: g_N ~ c t^3 with c set by d tau/dt at 0
+            torque_rate_at_zero(tf, A, tau)
+            rate = True
+        acc = np.empty(4)
+        dynamics(x, tau, FREE, pre, acc)
+        l1 = pre[13]; l2 = pre[14]; l3 = pre[15]
+        ddg = (acc[0] + l1 * math.sin(x[1]) * acc[1] + l2 * math.sin(x[2]) * acc[2]
+               + l3 * math.sin(x[3]) * acc[3]
+               + l1 * math.cos(x[1]) * x[5] ** 2 + l2 * math.cos(x[2]) * x[6] ** 2
+               + l3 * math.cos(x[3]) * x[7] ** 2)
+        if ddg < 0.0:
+            into = 1
+    if into == 1:
+        return _contact_mode(x, t, pre, tk, tf, A, tconst, rate, True)
+    return FREE
+
+
+@njit(cache=True)
+def _project_to_stick(x, t, pre, tk, tf, A, tconst, buf):
+    """Remove the residual slip speed when the toe sticks.
+
+    The event leaves ``dg_T/dt`` at the root finder's and the step's error, not at 0, and
+    the stick constraint holds only the slip *acceleration* at 0: without this the stuck toe
+    would creep and friction would do (tiny) positive work. The correction is the smallest
+    change of the velocities in the kinetic-energy metric, dz -= M^-1 J_x^T (J_x dz) / w.
+    """
+    ws = buf[_WS:_WS + N_WORK]
+    q0, q1, q2 = torque3(t, tk, tf, A, tconst)
+    dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
+    v = ws[25] * x[5] + ws[26] * x[6] + ws[27] * x[7]
+    w = ws[25] * ws[29] + ws[26] * ws[30] + ws[27] * ws[31]
+    for i in range(4):
+        x[4 + i] -= ws[28 + i] * v / w
+
+
+@njit(cache=True)
+def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
+              stop_at_takeoff, stop_dphi1_positive, ts, xs, ms, stats, max_steps):
+    """Advance the state ``x`` (12,) in place from t0 to t_end.
+
+    Args:
+        mode: contact mode at t0, or UNDECIDED to decide from the state and torques.
+        pre: :func:`kick_ros.core.model.precompute` vector.
+        tk, tf, A, tconst: torque source (TORQUE_FOURIER with duration tf in s and
+            coefficients A (h, 3) in N m, or TORQUE_CONSTANT with tconst (3,) in N m).
+        rtol, atol: error tolerances on the 8 mechanical states; hmax, h0: step limits in s.
+        stop_at_takeoff: return at the first take-off after t0.
+        stop_dphi1_positive: return as soon as dphi_1/dt > 0 is seen before take-off (the
+            push case's constraint (20) is then broken, whatever follows); the time is
+            stats[t_dphi1_positive] (-1 when it never happens).
+        ts, xs, ms: sample times (sorted, s), output states (n, 12) and modes (n,).
+        stats: output statistics, see :data:`STAT`.
+        max_steps: accepted + rejected step budget.
+
+    Returns:
+        The contact mode at the end.
+    """
+    for i in range(N_STATS):
+        stats[i] = 0.0
+    stats[4] = -1.0
+    stats[6] = -np.inf
+    stats[7] = np.inf
+    stats[17] = -1.0
+    stats[18] = -1.0
+    K = np.empty((7, N_STATE))
+    xs_buf = np.empty(N_STATE)
+    xnew = np.empty(N_STATE)
+    buf = np.empty(_BUF)
+    ws = buf[_WS:_WS + N_WORK]
+    gv = np.empty(4)
+    dgv = np.empty(4)
+    ev = np.empty(4)
+    t = t0
+    if mode == UNDECIDED:
+        mode = _initial_mode(x, t, pre, tk, tf, A, tconst)
+        if mode != FREE:
+            stats[4] = t
+            stats[16] = 1.0
+    fN, fT = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
+    h = h0 if h0 > 0.0 else 1e-6
+    n_steps = 0
+    events_here = 0
+    t_last_event = -1.0
+    ip = 0
+    while ip < ts.shape[0] and ts[ip] <= t:
+        for i in range(N_STATE):
+            xs[ip, i] = x[i]
+        ms[ip] = mode
+        ip += 1
+    takeoff_seen = False
+    status = 0
+    while t < t_end:
+        if n_steps >= max_steps:
+            status = 1
+            break
+        h = min(h, hmax)
+        stop = t_end
+        if tk == TORQUE_FOURIER and t < tf < t_end:
+            stop = tf
+        at_stop = False
+        if t + h >= stop:
+            h = stop - t
+            at_stop = True
+        err = _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws)
+        n_steps += 1
+        if not (err <= 1.0):
+            if not math.isfinite(err) and h < 1e-13:
+                status = 4
+                break
+            stats[10] += 1.0
+            fac = 0.9 * err ** -0.2 if math.isfinite(err) else 0.1
+            h *= max(0.1, min(1.0, fac))
+            if h < 1e-14 * max(1.0, abs(t)):
+                status = 3
+                break
+            continue
+        stats[9] += 1.0
+        # ---- scan the accepted step for events -----------------------------------
+        for s in range(4):
+            _interp(x, h, K, _THETAS[s], buf, N_MECH)
+            gT, gN, dgT, dgN = toe(buf, pre)
+            gv[s] = gN
+            dgv[s] = dgN
+            if mode == SLIDE_POS:
+                ev[s] = dgT
+            elif mode == SLIDE_NEG:
+                ev[s] = -dgT
+        _, g0, dgT0, dg0 = toe(x, pre)
+        th_ev = 2.0
+        kind_ev = -1
+        if mode == FREE:
+            th = _first_crossing(0, False, gv, max(g0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
+                                 tconst, buf, 1.0)
+            th2 = _extremum_crossing(True, gv, dgv, max(g0, 0.0), dg0, x, h, K, t, mode, pre,
+                                     tk, tf, A, tconst, buf)
+            th = min(th, th2)
+            if th <= 1.0:
+                th_ev = th
+                kind_ev = 0
+        else:
+            th = _first_crossing(0, True, gv, min(g0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
+                                 tconst, buf, 1.0)
+            th2 = _extremum_crossing(False, gv, dgv, min(g0, 0.0), dg0, x, h, K, t, mode, pre,
+                                     tk, tf, A, tconst, buf)
+            th = min(th, th2)
+            if th <= 1.0:
+                th_ev = th
+                kind_ev = 0
+            if mode == STICK:
+                for s in range(4):
+                    ev[s] = _event_value(3, _THETAS[s], x, h, K, t, mode, pre, tk, tf, A,
+                                         tconst, buf)
+                q0, q1, q2 = torque3(t, tk, tf, A, tconst)
+                fN0, _, fs0 = dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
+                th3 = _first_crossing(3, False, ev, max(pre[20] * fN0 - abs(fs0), 0.0), x, h,
+                                      K, t, mode, pre, tk, tf, A, tconst, buf, min(th_ev, 1.0))
+            else:
+                v0 = dgT0 if mode == SLIDE_POS else -dgT0
+                th3 = _first_crossing(2, False, ev, max(v0, 0.0), x, h, K, t, mode, pre, tk,
+                                      tf, A, tconst, buf, min(th_ev, 1.0))
+            if th3 < th_ev:
+                th_ev = th3
+                kind_ev = 3 if mode == STICK else 2
+            # deepest penetration inside the step (up to an event): a minimum of g_N
+            prev_dg = dg0
+            prev_t = 0.0
+            lim = min(th_ev, 1.0)
+            for s in range(5):
+                if s < 4 and _THETAS[s] < lim:
+                    th_s = _THETAS[s]
+                    g_s = gv[s]
+                    dg_s = dgv[s]
+                else:
+                    th_s = lim
+                    g_s = _event_value(0, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+                    dg_s = _event_value(1, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+                if prev_dg < 0.0 < dg_s:
+                    tm = _root(1, prev_t, th_s, prev_dg, dg_s, x, h, K, t, mode, pre,
+                               tk, tf, A, tconst, buf)
+                    gm = _event_value(0, tm, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+                    stats[5] = max(stats[5], -pre[19] * gm)
+                stats[5] = max(stats[5], -pre[19] * g_s)
+                if th_s >= lim:
+                    break
+                prev_dg = dg_s
+                prev_t = th_s
+        lim = min(th_ev, 1.0)
+        if not takeoff_seen:
+            for s in range(4):
+                if _THETAS[s] > lim:
+                    break
+                _interp(x, h, K, _THETAS[s], buf, N_MECH)
+                stats[6] = max(stats[6], buf[5])
+                stats[7] = min(stats[7], buf[5])
+                if buf[5] > 0.0 and stats[18] < 0.0:
+                    stats[18] = t + _THETAS[s] * h
+            if stop_dphi1_positive and stats[18] >= 0.0:
+                break
+        t_piece = t + lim * h
+        if kind_ev < 0:
+            t_piece = stop if at_stop else t + h
+        while ip < ts.shape[0] and ts[ip] <= t_piece:
+            th = (ts[ip] - t) / h
+            _interp(x, h, K, min(th, 1.0), buf, N_STATE)
+            for i in range(N_STATE):
+                xs[ip, i] = buf[i]
+            ms[ip] = mode
+            ip += 1
+        if kind_ev < 0:
+            for i in range(N_STATE):
+                x[i] = xnew[i]
+            for i in range(N_STATE):
+                K[0, i] = K[6, i]
+            t = t_piece
+            if not takeoff_seen:
+                stats[6] = max(stats[6], x[5])
+                stats[7] = min(stats[7], x[5])
+            fac = 0.9 * err ** -0.2 if err > 0.0 else 5.0
+            h_next = h * max(0.2, min(5.0, fac))
+            if not at_stop or h_next > h:
+                h = h_next
+            continue
+        # ---- an event at theta = th_ev: recompute the state there by a shorter step ----
+        he = th_ev * h
+        if he > 0.0:
+            _rk_step(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws)
+            for i in range(N_STATE):
+                x[i] = xnew[i]
+        te = t + he
+        if te == t_last_event:
+            events_here += 1
+            if events_here > _MAX_EVENTS_AT_ONCE:
+                status = 2
+                break
+        else:
+            events_here = 0
+            t_last_event = te
+        stats[11] += 1.0
+        if stats[17] < 0.0:
+            stats[17] = te
+        if not takeoff_seen:
+            stats[6] = max(stats[6], x[5]) if he > 0.0 else stats[6]
+            stats[7] = min(stats[7], x[5]) if he > 0.0 else stats[7]
+        t = te
+        if kind_ev == 0 and mode == FREE:
+            mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, True)
+            stats[16] += 1.0
+            if stats[4] < 0.0:
+                stats[4] = t
+        elif kind_ev == 0:
+            mode = FREE
+            if not takeoff_seen and stats[16] > 0.0:
+                takeoff_seen = True
+                stats[1] = 1.0
+                stats[2] = t
+                stats[3] = cog_velocity_y(x, pre)
+                stats[8] = cog_y(x, pre)
+                stats[13] = x[11]
+                if stop_at_takeoff:
+                    break
+        elif kind_ev == 2:
+            # the slip speed reached zero: stick, or slide on the way the force drives it
+            mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, False)
+            if mode == STICK:
+                _project_to_stick(x, t, pre, tk, tf, A, tconst, buf)
+        else:
+            # the holding force left the friction cone: slide the way it was pushing
+            tau = np.empty(3)
+            torque_at(t, tk, tf, A, tconst, tau)
+            acc = np.empty(4)
+            fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
+            mode = SLIDE_NEG if fstick > 0.0 else SLIDE_POS
+        rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
+    if status == 0:
+        for i in range(N_STATE):
+            if not math.isfinite(x[i]):
+                status = 4
+    stats[0] = status
+    stats[12] = t
+    stats[14] = h
+    stats[15] = mode
+    while ip < ts.shape[0] and ts[ip] <= t:
+        ip += 1
+    return mode
