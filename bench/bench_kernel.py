@@ -24,6 +24,14 @@ the frozen kernel at rtol 1e-12 (atol 1e-14, hmax 0.1 ms). Populations:
   on, as in the run), horizon 0.2 s; 1,000 of them (seeded) are recorded once into
   bench/data/push_trials.npz (``--make-pushes`` re-records it).
 
+``seeds``: the paper preset's DE (kick optimize's evaluator, no re-check) for each seed of
+``--seeds`` and case with both kernels: the best design vectors compared bit for bit, the best
+velocities beside the committed ones (results/paper/case*/seed*/result.json); with
+``--kernels project`` only the project's kernel runs and "before" is the committed DE best.
+
+    .venv/bin/python bench/bench_kernel.py seeds [--seeds 1-20] [--cases impact,push] [--workers 2]
+        [--kernels both|project]
+
 ``run``: whole paper-scale DE runs (``kick optimize``'s code path: run_optimize, 2 workers) of
 each case with the frozen kernel and with the project's, back to back, ``--repeat`` times
 alternating, printing the DE time of each, the ratio, and whether the two runs agree
@@ -61,6 +69,7 @@ from kick_ros.core.budget import scale_to_budget  # noqa: E402
 from kick_ros.core.plan import PHI0_BOUNDS  # noqa: E402
 from kick_ros.core.reference import reference_simulate  # noqa: E402
 from kick_ros.core.simulate import evaluate_batch, plan_from_design, precompute  # noqa: E402
+from kick_ros.core.optimize_run import KickEvaluator  # noqa: E402
 from kick_ros.core.params import RobotParams  # noqa: E402
 
 H = 10
@@ -72,6 +81,21 @@ PUSH_FILE = ROOT / "bench" / "data" / "push_trials.npz"
 
 def load() -> str:
     return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+
+
+class FrozenEvaluator(KickEvaluator):
+    """The DE's evaluator running the frozen kernel."""
+
+    def __call__(self, X):
+        t0 = time.perf_counter()
+        out = evaluate_batch_baseline(X, h=self.h, params=self.params, horizon=self.horizon,
+                                      workers=self.workers, rtol=self.rtol, atol=self.atol,
+                                      hmax=self.hmax,
+                                      stop_when_dphi1_positive=self.stop_when_dphi1_positive)
+        self.seconds += time.perf_counter() - t0
+        self.n_kicks += int(np.shape(X)[0])
+        self.n_calls += 1
+        return out
 
 
 def random_population(n: int, seed: int) -> np.ndarray:
@@ -87,7 +111,7 @@ def random_population(n: int, seed: int) -> np.ndarray:
 def make_pushes(path: Path, seed: int = 1) -> None:
     """Record the trials of a Case 2 paper-preset DE run (generations 101-200) into ``path``."""
     from kick_ros.core.design import load_preset
-    from kick_ros.core.optimize_run import KickEvaluator, run_optimize
+    from kick_ros.core.optimize_run import run_optimize
 
     class Recorder(KickEvaluator):
         rows: list = []
@@ -151,6 +175,7 @@ def errors(takeoff, v, ref_takeoff, ref_v) -> dict[str, Any]:
     both = takeoff & ref_takeoff
     rel = np.abs(v[both] - ref_v[both]) / np.maximum(np.abs(ref_v[both]), V_SCALE)
     return {"median_err": float(np.median(rel)) if rel.size else math.nan,
+            "p90_err": float(np.quantile(rel, 0.9)) if rel.size else math.nan,
             "max_err": float(np.max(rel)) if rel.size else math.nan,
             "takeoff_disagree": int(np.sum(takeoff != ref_takeoff)), "compared": int(both.sum())}
 
@@ -172,11 +197,13 @@ def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, round
         methods["scipy@1e-8 (subset)"] = lambda: scipy_rows(Xs, horizon)
     outs = {k: f() for k, f in methods.items()}  # warm-up (compilation) and the results
     times: dict[str, list[float]] = {k: [] for k in methods}
+    cpu: dict[str, list[float]] = {k: [] for k in methods}
     for rd in range(rounds):
         for k, f in methods.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             f()
             times[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
         print(f"  {name}: round {rd + 1}/{rounds} done (load {load()})", flush=True)
     rows: dict[str, Any] = {}
     for k in methods:
@@ -190,26 +217,31 @@ def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, round
         if "scipy" not in k:
             rows[k]["us_per_step"] = 1e6 * statistics.median(times[k]) / max(1, int(np.sum(steps)))
 
-    def ratio(a: str, b: str) -> float:  # median over rounds of time(b) / time(a)
-        return statistics.median(tb / ta for ta, tb in zip(times[a], times[b]))
+    def ratio(a: str, b: str, clock=times) -> float:  # median over rounds of time(b) / time(a)
+        return statistics.median(tb / ta for ta, tb in zip(clock[a], clock[b]))
 
     print(f"\n{name}: {n} kicks, horizon {horizon} s, early stop at dphi1/dt > 0: {stop}; "
           f"reference: frozen kernel at rtol 1e-12 ({int(ref_to.sum())} take-offs)")
     print(f"| method | us/kick (median of {rounds} rounds) | steps median (mean) | us/step | "
-          f"take-offs | v error median / max | x frozen@1e-8 | x plain@1e-8 |")
+          f"take-offs | v error median / 90 % / max | x frozen@1e-8 (CPU) | x plain@1e-8 (CPU) |")
     print("|---|---:|---:|---:|---:|---|---:|---:|")
     for k, r in rows.items():
         xf = ratio(k, "frozen@1e-8") if "subset" not in k else math.nan
         xp = ratio(k, "plain@1e-8") if "subset" not in k else math.nan
-        r["x_frozen"], r["x_plain"] = xf, xp
+        xfc = ratio(k, "frozen@1e-8", cpu) if "subset" not in k else math.nan
+        xpc = ratio(k, "plain@1e-8", cpu) if "subset" not in k else math.nan
+        r["x_frozen"], r["x_plain"], r["x_frozen_cpu"], r["x_plain_cpu"] = xf, xp, xfc, xpc
         print(f"| {k} | {r['us_per_kick_median']:.1f} | {r['steps_median']:.0f} ({r['steps_mean']:.0f}) | "
               f"{r.get('us_per_step', math.nan):.2f} | {r['takeoffs']}"
               f"{'' if not r['takeoff_disagree'] else ' (' + str(r['takeoff_disagree']) + ' differ)'} | "
-              f"{r['median_err']:.1e} / {r['max_err']:.1e} | {xf:.2f} | {xp:.2f} |")
+              f"{r['median_err']:.1e} / {r['p90_err']:.1e} / {r['max_err']:.1e} | {xf:.2f} ({xfc:.2f}) | "
+              f"{xp:.2f} ({xpc:.2f}) |")
     if sub.size:
         xs = ratio("project@1e-8 (scipy subset)", "scipy@1e-8 (subset)")
-        print(f"scipy subset ({sub.size} rows): project@1e-8 {xs:.0f}x faster per kick than scipy RK45")
-        rows["x_scipy"] = xs
+        xsc = ratio("project@1e-8 (scipy subset)", "scipy@1e-8 (subset)", cpu)
+        print(f"scipy subset ({sub.size} rows): project@1e-8 {xs:.0f}x (CPU time {xsc:.0f}x) "
+              f"faster per kick than scipy RK45")
+        rows["x_scipy"], rows["x_scipy_cpu"] = xs, xsc
     return {"n": n, "horizon": horizon, "early_stop": stop, "rounds": rounds, "methods": rows}
 
 
@@ -232,19 +264,7 @@ def kicks(args) -> dict[str, Any]:
 
 def whole_runs(args) -> dict[str, Any]:
     from kick_ros.cli.optimize import _assignment, settings_for
-    from kick_ros.core.optimize_run import KickEvaluator, run_optimize
-
-    class FrozenEvaluator(KickEvaluator):
-        def __call__(self, X):
-            t0 = time.perf_counter()
-            out = evaluate_batch_baseline(X, h=self.h, params=self.params, horizon=self.horizon,
-                                          workers=self.workers, rtol=self.rtol, atol=self.atol,
-                                          hmax=self.hmax,
-                                          stop_when_dphi1_positive=self.stop_when_dphi1_positive)
-            self.seconds += time.perf_counter() - t0
-            self.n_kicks += int(np.shape(X)[0])
-            self.n_calls += 1
-            return out
+    from kick_ros.core.optimize_run import run_optimize
 
     settings = settings_for(argparse.Namespace(
         config=None, preset="paper", exact_budget=args.exact_budget,
@@ -293,9 +313,65 @@ def whole_runs(args) -> dict[str, Any]:
     return res
 
 
+def seeds(args) -> dict[str, Any]:
+    """The DE (kick optimize's evaluator, no re-check) per seed with both kernels; compare."""
+    from kick_ros.core.de import optimize
+    from kick_ros.core.design import load_preset
+
+    settings = load_preset("paper")
+    lo, hi = (int(v) for v in args.seeds.split("-"))
+    res: dict[str, Any] = {"load_before": load(), "rows": []}
+    for case in args.cases.split(","):
+        key = "case1" if case == "impact" else "case2"
+        vf, vp = [], []
+        for seed in range(lo, hi + 1):
+            best = {}
+            for kind in (("frozen", "project") if args.kernels == "both" else ("project",)):
+                ev = (FrozenEvaluator if kind == "frozen" else KickEvaluator)(
+                    h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
+                    stop_when_dphi1_positive=case == "push")
+                t0 = time.perf_counter()
+                r = optimize(ev, settings, case=case, seed=seed)
+                best[kind] = (r, time.perf_counter() - t0)
+            rp, tp = best["project"]
+            committed = ROOT / "results" / "paper" / key / f"seed{seed}" / "result.json"
+            doc = json.loads(committed.read_text()) if committed.exists() else {}
+            v_c = doc.get("de_best_velocity")
+            # the frozen kernel in this run, else the committed run of the same seed
+            if "frozen" in best:
+                rf, tf_ = best["frozen"]
+                v_before, x_before = rf.velocity, rf.x
+            else:
+                tf_ = math.nan
+                v_before = math.nan if v_c is None else float(v_c)
+                x_before = (np.concatenate([np.ravel(doc["plan"]["a"]), [doc["t_f"]], doc["phi0"]])
+                            if "plan" in doc else None)
+            same_x = None if x_before is None else bool(np.array_equal(x_before, rp.x))
+            row = {"case": case, "seed": seed, "v_before": v_before, "v_project": rp.velocity,
+                   "v_committed_de": v_c, "same_design": same_x,
+                   "same_velocity": bool(v_before == rp.velocity),
+                   "rel_diff": abs(v_before - rp.velocity) / abs(v_before),
+                   "de_s_frozen": tf_, "de_s_project": tp}
+            res["rows"].append(row)
+            vf.append(v_before)
+            vp.append(rp.velocity)
+            print(f"{case} seed {seed}: before {v_before:.12f} ({tf_:.1f} s), project "
+                  f"{rp.velocity:.12f} ({tp:.1f} s), bit-identical velocity {row['same_velocity']}, "
+                  f"same design vector: {same_x}, committed DE best {v_c}", flush=True)
+        print(f"{case}: median / min / max best velocity over seeds {lo}-{hi}: before "
+              f"{np.median(vf):.9f} / {np.min(vf):.9f} / {np.max(vf):.9f}, project "
+              f"{np.median(vp):.9f} / {np.min(vp):.9f} / {np.max(vp):.9f}")
+    res["load_after"] = load()
+    print(f"load average before {res['load_before']}, after {res['load_after']}")
+    return res
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("mode", nargs="?", default="kicks", choices=("kicks", "run"))
+    ap.add_argument("mode", nargs="?", default="kicks", choices=("kicks", "run", "seeds"))
+    ap.add_argument("--seeds", default="1-20", help="seeds mode: first-last")
+    ap.add_argument("--kernels", choices=("both", "project"), default="both",
+                    help="seeds mode: run the frozen kernel too, or compare with the committed runs")
     ap.add_argument("--n", type=int, default=200, help="kicks per population")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds")
@@ -319,7 +395,7 @@ def main() -> int:
         make_pushes(PUSH_FILE)
     print(f"load average {load()}; {os.cpu_count()} cores (shared machine); one thread per method"
           if args.mode == "kicks" else f"load average {load()}; {args.workers} workers")
-    res = kicks(args) if args.mode == "kicks" else whole_runs(args)
+    res = {"kicks": kicks, "run": whole_runs, "seeds": seeds}[args.mode](args)
     if args.out:
         args.out.write_text(json.dumps(res, indent=1, default=float))
         print(f"wrote {args.out}")

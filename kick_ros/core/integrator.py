@@ -531,7 +531,16 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         else:
             for s in range(4):
                 _interp_w(x, h, K, W, s, buf, N_MECH)
-                gT, gN, dgT, dgN = toe(buf, pre)
+                if mode == STICK:
+                    # the stick margin mu f_N - |f_stick| here (event kind 3, as
+                    # _event_value computes it); the toe then from the same sines and cosines
+                    q0, q1, q2 = torque3(t + _THETAS[s] * h, tk, tf, A, tconst)
+                    fNs, _, fss = dynamics_ws(buf, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4],
+                                              buf[_WS:_WS + N_WORK])
+                    ev[s] = pre[20] * fNs - abs(fss)
+                    gT, gN, dgT, dgN = toe_ws(buf, pre, buf[_WS:_WS + N_WORK])
+                else:
+                    gT, gN, dgT, dgN = toe(buf, pre)
                 gv[s] = gN
                 dgv[s] = dgN
                 dp[s] = buf[5]
@@ -560,9 +569,6 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 th_ev = th
                 kind_ev = 0
             if mode == STICK:
-                for s in range(4):
-                    ev[s] = _event_value(3, _THETAS[s], x, h, K, t, mode, pre, tk, tf, A,
-                                         tconst, buf)
                 if t_k0 == t:
                     fs0 = fT0  # K[0] = f(t, x) in STICK mode: its f_T is the holding force
                 else:

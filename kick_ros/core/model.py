@@ -26,7 +26,10 @@ import math
 import numpy as np
 from numba import njit
 
+from .jit_cache import drop_stale_cache
 from .params import RobotParams
+
+drop_stale_cache()  # before any kernel function is compiled or loaded from the cache
 
 __all__ = [
     "precompute", "initial_state", "dynamics", "dynamics_ws", "N_WORK", "SINCOS", "toe", "toe_ws", "cog_y", "cog_velocity_y",
