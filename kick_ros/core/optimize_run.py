@@ -81,13 +81,17 @@ class KickEvaluator:
 
     def __call__(self, X: np.ndarray) -> BatchResult:
         t0 = time.perf_counter()
-        out = evaluate_batch(X, h=self.h, params=self.params, horizon=self.horizon,
-                             workers=self.workers, rtol=self.rtol, atol=self.atol, hmax=self.hmax,
-                             stop_when_dphi1_positive=self.stop_when_dphi1_positive)
+        out = self._evaluate(X)
         self.seconds += time.perf_counter() - t0
         self.n_kicks += int(np.shape(X)[0])
         self.n_calls += 1
         return out
+
+    def _evaluate(self, X: np.ndarray) -> BatchResult:
+        """The batch itself; a distributed evaluator overrides this (same rows, same results)."""
+        return evaluate_batch(X, h=self.h, params=self.params, horizon=self.horizon,
+                              workers=self.workers, rtol=self.rtol, atol=self.atol, hmax=self.hmax,
+                              stop_when_dphi1_positive=self.stop_when_dphi1_positive)
 
     @property
     def kicks_per_second(self) -> float:
