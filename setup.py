@@ -37,6 +37,7 @@ setup(
         "bag": ["mcap>=1.1", "rosbags>=0.10", "mcap-ros2-support>=0.5"],
         "plot": ["matplotlib>=3.7"],
         "opt": ["cma>=3.3"],
+        "dist": ["dask[distributed]>=2024.1"],
         "test": ["pytest>=7", "hypothesis>=6", "colcon-core", "colcon-ros", "colcon-python-setup-py"],
     },
     zip_safe=True,

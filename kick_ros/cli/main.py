@@ -12,6 +12,7 @@ from ..core.errors import KickError
 VERBS = (
     "kick_ros.cli.simulate",
     "kick_ros.cli.optimize",
+    "kick_ros.cli.sweep",
     "kick_ros.cli.bag",
     "kick_ros.cli.run",
     "kick_ros.cli.plot",

@@ -84,6 +84,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="re-simulate the final K best at tight tolerance (default 5)")
     p.add_argument("--progress", choices=("auto", "bar", "lines", "none"), default="auto",
                    help="progress display: a bar on a terminal, lines otherwise (default auto)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="evaluate each generation's population on a Dask cluster: a scheduler "
+                        "address, or 'local' for an embedded LocalCluster of --workers processes "
+                        "(same result bit for bit; needs kick_ros[dist])")
+    p.add_argument("--chunk", type=_positive_int, default=None, metavar="ROWS",
+                   help="with --scheduler: kicks per task (default: from the measured task "
+                        "overhead, see docs/optimizer.md)")
     p.set_defaults(func=run)
 
 
@@ -168,11 +175,16 @@ def _progress(mode: str, generations: int) -> tuple[Callable[[Any], None], Calla
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core.optimize_run import run_optimize
     from ..core.params import load_params
 
     settings = settings_for(args)
     params = load_params(args.params)
+    if args.chunk is not None and args.scheduler is None:
+        raise OptimizerSettingsError("--chunk: only with --scheduler")
+    if args.scheduler is not None:
+        from ..sweep.cluster import require_distributed
+
+        require_distributed()
     out = args.out if args.out is not None else Path(f"optimize_{args.case}")
     _check_out_dir(out)
     seed = args.seed
@@ -185,13 +197,20 @@ def run(args: argparse.Namespace) -> int:
           f"L = {settings.generations}, h = {settings.harmonics}, t_f in "
           f"[{settings.t_f_range_s[0]:g}, {settings.t_f_range_s[1]:g}] s"
           f"{', exact budget' if settings.exact_budget else ''}), seed {seed}", flush=True)
-    on_gen, close = _progress(args.progress, settings.generations)
-    try:
-        outcome = run_optimize(args.case, settings, seed=seed, workers=args.workers, params=params,
-                               progress=on_gen, out_dir=None, recheck_top=args.recheck_top,
-                               command=command)
-    finally:
-        close()
+    if args.scheduler is None:
+        outcome = _optimize(args, settings, seed, params, command, evaluator=None)
+    else:
+        from ..sweep.cluster import open_client
+        from ..sweep.population import DaskKickEvaluator
+
+        local = args.scheduler == "local"
+        with open_client(args.scheduler, workers=args.workers if local else None) as client:
+            ev = DaskKickEvaluator(client, h=settings.harmonics, params=params,
+                                   horizon=settings.horizon_s, chunk=args.chunk,
+                                   stop_when_dphi1_positive=args.case == "push")
+            print(f"population on {'a LocalCluster' if local else args.scheduler}: "
+                  f"{ev.threads} worker threads", flush=True)
+            outcome = _optimize(args, settings, seed, params, command, evaluator=ev)
     # writing the files must not be cut by a second Ctrl-C
     old = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
@@ -202,6 +221,19 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, old)
     _report(outcome, paths)
     return 130 if outcome.result.interrupted else 0
+
+
+def _optimize(args: argparse.Namespace, settings: Any, seed: int, params: Any, command: str, *,
+              evaluator: Any) -> Any:
+    from ..core.optimize_run import run_optimize
+
+    on_gen, close = _progress(args.progress, settings.generations)
+    try:
+        return run_optimize(args.case, settings, seed=seed, workers=args.workers, params=params,
+                            progress=on_gen, out_dir=None, recheck_top=args.recheck_top,
+                            command=command, evaluator=evaluator)
+    finally:
+        close()
 
 
 def _command(args: argparse.Namespace, preset: str, seed: int) -> str:
