@@ -1,8 +1,9 @@
 """``kick plot SOURCE... [--out DIR]``: the paper's figures (and a run's) as PNG files.
 
 A SOURCE is a plan file (simulated offline), a run folder of ``kick run`` or
-``kick optimize``, a recorded MCAP bag, or an optimiser history CSV
-(:mod:`kick_ros.plots.sources`). Figures that the data cannot give are skipped with a
+``kick optimize``, a recorded MCAP bag, an optimiser history CSV
+(:mod:`kick_ros.plots.sources`), or a ``kick sweep`` folder (velocity against its grid key,
+per case: :mod:`kick_ros.plots.sweep`). Figures that the data cannot give are skipped with a
 warning on stderr naming what is missing; a SOURCE that gives no figure at all, or that
 cannot be read, is an error (one line, exit 2).
 """
@@ -79,8 +80,17 @@ def run(args: argparse.Namespace) -> int:
     from kick_ros.plots.errors import MissingDataError
     from kick_ros.plots.render import posture_choice
 
+    from kick_ros.plots.sweep import is_sweep_folder, render_sweep
+
+    sweeps = [src for src in args.sources if is_sweep_folder(src)]
+    for src in sweeps:  # a sweep folder: velocity vs its grid key
+        for path in render_sweep(src, args.out or src / "figures"):
+            print(path)
+    if len(sweeps) == len(args.sources):
+        return 0
     params = load_params(args.params)
-    kicks = [load_source(src, params=params, horizon=args.horizon) for src in args.sources]
+    kicks = [load_source(src, params=params, horizon=args.horizon) for src in args.sources
+             if src not in sweeps]
     several = len(kicks) > 1
     root = args.out or (Path("figures") if several else default_out_dir(args.sources[0]))
     used: set[str] = set()

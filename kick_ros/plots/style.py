@@ -38,6 +38,7 @@ SIZES_PX: dict[str, tuple[int, int]] = {
     "budget": (800, 480),         # int sum tau^2 dt of the forwarded commands
     "convergence": (800, 700),    # best velocity and feasible fraction per generation
     "animation": (480, 640),      # GIF frames
+    "sweep": (800, 700),          # velocity vs a sweep's grid key, and the hit/push ratio
 }
 #: Joint names in wire order and their colours (paper's Fig. 7).
 JOINT_NAMES = ("ankle", "knee", "hip")
