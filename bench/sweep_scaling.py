@@ -1,0 +1,296 @@
+#!/usr/bin/env python3
+"""Scaling of ``kick sweep`` and of one run's population on Dask, and a model for N workers.
+
+Sub-commands (each prints a summary; ``--out FILE.json`` keeps the numbers):
+
+* ``overhead``: the per-task cost of a LocalCluster of worker processes: the round trip of
+  one tiny task (submitted and gathered one at a time), the cost per task in a burst, and a
+  chunk of K kicks on the cluster against the same K kicks in this process.
+* ``sweep``: the same SPEC (default: 40 quick cells, 2 cases x 20 seeds) with 1 worker
+  process and with 2, each in a fresh LocalCluster and a fresh folder: wall time, the sum of
+  the cells' own wall times, speed-up, and the overhead per cell
+  (``(wall - cell work / N) / cells``).
+* ``population``: one run (default: paper preset, Case 1, seed 1) in this process with
+  numba threads against the same run with its population on a LocalCluster of worker
+  processes; checks the two give the same velocity and prints the per-generation overhead.
+* ``model``: from the JSON files of the three above, T(N) = serial + work / N +
+  overhead x tasks, and the projection to 64 workers.
+
+Run it under ``nice -n 19`` on a shared machine and state ``uptime`` beside the figures.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def _uptime() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "?"
+
+
+def _cluster(n: int):
+    import distributed
+
+    cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                       dashboard_address=":0", silence_logs=50)
+    return cluster, distributed.Client(cluster)
+
+
+def _noop(x):
+    return x
+
+
+def cmd_overhead(args) -> dict:
+    from kick_ros.core.budget import scale_to_budget
+    from kick_ros.core.design import PRESETS, sample_population
+    from kick_ros.core.simulate import evaluate_batch
+    from kick_ros.sweep.population import _evaluate_with
+    from kick_ros.core.params import RobotParams
+
+    cluster, client = _cluster(args.workers)
+    try:
+        client.submit(_noop, 0, pure=False).result()
+        small = np.zeros((8, 34))
+        t = []
+        for _ in range(args.tasks):
+            t0 = time.perf_counter()
+            client.submit(_noop, small, pure=False).result()
+            t.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        client.gather([client.submit(_noop, small, pure=False) for _ in range(args.tasks)])
+        burst = (time.perf_counter() - t0) / args.tasks
+        # K kicks in one task against the same K kicks here, one thread each (kicks at
+        # J == alpha, as the quick preset's DE simulates them)
+        X = scale_to_budget(sample_population(PRESETS["quick"], args.kicks, np.random.default_rng(1)),
+                            h=10, alpha=0.12)
+        kw = dict(h=10, horizon=0.2, workers=1)
+        params = RobotParams()
+        evaluate_batch(X[:2], params=params, **kw)
+        client.submit(_evaluate_with, X[:2], params, kw, pure=False).result()
+        local, remote = [], []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            evaluate_batch(X, params=params, **kw)
+            local.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            client.submit(_evaluate_with, X, params, kw, pure=False).result()
+            remote.append(time.perf_counter() - t0)
+    finally:
+        client.close()
+        cluster.close()
+    out = {"workers": args.workers, "tasks": args.tasks, "roundtrip_median_s": statistics.median(t),
+           "roundtrip_p90_s": float(np.percentile(t, 90)), "burst_per_task_s": burst,
+           "kicks": args.kicks, "chunk_local_s": min(local), "chunk_remote_s": min(remote),
+           "chunk_overhead_s": min(remote) - min(local), "kick_s": min(local) / args.kicks,
+           "load": _uptime()}
+    print(f"load {out['load']}; LocalCluster of {args.workers} worker processes")
+    print(f"tiny task round trip: median {out['roundtrip_median_s'] * 1e3:.2f} ms, "
+          f"p90 {out['roundtrip_p90_s'] * 1e3:.2f} ms ({args.tasks} tasks one at a time)")
+    print(f"tiny tasks in a burst of {args.tasks}: {burst * 1e3:.2f} ms per task")
+    print(f"{args.kicks} kicks: here {min(local) * 1e3:.1f} ms, in one task "
+          f"{min(remote) * 1e3:.1f} ms: overhead {out['chunk_overhead_s'] * 1e3:.2f} ms per task; "
+          f"kick {out['kick_s'] * 1e3:.3f} ms")
+    least = math.ceil(max(out["chunk_overhead_s"], out["roundtrip_median_s"]) / (0.1 * out["kick_s"]))
+    print(f"chunk for <= 10 % overhead: >= {least} kicks per task")
+    return out
+
+
+def _quick_spec(path: Path, seeds: int) -> Path:
+    import yaml
+
+    path.write_text(yaml.safe_dump({"grid": {"case": ["impact", "push"],
+                                             "seed": list(range(1, seeds + 1))},
+                                    "fixed": {"preset": "quick", "exact_budget": True}}))
+    return path
+
+
+def cmd_sweep(args) -> dict:
+    from kick_ros.sweep.runner import run_sweep
+    from kick_ros.sweep.spec import load_spec
+    from kick_ros.sweep.store import read_table
+
+    tmp = Path(tempfile.mkdtemp(prefix="sweep_scaling_"))
+    spec_path = Path(args.spec) if args.spec else _quick_spec(tmp / "spec.yaml", args.seeds)
+    spec = load_spec(spec_path)
+    out: dict = {"cells": len(spec.cells), "spec": str(spec_path), "load_before": _uptime(),
+                 "runs": {}}
+    rows_by_n = {}
+    for n in args.workers:
+        folder = tmp / f"w{n}"
+        t0 = time.perf_counter()
+        cluster, client = _cluster(n)
+        t_start = time.perf_counter() - t0
+        try:
+            rep = run_sweep(spec, folder, client=client)
+        finally:
+            client.close()
+            cluster.close()
+        wall = time.perf_counter() - t0
+        rows = read_table(folder / "results.csv")
+        rows_by_n[n] = rows
+        work = sum(float(r["wall_s"]) for r in rows)
+        out["runs"][n] = {"wall_s": wall, "cluster_start_s": t_start, "sweep_s": rep.wall_s,
+                          "cell_work_s": work, "failed": len(rep.failed),
+                          "overhead_per_cell_s": (rep.wall_s - work / n) / len(rows)}
+        print(f"{n} worker(s): wall {wall:.1f} s (cluster start {t_start:.1f} s, sweep "
+              f"{rep.wall_s:.1f} s), cell work {work:.1f} s, overhead per cell "
+              f"{out['runs'][n]['overhead_per_cell_s']:.3f} s", flush=True)
+    ns = sorted(out["runs"])
+    if len(ns) >= 2:
+        a, b = out["runs"][ns[0]], out["runs"][ns[-1]]
+        out["speedup"] = a["wall_s"] / b["wall_s"]
+        key = lambda rows: [(r["case"], r["seed"], r["velocity"]) for r in rows]
+        out["same_results"] = key(rows_by_n[ns[0]]) == key(rows_by_n[ns[-1]])
+        print(f"speed-up {ns[-1]} vs {ns[0]} workers: {out['speedup']:.2f} x; same velocities: "
+              f"{out['same_results']}")
+    out["load_after"] = _uptime()
+    print(f"load before {out['load_before']}, after {out['load_after']}")
+    if not args.keep:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def cmd_population(args) -> dict:
+    from kick_ros.core.design import PRESETS
+    from kick_ros.core.optimize_run import run_optimize
+    from kick_ros.sweep.population import DaskKickEvaluator
+
+    s = PRESETS[args.preset]
+    if args.exact_budget:
+        s = s.replace(exact_budget=True)
+    out: dict = {"preset": s.name, "case": args.case, "seed": args.seed, "load_before": _uptime()}
+    t0 = time.perf_counter()
+    local = run_optimize(args.case, s, seed=args.seed, workers=args.workers)
+    out["threads_wall_s"] = time.perf_counter() - t0
+    out["threads_de_s"] = local.de_time_s
+    t0 = time.perf_counter()
+    cluster, client = _cluster(args.workers)
+    out["cluster_start_s"] = time.perf_counter() - t0
+    try:
+        ev = DaskKickEvaluator(client, h=s.harmonics, horizon=s.horizon_s, chunk=args.chunk,
+                               stop_when_dphi1_positive=args.case == "push")
+        t0 = time.perf_counter()
+        remote = run_optimize(args.case, s, seed=args.seed, workers=args.workers, evaluator=ev)
+        out["dask_wall_s"] = time.perf_counter() - t0
+        out["dask_de_s"] = remote.de_time_s
+        out["tasks"] = ev.n_tasks
+        out["batches"] = ev.n_calls
+    finally:
+        client.close()
+        cluster.close()
+    out["kicks"] = local.result.n_simulations
+    out["same_velocity"] = local.summary["velocity"] == remote.summary["velocity"]
+    out["ratio_de"] = out["dask_de_s"] / out["threads_de_s"]
+    out["overhead_per_task_s"] = (out["dask_de_s"] - out["threads_de_s"]) / out["tasks"]
+    out["load_after"] = _uptime()
+    print(f"{s.name} preset, {args.case}, seed {args.seed}, {out['kicks']} kicks, "
+          f"{args.workers} workers; load {out['load_before']} -> {out['load_after']}")
+    print(f"in-process threads: DE {out['threads_de_s']:.2f} s (run {out['threads_wall_s']:.2f} s)")
+    print(f"LocalCluster:       DE {out['dask_de_s']:.2f} s (run {out['dask_wall_s']:.2f} s, "
+          f"cluster start {out['cluster_start_s']:.1f} s), {out['tasks']} tasks in "
+          f"{out['batches']} batches")
+    print(f"ratio cluster / threads (DE): {out['ratio_de']:.2f}; extra per task "
+          f"{out['overhead_per_task_s'] * 1e3:.2f} ms; same velocity: {out['same_velocity']}")
+    return out
+
+
+def cmd_model(args) -> dict:
+    ov = json.loads(Path(args.overhead).read_text())
+    sw = json.loads(Path(args.sweep).read_text())
+    pop = json.loads(Path(args.population).read_text())
+    runs = {int(k): v for k, v in sw["runs"].items()}
+    cells = sw["cells"]
+    n1 = min(runs)
+    work = runs[n1]["cell_work_s"]  # cell work measured on one worker (no sharing of a core)
+    o_cell = max(0.0, (runs[n1]["sweep_s"] - work) / cells)
+    serial = runs[n1]["cluster_start_s"]
+    t_cell = work / cells
+
+    def t_sweep(n: int) -> float:
+        # a cell is not divisible: the sweep takes ceil(cells / n) rounds of a mean cell
+        return serial + math.ceil(cells / n) * t_cell + o_cell * cells / min(n, cells)
+
+    o_task = max(ov["chunk_overhead_s"], ov["roundtrip_median_s"])
+    kicks, gens = pop["kicks"], pop.get("generations", 200)
+    w_pop = pop["threads_de_s"] * 2  # the in-process run used 2 threads: 2 x wall = work
+    kick_s = w_pop / kicks
+    per_gen = kicks / gens
+
+    def t_pop(n: int) -> float:
+        from kick_ros.sweep.population import chunk_rows
+
+        rows = chunk_rows(int(per_gen), n, task_overhead_s=o_task, kick_s=kick_s)
+        tasks = math.ceil(per_gen / rows)
+        parallel = min(n, tasks)
+        return gens * (o_task + rows * kick_s) if parallel >= 1 else math.nan
+
+    table = []
+    for n in (1, 2, 4, 8, 16, 32, 64):
+        table.append({"N": n, "sweep_s": t_sweep(n), "population_s": t_pop(n)})
+    measured = {n: runs[n]["wall_s"] for n in runs}
+    print(f"sweep of {cells} cells: serial {serial:.1f} s, mean cell {t_cell:.2f} s, "
+          f"overhead per cell {o_cell:.3f} s")
+    print(f"population: {kicks} kicks in {gens} generations ({per_gen:.0f} per generation), "
+          f"kick {kick_s * 1e3:.3f} ms, task overhead {o_task * 1e3:.2f} ms")
+    print("| N | sweep, model (s) | sweep, measured (s) | one run's population, model (s) |")
+    print("|---:|---:|---:|---:|")
+    for r in table:
+        m = measured.get(r["N"])
+        print(f"| {r['N']} | {r['sweep_s']:.1f} | {'' if m is None else f'{m:.1f}'} | "
+              f"{r['population_s']:.2f} |")
+    return {"serial_s": serial, "cell_s": t_cell, "overhead_per_cell_s": o_cell,
+            "task_overhead_s": o_task, "kick_s": kick_s, "table": table}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=None, metavar="FILE.json")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    o = sub.add_parser("overhead")
+    o.add_argument("--workers", type=int, default=2)
+    o.add_argument("--tasks", type=int, default=200)
+    o.add_argument("--kicks", type=int, default=50)
+    o.add_argument("--repeat", type=int, default=5)
+    s = sub.add_parser("sweep")
+    s.add_argument("--spec", default=None, help="SPEC file (default: 2 cases x --seeds seeds, quick)")
+    s.add_argument("--seeds", type=int, default=20)
+    s.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    s.add_argument("--keep", action="store_true", help="keep the sweep folders (printed)")
+    q = sub.add_parser("population")
+    q.add_argument("--preset", default="paper")
+    q.add_argument("--case", default="impact")
+    q.add_argument("--seed", type=int, default=1)
+    q.add_argument("--workers", type=int, default=2)
+    q.add_argument("--chunk", type=int, default=None)
+    q.add_argument("--exact-budget", action="store_true")
+    m = sub.add_parser("model")
+    m.add_argument("--overhead", required=True)
+    m.add_argument("--sweep", required=True)
+    m.add_argument("--population", required=True)
+    args = p.parse_args(argv)
+    out = {"overhead": cmd_overhead, "sweep": cmd_sweep, "population": cmd_population,
+           "model": cmd_model}[args.cmd](args)
+    if args.out is not None:
+        args.out.write_text(json.dumps(out, indent=2) + "\n")
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
