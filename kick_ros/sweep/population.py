@@ -24,10 +24,12 @@ from ..core.simulate import BatchResult, evaluate_batch
 __all__ = ["TASK_OVERHEAD_S", "KICK_S", "MAX_OVERHEAD_FRACTION", "chunk_rows",
            "DaskKickEvaluator"]
 
-#: Round trip of one small task on a LocalCluster of worker processes, s (bench, see module doc).
-TASK_OVERHEAD_S = 3.0e-3
-#: One kick on one core, s (1 / 1,761 kicks/s, docs/optimizer.md, Case 1).
+#: One kick on one core, s (1 / 1,761 kicks/s on the idle machine, docs/optimizer.md, Case 1).
 KICK_S = 5.7e-4
+#: Extra cost of a task of 50 kicks on a LocalCluster of worker processes over the same kicks
+#: in the process, s: 4.9 kicks' worth (``bench/sweep_scaling.py overhead``: 174 ms against
+#: 35.8 ms a kick, both slowed alike by a load average of 29), scaled to :data:`KICK_S`.
+TASK_OVERHEAD_S = 4.9 * KICK_S
 #: The largest share of a chunk's time that the task overhead may take.
 MAX_OVERHEAD_FRACTION = 0.1
 CHUNKS_PER_THREAD = 2
