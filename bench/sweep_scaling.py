@@ -111,10 +111,10 @@ def cmd_overhead(args) -> dict:
     return out
 
 
-def _quick_spec(path: Path, seeds: int) -> Path:
+def _quick_spec(path: Path, seeds: int, cases: list[str]) -> Path:
     import yaml
 
-    path.write_text(yaml.safe_dump({"grid": {"case": ["impact", "push"],
+    path.write_text(yaml.safe_dump({"grid": {"case": cases,
                                              "seed": list(range(1, seeds + 1))},
                                     "fixed": {"preset": "quick", "exact_budget": True}}))
     return path
@@ -126,7 +126,8 @@ def cmd_sweep(args) -> dict:
     from kick_ros.sweep.store import read_table
 
     tmp = Path(tempfile.mkdtemp(prefix="sweep_scaling_"))
-    spec_path = Path(args.spec) if args.spec else _quick_spec(tmp / "spec.yaml", args.seeds)
+    spec_path = Path(args.spec) if args.spec else _quick_spec(tmp / "spec.yaml", args.seeds,
+                                                                 args.cases.split(","))
     spec = load_spec(spec_path)
     out: dict = {"cells": len(spec.cells), "spec": str(spec_path), "load_before": _uptime(),
                  "runs": {}}
@@ -211,51 +212,57 @@ def cmd_population(args) -> dict:
 
 
 def cmd_model(args) -> dict:
+    """T(N) in units of one kick's time (the load slows kicks and overheads alike), then in
+    seconds with the idle kick time :data:`kick_ros.sweep.population.KICK_S`."""
+    from kick_ros.sweep.population import KICK_S
+
     ov = json.loads(Path(args.overhead).read_text())
-    sw = json.loads(Path(args.sweep).read_text())
-    pop = json.loads(Path(args.population).read_text())
-    runs = {int(k): v for k, v in sw["runs"].items()}
-    cells = sw["cells"]
-    n1 = min(runs)
-    work = runs[n1]["cell_work_s"]  # cell work measured on one worker (no sharing of a core)
-    o_cell = max(0.0, (runs[n1]["sweep_s"] - work) / cells)
-    serial = runs[n1]["cluster_start_s"]
-    t_cell = work / cells
+    k = ov["kick_s"]
+    o_task = ov["chunk_overhead_s"] / k      # extra cost of one task on a worker, kicks
+    c_sched = ov["burst_per_task_s"] / k     # tasks go through one scheduler: serial, kicks
+    latency = ov["roundtrip_median_s"] / k   # a generation waits for its last result, kicks
+    out: dict = {"task_overhead_kicks": o_task, "scheduler_per_task_kicks": c_sched,
+                 "latency_kicks": latency, "kick_s_idle": KICK_S}
+
+    # a sweep: C cells of W kicks each (quick preset: 4,040 kicks + re-check and motion)
+    cells, cell_kicks = args.cells, args.cell_kicks
+    serial_s = args.serial_s
 
     def t_sweep(n: int) -> float:
-        # a cell is not divisible: the sweep takes ceil(cells / n) rounds of a mean cell
-        return serial + math.ceil(cells / n) * t_cell + o_cell * cells / min(n, cells)
+        rounds = math.ceil(cells / n)
+        return serial_s + KICK_S * max(cells * c_sched, rounds * (cell_kicks + o_task))
 
-    o_task = max(ov["chunk_overhead_s"], ov["roundtrip_median_s"])
-    kicks, gens = pop["kicks"], pop.get("generations", 200)
-    w_pop = pop["threads_de_s"] * 2  # the in-process run used 2 threads: 2 x wall = work
-    kick_s = w_pop / kicks
-    per_gen = kicks / gens
+    # one run's population: G generations of R rows, cut by chunk_rows' rule (or 1 row/task)
+    gens, rows = args.generations, args.rows
 
-    def t_pop(n: int) -> float:
+    def t_pop(n: int, least: int | None) -> tuple[float, int]:
         from kick_ros.sweep.population import chunk_rows
 
-        rows = chunk_rows(int(per_gen), n, task_overhead_s=o_task, kick_s=kick_s)
-        tasks = math.ceil(per_gen / rows)
-        parallel = min(n, tasks)
-        return gens * (o_task + rows * kick_s) if parallel >= 1 else math.nan
+        if least is None:
+            size = chunk_rows(rows, n, task_overhead_s=o_task * KICK_S, kick_s=KICK_S)
+        else:
+            size = least
+        m = math.ceil(rows / size)
+        per_gen = latency + max(m * c_sched, math.ceil(m / n) * (size + o_task))
+        return gens * per_gen * KICK_S, m
 
     table = []
     for n in (1, 2, 4, 8, 16, 32, 64):
-        table.append({"N": n, "sweep_s": t_sweep(n), "population_s": t_pop(n)})
-    measured = {n: runs[n]["wall_s"] for n in runs}
-    print(f"sweep of {cells} cells: serial {serial:.1f} s, mean cell {t_cell:.2f} s, "
-          f"overhead per cell {o_cell:.3f} s")
-    print(f"population: {kicks} kicks in {gens} generations ({per_gen:.0f} per generation), "
-          f"kick {kick_s * 1e3:.3f} ms, task overhead {o_task * 1e3:.2f} ms")
-    print("| N | sweep, model (s) | sweep, measured (s) | one run's population, model (s) |")
+        ta, ma = t_pop(n, None)
+        tb, mb = t_pop(n, max(1, math.ceil(rows / (2 * n))))
+        table.append({"N": n, "sweep_s": t_sweep(n), "pop_rule_s": ta, "pop_rule_tasks": ma,
+                      "pop_2perworker_s": tb, "pop_2perworker_tasks": mb})
+    out["table"] = table
+    print(f"from {args.overhead}: task overhead {o_task:.1f} kicks, scheduler {c_sched:.1f} kicks "
+          f"per task, round trip {latency:.1f} kicks; idle kick {KICK_S * 1e3:.2f} ms")
+    print(f"sweep: {cells} cells of {cell_kicks} kicks, serial {serial_s:.1f} s; population: "
+          f"{gens} generations of {rows} rows")
+    print("| N | sweep (s) | population, chunk rule (s, tasks/gen) | population, 2 tasks a worker (s, tasks/gen) |")
     print("|---:|---:|---:|---:|")
     for r in table:
-        m = measured.get(r["N"])
-        print(f"| {r['N']} | {r['sweep_s']:.1f} | {'' if m is None else f'{m:.1f}'} | "
-              f"{r['population_s']:.2f} |")
-    return {"serial_s": serial, "cell_s": t_cell, "overhead_per_cell_s": o_cell,
-            "task_overhead_s": o_task, "kick_s": kick_s, "table": table}
+        print(f"| {r['N']} | {r['sweep_s']:.1f} | {r['pop_rule_s']:.1f} ({r['pop_rule_tasks']}) | "
+              f"{r['pop_2perworker_s']:.1f} ({r['pop_2perworker_tasks']}) |")
+    return out
 
 
 def main(argv=None) -> int:
@@ -270,6 +277,7 @@ def main(argv=None) -> int:
     s = sub.add_parser("sweep")
     s.add_argument("--spec", default=None, help="SPEC file (default: 2 cases x --seeds seeds, quick)")
     s.add_argument("--seeds", type=int, default=20)
+    s.add_argument("--cases", default="impact,push")
     s.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     s.add_argument("--keep", action="store_true", help="keep the sweep folders (printed)")
     q = sub.add_parser("population")
@@ -280,9 +288,13 @@ def main(argv=None) -> int:
     q.add_argument("--chunk", type=int, default=None)
     q.add_argument("--exact-budget", action="store_true")
     m = sub.add_parser("model")
-    m.add_argument("--overhead", required=True)
-    m.add_argument("--sweep", required=True)
-    m.add_argument("--population", required=True)
+    m.add_argument("--overhead", required=True, help="JSON of the overhead sub-command")
+    m.add_argument("--cells", type=int, default=40)
+    m.add_argument("--cell-kicks", type=float, default=6000.0,
+                   help="one cell's work in kicks (quick preset: 4,040 + re-check, motion)")
+    m.add_argument("--serial-s", type=float, default=5.0, help="cluster start, s")
+    m.add_argument("--generations", type=int, default=200)
+    m.add_argument("--rows", type=int, default=200, help="kicks per generation (exact budget: N)")
     args = p.parse_args(argv)
     out = {"overhead": cmd_overhead, "sweep": cmd_sweep, "population": cmd_population,
            "model": cmd_model}[args.cmd](args)

@@ -142,6 +142,11 @@ def test_a_rerun_skips_finished_cells(client, tmp_path):
     again = run_sweep(full, out, client=client)
     assert (again.done, again.skipped) == (0, 4)
     assert len(read_table(out / "results.csv")) == 4
+    # the table of a sub-grid, from the finished cells, without running anything
+    assert main(["sweep", str(_spec(tmp_path, TINY, {"case": ["push"], "seed": [2, 1]})),
+                 "--out", str(out), "--table-only"]) == 0
+    assert [(r["case"], r["seed"]) for r in read_table(out / "results.csv")] == \
+        [("push", "2"), ("push", "1")]
 
 
 @pytest.mark.parametrize("doc, field", [

@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a bar on a terminal, a line per cell otherwise (default auto)")
     p.add_argument("--dry-run", action="store_true",
                    help="check the SPEC and list the cells still to run; run nothing")
+    p.add_argument("--table-only", action="store_true",
+                   help="write DIR/sweep.yaml and rebuild DIR/results.csv from the cells of "
+                        "SPEC already finished in DIR; run nothing")
     p.set_defaults(func=run)
 
 
@@ -58,6 +61,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"{c.index:4d}  {c.name}")
         print(f"kick sweep: {len(spec.cells)} cells, {len(spec.cells) - len(todo)} finished in "
               f"{args.out}, {len(todo)} to run")
+        return 0
+    if args.table_only:
+        store = SweepStore(args.out)
+        store.prepare(spec)
+        path, rows = store.write_table(spec)
+        print(f"kick sweep: {rows} of {len(spec.cells)} cells finished; wrote {path}")
         return 0
     require_distributed()
     on_start, on_event, close = _progress(args.progress, spec)

@@ -58,7 +58,7 @@ def open_client(scheduler: str | None = None, *, workers: int | None = None,
     try:
         cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=threads_per_worker,
                                            processes=True, dashboard_address=":0",  # any free port
-                                           silence_logs=logging.ERROR)
+                                           silence_logs=logging.CRITICAL)
     except (OSError, RuntimeError) as exc:
         raise SchedulerError(f"cannot start a LocalCluster of {n} workers ({exc})") from None
     with cluster, distributed.Client(cluster) as client:
