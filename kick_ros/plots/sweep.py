@@ -45,7 +45,7 @@ def figure_sweep(summary: SweepSummary, *, title: str = ""):
                 label=f"{label}: median")
     ax.set_ylabel("take-off velocity dG_y/dt (m/s)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left")
     if title:
         ax.set_title(title)
     if has_ratio:
@@ -56,7 +56,7 @@ def figure_sweep(summary: SweepSummary, *, title: str = ""):
                     label=f"impact / push ({stat})")
         rx.set_ylabel("hit / push")
         rx.grid(True, alpha=0.3)
-        rx.legend(fontsize=8)
+        rx.legend(fontsize=8, loc="upper left")
     unit = UNITS.get(summary.x_key)
     axes[-1].set_xlabel(summary.x_key + (f" ({unit})" if unit else ""))
     if log:
