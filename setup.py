@@ -37,7 +37,10 @@ setup(
         "bag": ["mcap>=1.1", "rosbags>=0.10", "mcap-ros2-support>=0.5"],
         "plot": ["matplotlib>=3.7"],
         "opt": ["cma>=3.3"],
-        "test": ["pytest>=7", "hypothesis>=6", "colcon-core", "colcon-ros", "colcon-python-setup-py"],
+        "test": ["pytest>=7", "hypothesis>=6", "colcon-core", "colcon-ros", "colcon-python-setup-py",
+                 "urdf-parser-py>=0.0.4"],
+        # the motor bridge and the emulated rig (udp_multicast needs msgpack)
+        "hw": ["python-can>=4.2", "msgpack>=1.0"],
     },
     zip_safe=True,
     maintainer="kick_ros developers",
@@ -53,6 +56,8 @@ setup(
             "playback = kick_ros.nodes.playback_node:main",
             "bringup = kick_ros.nodes.bringup:main",
             "monitor = kick_ros.nodes.monitor_node:main",
+            "motor_bridge = kick_ros.nodes.motor_bridge:main",
+            "emulated_rig = kick_ros.hardware.rig:main",
         ],
     },
 )

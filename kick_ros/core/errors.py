@@ -31,3 +31,16 @@ class OptimizeOutputError(KickError, OSError):
 
 class RunError(KickError, RuntimeError):
     """A kick run on the node stack did not complete (no arm, timeout, node failed to start)."""
+
+
+class HardwareConfigError(KickError, ValueError):
+    """A motor description (config/motors.yaml) is malformed: missing key, wrong type, out of
+    range, two motors on one CAN id."""
+
+
+class FrameError(KickError, ValueError):
+    """A CAN frame does not follow the motor protocol (wrong length, unknown id)."""
+
+
+class HardwareError(KickError, RuntimeError):
+    """The leg's motors cannot be brought up or driven (a motor does not answer, a bus fails)."""
