@@ -182,6 +182,7 @@ class BridgeCore:
         rail_can_id: id of the rail encoder's frames (None: the rail comes from elsewhere).
         toe_force_can_id: id of the toe force sensor's frames (None: from elsewhere).
         clock: steady time, s.
+        sleep: waits that long on ``clock`` (activation's polling), s.
         on_frame_rejected: called with (reason, detail) for each rejected frame (logging).
     """
 
@@ -189,6 +190,7 @@ class BridgeCore:
                  source: CommandSource, reply_timeout_s: float = 0.02,
                  rail_can_id: int | None = None, toe_force_can_id: int | None = None,
                  clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep,
                  on_frame_rejected: Callable[[str, str], None] | None = None) -> None:
         self.config = config
         self.buses = dict(buses)
@@ -197,6 +199,7 @@ class BridgeCore:
         self.rail_can_id = rail_can_id
         self.toe_force_can_id = toe_force_can_id
         self._clock = clock
+        self._sleep = sleep
         self._on_rejected = on_frame_rejected
         self.motors = [MotorStatus(m) for m in config.motors]
         self._by_id = {m.can_id: s for m, s in zip(config.motors, self.motors)}
@@ -314,7 +317,7 @@ class BridgeCore:
                            s.last_reply_s < t0]
                 if not missing or self._clock() > deadline:
                     break
-                time.sleep(poll_s)
+                self._sleep(poll_s)
             if missing:
                 self._exit_all()
                 names = ", ".join(f"{s.config.joint} (id {s.config.can_id} on "

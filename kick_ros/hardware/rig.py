@@ -88,6 +88,9 @@ class EmulatedRig:
         phi0: initial absolute body angles phi_1..phi_3, rad.
         params: the leg (default: the paper's).
         can_latency_s: extra one-way delay of every frame, s.
+        can_jitter_s: and a further delay drawn uniformly from [0, can_jitter_s] per frame
+            (seeded; frames of one id keep their order, as on a CAN bus), s.
+        seed: seed of the jitter.
         motor_timeout_s: the drivers' own command timeout, s (0 = none).
         sensor_rate_hz: rate of the rail encoder's and the force sensor's frames.
         rail_can_id, toe_force_can_id: their ids (None: not emulated).
@@ -100,6 +103,7 @@ class EmulatedRig:
 
     def __init__(self, config: HardwareConfig, bus: Any, *, phi0: Sequence[float],
                  params: RobotParams | None = None, can_latency_s: float = 0.0,
+                 can_jitter_s: float = 0.0, seed: int = 1,
                  motor_timeout_s: float = 0.05, sensor_rate_hz: float = 1000.0,
                  rail_can_id: int | None = DEFAULT_RAIL_CAN_ID,
                  toe_force_can_id: int | None = DEFAULT_TOE_FORCE_CAN_ID,
@@ -108,8 +112,9 @@ class EmulatedRig:
         from ..core.simulate import LegStepper  # compiled kernels: import on use
         from ..core.takeoff import TakeoffDetector
 
-        if not (math.isfinite(can_latency_s) and can_latency_s >= 0.0):
-            raise HardwareConfigError(f"can_latency_s: must be >= 0, got {can_latency_s}")
+        for name, value in (("can_latency_s", can_latency_s), ("can_jitter_s", can_jitter_s)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise HardwareConfigError(f"{name}: must be >= 0, got {value}")
         self.config = config
         self.bus = bus
         self.params = params or RobotParams()
@@ -118,6 +123,9 @@ class EmulatedRig:
         self._joints: tuple[np.ndarray, np.ndarray, float, float] | None = None
         self.detector = TakeoffDetector(self.params)
         self.latency = float(can_latency_s)
+        self.jitter = float(can_jitter_s)
+        self._rng = np.random.default_rng(seed)
+        self._last_due: dict[int, float] = {}
         self.motor_timeout_s = float(motor_timeout_s)
         self.sensor_period = 1.0 / float(sensor_rate_hz)
         self.rail_can_id = rail_can_id
@@ -147,6 +155,13 @@ class EmulatedRig:
     def _schedule(self, t: float, kind: str, payload: Any) -> None:
         heapq.heappush(self._events, (t, next(self._seq), kind, payload))
 
+    def _delay(self, ident: int, t: float) -> float:
+        """When a frame of ``ident`` sent at ``t`` arrives: latency, jitter, in order."""
+        due = t + self.latency + (self.jitter * float(self._rng.random()) if self.jitter else 0.0)
+        due = max(due, self._last_due.get(ident, -math.inf))
+        self._last_due[ident] = due
+        return due
+
     def next_due(self) -> float:
         """Steady time of the next event."""
         return self._events[0][0] if self._events else math.inf
@@ -161,7 +176,7 @@ class EmulatedRig:
         if ident in self.motors and len(data) == COMMAND_LENGTH:
             arrived = float(getattr(msg, "timestamp", 0.0) or 0.0) if self._use_stamps else 0.0
             arrived = arrived if 0.0 < arrived <= now_s else now_s
-            due = arrived + self.latency
+            due = self._delay(ident, arrived)
             if self.t0 is not None and due < self.t0 + self.t_leg:
                 self.late_frames += 1  # the leg already went past it: applied now
             self._schedule(due, "deliver", (ident, data))
@@ -272,16 +287,16 @@ class EmulatedRig:
         p, v = self._motor_state(m)
         t = m.torque(p, v, t_steady, self.motor_timeout_s)
         reply = encode_reply(ident, position=p, velocity=v, torque=t, ranges=c.ranges)
-        self._schedule(t_steady + self.latency, "send", (self.config.master_id, reply))
+        self._schedule(self._delay(-ident, t_steady), "send", (self.config.master_id, reply))
 
     def _sensors(self, t_steady: float) -> None:
         _, _, rail, drail = self._joint_state()
         f_t, f_n = self.stepper.toe_force
         if self.rail_can_id is not None:
-            self._schedule(t_steady + self.latency, "send",
+            self._schedule(self._delay(-1000 - self.rail_can_id, t_steady), "send",
                            (self.rail_can_id, encode_rail(rail, drail)))
         if self.toe_force_can_id is not None:
-            self._schedule(t_steady + self.latency, "send",
+            self._schedule(self._delay(-1000 - self.toe_force_can_id, t_steady), "send",
                            (self.toe_force_can_id, encode_toe_force(f_t, f_n)))
 
     def _send(self, ident: int, data: bytes) -> None:
@@ -311,6 +326,7 @@ class EmulatedRig:
             "takeoff_velocity": None if r is None else r.velocity,
             "takeoff_time": None if r is None else r.takeoff_time,
             "can_latency_s": self.latency,
+            "can_jitter_s": self.jitter,
             "motor_timeout_s": self.motor_timeout_s,
             "motor_timeouts": {m.config.joint: m.timeouts for m in self._order},
             "commands": {m.config.joint: m.commands for m in self._order},
@@ -349,6 +365,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=0, help="udp_multicast port (0 = default)")
     p.add_argument("--can-latency-ms", type=float, default=0.0, metavar="L",
                    help="extra one-way delay of every frame, ms (default 0)")
+    p.add_argument("--can-jitter-ms", type=float, default=0.0, metavar="J",
+                   help="and a further uniform random delay in [0, J] per frame, ms (default 0)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the jitter (default 1)")
     p.add_argument("--motor-timeout-ms", type=float, default=50.0, metavar="T",
                    help="the drivers' own command timeout, ms (0 = none; default 50)")
     p.add_argument("--rail-can-id", type=int, default=DEFAULT_RAIL_CAN_ID)
@@ -377,6 +396,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.can_latency_ms < 0 or not math.isfinite(args.can_latency_ms):
             raise HardwareConfigError(f"--can-latency-ms: must be >= 0, got {args.can_latency_ms}")
+        if args.can_jitter_ms < 0 or not math.isfinite(args.can_jitter_ms):
+            raise HardwareConfigError(f"--can-jitter-ms: must be >= 0, got {args.can_jitter_ms}")
         if args.motor_timeout_ms < 0 or not math.isfinite(args.motor_timeout_ms):
             raise HardwareConfigError(f"--motor-timeout-ms: must be >= 0, got "
                                       f"{args.motor_timeout_ms}")
@@ -395,6 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rig = None
     try:
         rig = EmulatedRig(config, bus, phi0=phi0, can_latency_s=args.can_latency_ms * 1e-3,
+                          can_jitter_s=args.can_jitter_ms * 1e-3, seed=args.seed,
                           motor_timeout_s=args.motor_timeout_ms * 1e-3,
                           rail_can_id=args.rail_can_id, toe_force_can_id=args.toe_force_can_id,
                           horizon_s=args.horizon)
