@@ -12,6 +12,12 @@
   (sum l_i sin phi_i, y4 - sum l_i cos phi_i). Lengths [0.07, 0.3, 0.3, 0.2] m, masses
   [0.4, 1.58, 1.58, 1.42] kg, uniform bars (COG at mid-length, I = m l^2 / 12): the defaults of
   kick_ros.core.params.RobotParams (test/test_sim_node.py checks the two agree).
+  Limits: effort = the monitor's and motors.yaml's torque_limit_nm (10 N m), velocity =
+  the drivers' velocity range v_max_radps (250 rad/s; the best Case 1 kick spins the
+  ankle to 212 rad/s); test/test_ros2_control.py checks they agree.
+  The <ros2_control> block at the end describes the same contract for a ros2_control
+  stack (config/controllers.yaml, launch/hardware.launch.py); its hardware plugin is a
+  C++ class this package does not provide (README, "Hardware").
 -->
 <robot name="kick_leg">
   <link name="wall">
@@ -59,6 +65,7 @@
     <child link="thigh"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
+    <limit effort="10" velocity="250"/>
   </joint>
   <link name="shank">
     <inertial>
@@ -78,6 +85,7 @@
     <child link="shank"/>
     <origin xyz="0 -0.3 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
+    <limit effort="10" velocity="250"/>
   </joint>
   <link name="foot">
     <inertial>
@@ -97,6 +105,7 @@
     <child link="foot"/>
     <origin xyz="0 -0.3 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
+    <limit effort="10" velocity="250"/>
   </joint>
   <link name="toe"/>
   <joint name="toe_fixed" type="fixed">
@@ -104,4 +113,56 @@
     <child link="toe"/>
     <origin xyz="0 -0.07 0" rpy="0 0 0"/>
   </joint>
+
+  <!-- ros2_control: effort commands for the three motors, position/velocity/effort
+       states, the rail (an encoder) state only, the toe force sensor's force. -->
+  <ros2_control name="kick_leg" type="system">
+    <hardware>
+      <!-- Not provided by kick_ros: a lab's C++ SystemInterface for its MIT-mode CAN
+           drivers (the protocol of kick_ros/hardware/protocol.py, the motors of
+           config/motors.yaml). mock_components/GenericSystem runs the stack dry. -->
+      <plugin>kick_leg_hardware/MitCanSystem</plugin>
+      <param name="motors_file">config/motors.yaml</param>
+      <param name="rail_can_id">16</param>
+      <param name="toe_force_can_id">17</param>
+    </hardware>
+    <joint name="ankle">
+      <command_interface name="effort">
+        <param name="min">-10</param>
+        <param name="max">10</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+      <state_interface name="effort"/>
+    </joint>
+    <joint name="knee">
+      <command_interface name="effort">
+        <param name="min">-10</param>
+        <param name="max">10</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+      <state_interface name="effort"/>
+    </joint>
+    <joint name="hip">
+      <command_interface name="effort">
+        <param name="min">-10</param>
+        <param name="max">10</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+      <state_interface name="effort"/>
+    </joint>
+    <joint name="rail">
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+      <state_interface name="effort"/>
+    </joint>
+    <sensor name="toe_force">
+      <state_interface name="force.x"/>
+      <state_interface name="force.y"/>
+      <state_interface name="force.z"/>
+      <param name="frame_id">wall</param>
+    </sensor>
+  </ros2_control>
 </robot>
