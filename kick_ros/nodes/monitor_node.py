@@ -418,6 +418,10 @@ class MonitorNode(ReleasingLifecycleNode):
     def _publish_command(self, tau: Sequence[float]) -> None:
         if self._cmd_pub is not None and self._active and self.context.ok():
             self._cmd_pub.publish(Float64MultiArray(data=[float(v) for v in tau]))
+            # /monitor/budget: budget and state as plottable numbers, with every command
+            from .budget_topic import BudgetPublisher
+            self._budget_pub = getattr(self, "_budget_pub", None) or BudgetPublisher(self)
+            self._budget_pub.publish(self.logic)
 
     def publish_diagnostics(self) -> None:
         """Publish the monitor's status on /diagnostics now."""
