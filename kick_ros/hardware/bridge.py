@@ -45,6 +45,9 @@ from .sensors import decode_rail, decode_toe_force
 __all__ = ["BridgeCore", "BridgeFault", "CommandSource", "HeldCommand", "MotorStatus"]
 
 ZERO3 = (0.0, 0.0, 0.0)
+#: Most frames read per bus in one control period (3 replies + 2 sensor frames + 3 own
+#: echoes make a period's worth on a shared bus).
+MAX_FRAMES_PER_DRAIN = 64
 
 
 class CommandSource(Protocol):
@@ -164,6 +167,7 @@ class SensorReading:
 class _Counters:
     rejected: dict[str, int] = field(default_factory=dict)
     echoes: int = 0
+    backlogs: int = 0
 
     def reject(self, reason: str) -> None:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
@@ -226,16 +230,21 @@ class BridgeCore:
         if self._on_rejected is not None:
             self._on_rejected(reason, detail)
 
-    def drain(self) -> int:
-        """Read every frame waiting on every bus; returns how many."""
+    def drain(self, max_frames: int = MAX_FRAMES_PER_DRAIN) -> int:
+        """Read the frames waiting on every bus, at most ``max_frames`` per bus (a backlog
+        must not keep a control period from sending: the rest waits for the next period,
+        and each period a bus was left with frames counts as a ``backlog``); returns how
+        many were read."""
         n = 0
         for bus in self.buses.values():
-            while True:
+            for _ in range(max_frames):
                 msg = bus.recv(timeout=0.0)
                 if msg is None:
                     break
                 n += 1
                 self.handle(msg, self._clock())
+            else:
+                self.counters.backlogs += 1
         return n
 
     def handle(self, msg: Any, now_s: float) -> None:

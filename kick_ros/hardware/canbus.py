@@ -5,7 +5,10 @@ without hardware: python-can's ``udp_multicast`` interface (UDP multicast on the
 loopback, python-can >= 4; its ``virtual`` interface only connects buses inside one
 process). A multicast bus delivers every frame to every bus on the group and port,
 including the sender's own frames, so readers must drop their own (the bridge and the rig
-tell them by id) and each run needs a port of its own.
+tell them by id) and each run needs a port of its own. Its socket's receive buffer is
+raised to :data:`MULTICAST_RCVBUF` (the kernel caps it at ``net.core.rmem_max``): with the
+default ~200 kB a reader that the scheduler keeps off the CPU for ~50 ms (a loaded
+machine) loses frames, and a lost reply looks like a silent motor.
 """
 from __future__ import annotations
 
@@ -13,10 +16,12 @@ from typing import Any
 
 from .motors import BusConfig, HardwareConfig
 
-__all__ = ["DEFAULT_MULTICAST_GROUP", "open_bus", "open_buses"]
+__all__ = ["DEFAULT_MULTICAST_GROUP", "MULTICAST_RCVBUF", "open_bus", "open_buses"]
 
 #: python-can's default IPv4 group of the udp_multicast interface.
 DEFAULT_MULTICAST_GROUP = "239.74.163.2"
+#: Receive buffer asked for on a udp_multicast socket, bytes.
+MULTICAST_RCVBUF = 4 * 1024 * 1024
 
 
 def open_bus(bus: BusConfig, *, port: int = 0) -> Any:
@@ -29,7 +34,13 @@ def open_bus(bus: BusConfig, *, port: int = 0) -> Any:
             kwargs["port"] = int(port)
     elif bus.interface != "virtual" and bus.bitrate:
         kwargs["bitrate"] = bus.bitrate
-    return can.Bus(**kwargs)
+    opened = can.Bus(**kwargs)
+    sock = getattr(getattr(opened, "_multicast", None), "_socket", None)
+    if sock is not None:  # python-can's private attribute: best effort, else its default
+        import socket
+
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, MULTICAST_RCVBUF)
+    return opened
 
 
 def open_buses(config: HardwareConfig, *, port: int = 0) -> dict[tuple[str, str], Any]:

@@ -444,6 +444,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             "commands_rejected": sum(self.commands_rejected.values()),
             "frames_rejected": sum(core.counters.rejected.values()),
             "own_command_echoes": core.counters.echoes,
+            "backlog_periods": core.counters.backlogs,
             "states_published": self.states_published,
             "stale_sensor_periods": self.stale_periods,
             "rail_source": self.values["rail_source"],
