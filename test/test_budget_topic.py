@@ -27,3 +27,26 @@ def test_recorder_records_the_new_topics():
     names = {t.name: t.type_name for t in CONTRACT_TOPICS}
     assert names[BUDGET_TOPIC] == "std_msgs/msg/Float64MultiArray"
     assert names["/robot_description"] == "std_msgs/msg/String"
+
+
+def test_foxglove_layout_plots_only_recorded_topics():
+    import json
+    import re
+    from pathlib import Path
+
+    layout = json.loads((Path(__file__).resolve().parents[1] / "config" /
+                         "foxglove_layout.json").read_text())
+    recorded = {t.name for t in CONTRACT_TOPICS}
+    panels = layout["configById"]
+    paths = [p["value"] for cfg in panels.values() for p in cfg.get("paths", [])]
+    assert paths, "the layout plots something"
+    for value in paths:
+        topic = re.match(r"(/[\w/]+)\.", value).group(1)
+        assert topic in recorded, value
+    # the three torques planned and applied, the budget used, f_N
+    assert {f"/kick/torque_request.data[{i}]" for i in range(3)} <= set(paths)
+    assert {f"/joint_states.effort[{i}]" for i in range(3)} <= set(paths)
+    assert "/monitor/budget.data[0]" in paths and "/toe_force/wrench.wrench.force.y" in paths
+    leg = panels["3D!leg"]
+    assert "/sim_node/markers" in leg["topics"]
+    assert leg["layers"]["urdf"]["topic"] == "/robot_description"

@@ -312,9 +312,14 @@ class EmulatedRig:
             now = self._clock()
             wait = min(max(self.next_due() - now, 0.0), 0.05)
             msg = self.bus.recv(timeout=wait) if wait > 0.0 else self.bus.recv(timeout=0.0)
-            while msg is not None:
+            for _ in range(64):  # a backlog must not keep the due events waiting
+                if msg is None:
+                    break
                 self.receive(msg, self._clock())
                 msg = self.bus.recv(timeout=0.0)
+            else:
+                if msg is not None:
+                    self.receive(msg, self._clock())
             self.process(self._clock())
 
     def summary(self) -> dict[str, Any]:
