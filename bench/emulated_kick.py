@@ -2,7 +2,7 @@
 emulated rig, each node in its own process, against the prediction.
 
 ``python bench/emulated_kick.py [--plans FILE,...] [--latencies-ms 0,0.5,1,2]
-[--domain-id 15] [--watchdog-ms MS] [--busy] [--no-live] [--keep DIR] [--out FILE.json]``
+[--jitter-ms 0.25,0.5,1] [--seeds 5] [--domain-id 15] [--watchdog-ms MS] [--busy] [--no-live] [--keep DIR] [--out FILE.json]``
 
 For each plan and CAN latency L it prints:
 
@@ -11,7 +11,9 @@ For each plan and CAN latency L it prints:
   lockstep);
 * ``virtual``: the kick through the bridge's logic, the protocol and the emulated rig on
   a virtual clock in this process (:func:`kick_ros.hardware.virtual_kick.virtual_kick`):
-  quantisation and latency alone, no scheduling (deterministic);
+  quantisation and latency alone, no scheduling (deterministic); and at L = 1 ms with a
+  random extra delay per frame in [0, J] (``--jitter-ms``, seeded): what an uneven bus
+  does;
 * ``live``: the real thing on the wall clock: ``emulated_rig`` (the leg, L ms on every
   frame), ``motor_bridge`` (udp_multicast bus on loopback), ``monitor`` and ``optimizer``
   (``plan_file``, streaming on its wall-clock timer), four processes on ROS_DOMAIN_ID
@@ -43,7 +45,8 @@ def _load() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
 
 
-def offline(plan_file: str, latencies_ms: list[float]) -> dict[str, Any]:
+def offline(plan_file: str, latencies_ms: list[float], jitters_ms: list[float],
+            seeds: int) -> dict[str, Any]:
     from kick_ros.core.plan import load_plan
     from kick_ros.core.simulate import simulate
     from kick_ros.core.zoh import simulate_zoh
@@ -58,6 +61,11 @@ def offline(plan_file: str, latencies_ms: list[float]) -> dict[str, Any]:
         r = virtual_kick(plan, cfg, can_latency_s=L * 1e-3)
         out["virtual"][L] = {"velocity": r["takeoff_velocity"], "time": r["takeoff_time"],
                              "fault": r["bridge_fault"]}
+    out["jitter"] = {}
+    for J in jitters_ms:
+        vs = [virtual_kick(plan, cfg, can_latency_s=1e-3, can_jitter_s=J * 1e-3,
+                           seed=seed)["takeoff_velocity"] for seed in range(1, seeds + 1)]
+        out["jitter"][J] = vs
     return out
 
 
@@ -181,6 +189,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--plans", default=",".join(PLANS))
     p.add_argument("--latencies-ms", default="0,0.5,1,2")
+    p.add_argument("--jitter-ms", default="0.25,0.5,1",
+                   help="virtual runs at L = 1 ms plus a uniform random delay in [0, J] per "
+                        "frame (empty: none)")
+    p.add_argument("--seeds", type=int, default=5, help="seeds per jitter (default 5)")
     p.add_argument("--domain-id", type=int, default=15)
     p.add_argument("--watchdog-ms", type=float, default=None,
                    help="the monitor's watchdog (default: its 10 ms)")
@@ -192,9 +204,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:
         latencies = [float(x) for x in args.latencies_ms.split(",")]
+        jitters = [float(x) for x in args.jitter_ms.split(",") if x.strip()]
     except ValueError:
-        print(f"error: --latencies-ms: expected numbers, got {args.latencies_ms!r}",
-              file=sys.stderr)
+        print(f"error: --latencies-ms / --jitter-ms: expected numbers, got "
+              f"{args.latencies_ms!r} / {args.jitter_ms!r}", file=sys.stderr)
         return 2
     plans = args.plans.split(",")
     for plan in plans:
@@ -207,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load: {results['load_before']}" + ("; with a busy-loop process" if busy else ""))
     try:
         for plan in plans:
-            off = offline(plan, latencies)
+            off = offline(plan, latencies, jitters, args.seeds)
             print(f"\n{plan}: predicted {off['continuous']:.6f} m/s (continuous), "
                   f"{off['zoh']:.6f} m/s (held 1 ms)")
             print(f"{'L ms':>5} {'virtual m/s':>12} {'vs zoh':>8} | {'live rig':>9} {'vs zoh':>8}"
@@ -234,6 +247,14 @@ def main(argv: list[str] | None = None) -> int:
                              f"{r['bridge_overruns']}")
                 print(text, flush=True)
                 results["runs"].append(row)
+            for J, vs in off["jitter"].items():
+                rel = [100 * (v / off["zoh"] - 1) for v in vs]
+                print(f"virtual, L = 1 ms + jitter [0, {J:g}] ms, {len(vs)} seeds: "
+                      f"{min(vs):.6f}-{max(vs):.6f} m/s ({min(rel):+.3f}% to {max(rel):+.3f}% "
+                      "vs zoh)", flush=True)
+                results["runs"].append({"plan": plan, "latency_ms": 1.0, "jitter_ms": J,
+                                        "virtual_velocities": vs,
+                                        "predicted_zoh": off["zoh"]})
     finally:
         if busy is not None:
             busy.kill()

@@ -22,11 +22,13 @@ def readme_section(title: str) -> str:
 def _params(node: str):
     pytest.importorskip("rclpy")
     module = {"sim_node": "sim_node", "optimizer": "optimizer_node",
-              "monitor": "monitor_node", "playback": "playback_node"}[node]
+              "monitor": "monitor_node", "playback": "playback_node",
+              "motor_bridge": "motor_bridge"}[node]
     return __import__(f"kick_ros.nodes.{module}", fromlist=["PARAMS"]).PARAMS
 
 
-@pytest.mark.parametrize("node", ["sim_node", "optimizer", "monitor", "playback"])
+@pytest.mark.parametrize("node", ["sim_node", "optimizer", "monitor", "playback",
+                                  "motor_bridge"])
 def test_every_parameter_is_documented_with_its_unit(node):
     section = readme_section(node)
     assert "#### Parameters" in section
@@ -37,7 +39,7 @@ def test_every_parameter_is_documented_with_its_unit(node):
         assert cells[2] == (p.unit or "-"), f"{node}.{p.name}: unit {cells[2]!r} != {p.unit!r}"
 
 
-@pytest.mark.parametrize("node", ["sim_node", "optimizer", "monitor"])
+@pytest.mark.parametrize("node", ["sim_node", "optimizer", "monitor", "motor_bridge"])
 def test_topics_and_services_are_documented(node):
     section = readme_section(node)
     for heading in ("#### Subscribers", "#### Publishers"):
