@@ -2,7 +2,7 @@
 emulated rig, each node in its own process, against the prediction.
 
 ``python bench/emulated_kick.py [--plans FILE,...] [--latencies-ms 0,0.5,1,2]
-[--jitter-ms 0.25,0.5,1] [--seeds 5] [--domain-id 15] [--watchdog-ms MS] [--busy] [--no-live] [--keep DIR] [--out FILE.json]``
+[--jitter-ms 0.25,0.5,1] [--seeds 5] [--domain-id 15] [--watchdog-ms MS] [--reply-timeout-ms MS] [--busy] [--no-live] [--keep DIR] [--out FILE.json]``
 
 For each plan and CAN latency L it prints:
 
@@ -130,7 +130,8 @@ def _float(text: str | None) -> float | None:
 
 
 def live(plan_file: str, latency_ms: float, *, domain_id: int, folder: Path,
-         watchdog_ms: float | None, timeout_s: float) -> dict[str, Any]:
+         watchdog_ms: float | None, reply_timeout_ms: float | None,
+         timeout_s: float) -> dict[str, Any]:
     from kick_ros.hardware.emulated import _ros_args, start_emulated_hardware
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
@@ -141,8 +142,11 @@ def live(plan_file: str, latency_ms: float, *, domain_id: int, folder: Path,
     logs: list[Any] = []
     hw = None
     try:
+        bridge_params = ({} if reply_timeout_ms is None else
+                         {"reply_timeout_s": reply_timeout_ms * 1e-3})
         hw = start_emulated_hardware(folder, plan_file=ROOT / plan_file,
-                                     can_latency_ms=latency_ms, env=env)
+                                     can_latency_ms=latency_ms, env=env,
+                                     bridge_params=bridge_params, start_timeout_s=180.0)
         monitor_params: dict[str, Any] = {"use_sim_time": False}
         if watchdog_ms is not None:
             monitor_params["watchdog_timeout_s"] = watchdog_ms * 1e-3
@@ -160,7 +164,9 @@ def live(plan_file: str, latency_ms: float, *, domain_id: int, folder: Path,
             if listener.optimizer.get("stream") in ("done", "aborted"):
                 break
             time.sleep(0.05)
-        time.sleep(0.5)  # the last joint states reach the monitor's take-off detector
+        end = time.monotonic() + 5.0  # the last joint states reach the take-off detector
+        while time.monotonic() < end and not listener.monitor.get("takeoff_realised_mps"):
+            time.sleep(0.05)
         mon, opt, bridge = dict(listener.monitor), dict(listener.optimizer), dict(listener.bridge)
     finally:
         for p in procs:
@@ -196,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--domain-id", type=int, default=15)
     p.add_argument("--watchdog-ms", type=float, default=None,
                    help="the monitor's watchdog (default: its 10 ms)")
+    p.add_argument("--reply-timeout-ms", type=float, default=None,
+                   help="the bridge's reply timeout (default: its 20 ms)")
     p.add_argument("--busy", action="store_true", help="a CPU busy-loop process beside")
     p.add_argument("--no-live", action="store_true", help="offline and virtual only")
     p.add_argument("--timeout", type=float, default=90.0, help="wall limit per live run, s")
@@ -235,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
                 if not args.no_live:
                     folder = keep / f"{Path(plan).stem}_{Path(plan).parent.name}_L{L:g}"
                     r = live(plan, L, domain_id=args.domain_id, folder=folder,
-                             watchdog_ms=args.watchdog_ms, timeout_s=args.timeout)
+                             watchdog_ms=args.watchdog_ms,
+                             reply_timeout_ms=args.reply_timeout_ms, timeout_s=args.timeout)
                     row["live"] = r
                     rv, mv = r["rig_velocity"], r["monitor_velocity"]
                     text += (" | " + (f"{rv:9.6f} {100 * (rv / off['zoh'] - 1):+7.3f}%"

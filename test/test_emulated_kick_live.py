@@ -1,0 +1,109 @@
+"""The whole emulated kick as on the leg: emulated_rig, motor_bridge, monitor and optimizer,
+each its own process, on the wall clock (udp_multicast CAN on loopback, DDS on this
+module's ROS_DOMAIN_ID). Asserts behaviour, not timing: the rig's leg kicks and takes off,
+the bridge has no fault, and the monitor's take-off velocity, measured through the
+protocol's quantised replies and the sensor frames, is the rig's own truth. The timeouts
+are relaxed (monitor watchdog 0.5 s, bridge reply timeout 1 s) so that a loaded machine
+slows the kick down instead of faulting it; bench/emulated_kick.py measures it at the
+real settings."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("can")
+pytest.importorskip("rclpy")
+
+DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 4
+ROOT = Path(__file__).resolve().parents[1]
+PLAN = ROOT / "results" / "best" / "push_J0.12" / "seed1" / "plan.yaml"
+
+
+def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from kick_ros.hardware.emulated import _ros_args, start_emulated_hardware
+    from kick_ros.nodes.common import DIAGNOSTICS_QOS, status_values
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    node = Node("emulated_kick_watcher", context=ctx)
+    seen: dict[str, dict[str, str]] = {}
+    faults: set[str] = set()
+
+    def on_diag(msg):
+        for st in msg.status:
+            seen[st.name] = status_values(st)
+            if st.name == "kick_ros/monitor" and seen[st.name].get("fault_reason"):
+                faults.add(seen[st.name]["fault_reason"])
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, DIAGNOSTICS_QOS)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    procs, logs, hw = [], [], None
+    try:
+        hw = start_emulated_hardware(tmp_path, plan_file=PLAN, env=env, motor_timeout_ms=1000,
+                                     bridge_params={"reply_timeout_s": 1.0,
+                                                    "command_timeout_s": 1.0},
+                                     start_timeout_s=180.0)
+        for name, module, params in (
+            ("monitor", "kick_ros.nodes.monitor_node",
+             {"use_sim_time": False, "watchdog_timeout_s": 0.5, "arm_timeout_s": 5.0}),
+            ("optimizer", "kick_ros.nodes.optimizer_node",
+             {"plan_file": str(PLAN), "use_sim_time": False, "use_cache": False}),
+        ):
+            fh = open(tmp_path / f"{name}.log", "w")
+            logs.append(fh)
+            procs.append(subprocess.Popen([sys.executable, "-m", module, *_ros_args(params)],
+                                          stdout=fh, stderr=subprocess.STDOUT, env=env))
+        deadline = time.monotonic() + 180.0
+        while time.monotonic() < deadline and \
+                seen.get("kick_ros/optimizer", {}).get("stream") not in ("done", "aborted"):
+            time.sleep(0.05)
+        end = time.monotonic() + 10.0  # the last states reach the monitor's detector
+        while time.monotonic() < end and \
+                not seen.get("kick_ros/monitor", {}).get("takeoff_realised_mps"):
+            time.sleep(0.05)
+        monitor = dict(seen.get("kick_ros/monitor", {}))
+        bridge = dict(seen.get("kick_ros/motor_bridge", {}))
+        stream = seen.get("kick_ros/optimizer", {}).get("stream")
+    finally:
+        for p in procs:
+            p.send_signal(2)
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        rig = hw.stop() if hw is not None else {}
+        for fh in logs:
+            fh.close()
+        ex.shutdown(timeout_sec=2.0)
+        th.join(timeout=5.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    logs_text = "\n".join((tmp_path / f).read_text()[-1500:] for f in
+                          ("rig.log", "motor_bridge.log", "monitor.log", "optimizer.log")
+                          if (tmp_path / f).exists())
+    assert stream == "done" and not faults, logs_text
+    assert bridge.get("fault_reason") == "" and bridge.get("state") == "ACTIVE", bridge
+    assert rig["kick_started"] and rig["takeoff_velocity"] is not None, rig
+    assert rig["ignored"].get("malformed command", 0) == 0
+    measured = float(monitor["takeoff_realised_mps"])
+    # same kick seen twice: the rig's exact state against the protocol's quantised replies
+    # (velocity steps 0.12 rad/s, positions 0.4 mrad, rail 1 um/s) -> well under 1 %
+    assert measured == pytest.approx(rig["takeoff_velocity"], rel=0.01), (monitor, rig)
