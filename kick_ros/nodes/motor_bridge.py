@@ -193,7 +193,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.values = v
         self.config = config
-        self.source = HeldCommand(v["command_timeout_s"])
+        self.source = self._make_source(v)
         self.core = BridgeCore(
             config, buses, source=self.source, reply_timeout_s=v["reply_timeout_s"],
             rail_can_id=v["rail_can_id"] if v["rail_source"] == "can" else None,
@@ -228,6 +228,14 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         self.get_logger().info(f"configured: {motors}; {v['control_rate_hz']:g} Hz, command "
                                f"timeout {v['command_timeout_s'] * 1e3:g} ms")
         return TransitionCallbackReturn.SUCCESS
+
+    def _make_source(self, values: dict[str, Any]) -> HeldCommand:
+        """The command source of every control period: the latest command held, with the
+        bridge's own timeout. The one place to put another
+        :class:`~kick_ros.hardware.bridge.CommandSource` (an executor of the approved plan
+        by this clock): it needs ``torque(now_s)``, ``timed_out`` and, for
+        ``/effort_controller/commands``, ``on_command(tau, now_s)``."""
+        return HeldCommand(values["command_timeout_s"])
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Enter motor mode on every motor (each must answer), start the control thread."""
