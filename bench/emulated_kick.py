@@ -2,7 +2,8 @@
 emulated rig, each node in its own process, against the prediction.
 
 ``python bench/emulated_kick.py [--plans FILE,...] [--latencies-ms 0,0.5,1,2]
-[--jitter-ms 0.25,0.5,1] [--seeds 5] [--domain-id 15] [--watchdog-ms MS] [--reply-timeout-ms MS] [--busy] [--no-live] [--keep DIR] [--out FILE.json]``
+[--jitter-ms 0.25,0.5,1] [--seeds 5] [--domain-id 15] [--watchdog-ms MS]
+[--reply-timeout-ms MS] [--busy] [--no-live] [--keep DIR] [--out FILE.json]``
 
 For each plan and CAN latency L it prints:
 

@@ -28,10 +28,19 @@ _channels = itertools.count()
 
 
 def virtual_kick(plan: KickPlan, config: HardwareConfig, *, can_latency_s: float = 0.0,
-                 can_jitter_s: float = 0.0, seed: int = 1, rate_hz: float = 1000.0, horizon_s: float = 0.2, substep_s: float = 1e-4,
+                 can_jitter_s: float = 0.0, seed: int = 1, rate_hz: float = 1000.0,
+                 horizon_s: float = 0.2, substep_s: float = 1e-4,
                  params: RobotParams | None = None) -> dict[str, Any]:
     """Run one kick (see the module docstring); returns the rig's summary plus the
-    bridge's counters (``bridge_fault``, ``frames_rejected``, ``periods``)."""
+    bridge's counters (``bridge_fault``, ``frames_rejected``, ``periods``).
+
+    Args:
+        plan: the kick; config: the motors (their bus is replaced by a virtual one).
+        can_latency_s, can_jitter_s, seed: the rig's frame delay, s (see EmulatedRig).
+        rate_hz: control periods per second; horizon_s: streamed kick time, s.
+        substep_s: resolution at which the rig serves its events, s.
+        params: the leg (default: the paper's).
+    """
     import can
 
     from ..core.zoh import period_mean_torques
