@@ -156,3 +156,17 @@ def test_missing_key_and_missing_file():
         motors_from_mapping(doc)
     with pytest.raises(HardwareConfigError, match="cannot read"):
         load_motors("/nonexistent/motors.yaml")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--can-latency-ms", "-1"], "--can-latency-ms: must be >= 0"),
+    (["--plan", "/nonexistent/plan.yaml"], "cannot read plan"),
+    (["--motors", "/nonexistent/motors.yaml"], "cannot read"),
+    (["--port", "70000"], "--port: 70000 is outside"),
+])
+def test_emulated_rig_bad_input_is_one_line_and_exit_2(argv, message, capsys):
+    from kick_ros.hardware.rig import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
