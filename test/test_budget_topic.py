@@ -1,5 +1,5 @@
-"""/monitor/budget carries the monitor's budget and state as numbers, and the recorder
-records it and /robot_description with the contract's topics."""
+"""/monitor/budget carries the monitor's budget and state as numbers and is recorded with
+the contract's topics; the Foxglove layout plots recorded topics."""
 from __future__ import annotations
 
 import pytest
@@ -23,10 +23,9 @@ def test_budget_message_follows_the_logic():
     assert budget_msg(logic).data[3] == 2.0  # FAULT
 
 
-def test_recorder_records_the_new_topics():
+def test_recorder_records_the_budget_topic():
     names = {t.name: t.type_name for t in CONTRACT_TOPICS}
     assert names[BUDGET_TOPIC] == "std_msgs/msg/Float64MultiArray"
-    assert names["/robot_description"] == "std_msgs/msg/String"
 
 
 def test_foxglove_layout_plots_only_recorded_topics():

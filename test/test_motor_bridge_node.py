@@ -150,12 +150,15 @@ def test_states_urdf_commands_and_the_command_timeout():
         urdf = wait_for(lambda: s.urdf and s.urdf[-1], "the latched /robot_description")
         assert "<ros2_control" in urdf and 'name="kick_leg"' in urdf
         wait_for(lambda: s.cmd.get_subscription_count() >= 1, "discovery of the bridge")
-        for _ in range(20):
+
+        def ankle_command():
+            # keep commanding until the driver has it: the first messages after discovery
+            # can precede the reliable connection's set-up on a loaded machine
             s.cmd.publish(Float64MultiArray(data=[0.5, 0.2, 0.1]))
-            time.sleep(0.01)
-        applied = wait_for(lambda: s.rig.motors[1].command is not None
-                           and s.rig.motors[1].command.t_ff > 0.4 and s.rig.motors[1].command,
-                           "the ankle driver's command")
+            cmd = s.rig.motors[1].command
+            return cmd if cmd is not None and cmd.t_ff > 0.4 else None
+
+        applied = wait_for(ankle_command, "the ankle driver's command")
         assert applied.kp == 0.0 and applied.kd == 0.0  # pure torque
         assert applied.t_ff == pytest.approx(0.5, abs=24 / 4095)
         s.cmd.publish(Float64MultiArray(data=[0.5, 0.2]))  # malformed: rejected, counted

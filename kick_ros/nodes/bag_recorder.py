@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -52,8 +52,8 @@ class RecordedTopic:
     qos: QoSProfile
 
 
-#: Every topic of shared/design/architecture.md, plus the simulator's markers, the
-#: monitor's budget numbers and the URDF.
+#: Every topic of shared/design/architecture.md, plus the simulator's markers and the
+#: monitor's budget numbers.
 CONTRACT_TOPICS: tuple[RecordedTopic, ...] = (
     RecordedTopic("/kick/plan", "trajectory_msgs/msg/JointTrajectory", JointTrajectory,
                   LATCHED_QOS),
@@ -71,7 +71,6 @@ CONTRACT_TOPICS: tuple[RecordedTopic, ...] = (
                   STATE_QOS),
     RecordedTopic("/monitor/budget", "std_msgs/msg/Float64MultiArray", Float64MultiArray,
                   COMMAND_QOS),
-    RecordedTopic("/robot_description", "std_msgs/msg/String", String, LATCHED_QOS),
 )
 
 
