@@ -198,6 +198,34 @@ def test_estop_service_stops_the_motors():
         s.close()
 
 
+def test_the_monitors_estop_stops_the_motors_once():
+    from diagnostic_msgs.msg import KeyValue
+
+    s = Stand(command_timeout_s=5.0)
+    try:
+        assert s.bridge.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert s.bridge.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        pub = s.node.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        estop = DiagnosticArray(status=[DiagnosticStatus(
+            name="kick_ros/monitor", level=DiagnosticStatus.ERROR,
+            values=[KeyValue(key="fault_reason", value="e-stop")])])
+
+        def stopped():
+            pub.publish(estop)
+            return s.bridge.core.fault is not None
+        wait_for(stopped, "the bridge's reaction to the monitor's e-stop")
+        assert s.bridge.core.fault[0].value == "e-stop"
+        # the monitor still reports its latched e-stop: a new activation stays up
+        assert s.bridge.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert s.bridge.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        for _ in range(10):
+            pub.publish(estop)
+            time.sleep(0.02)
+        assert s.bridge.core.fault is None and s.bridge.core.active
+    finally:
+        s.close()
+
+
 def test_toe_force_from_a_foot_mounted_sensor_is_rotated_into_the_wall_frame():
     # foot at phi_1 = pi/2 (theta sum): the foot's x axis is the wall's y
     f_t, f_n = toe_force_in_wall(10.0, 0.0, frame="foot", theta=[1.0, 0.3, 0.2707963267948966])

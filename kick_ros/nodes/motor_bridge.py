@@ -157,6 +157,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         self.overruns = 0
         self._rail_topic: tuple[float, float, float] | None = None  # y, dy, steady t
         self._toe_topic: tuple[float, float, float] | None = None  # fx, fy, steady t
+        self._monitor_fault = ""  # the monitor's last fault_reason on /diagnostics
 
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -407,11 +408,16 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         self._toe_topic = (fx, fy, time.monotonic())
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        if self.core is None or not self.core.active:
-            return
+        """The monitor entering e-stop stops the motors. Only the change counts: the
+        monitor keeps reporting its latched e-stop until it is armed again, which needs the
+        joint states of an active bridge."""
         for status in msg.status:
-            if status.name == MONITOR_STATUS and \
-                    status_values(status).get("fault_reason") == "e-stop":
+            if status.name != MONITOR_STATUS:
+                continue
+            reason = status_values(status).get("fault_reason", "")
+            entered = reason == "e-stop" and self._monitor_fault != "e-stop"
+            self._monitor_fault = reason
+            if entered and self.core is not None and self.core.active:
                 self.core.estop("the monitor's e-stop")
                 self.get_logger().error("the monitor reports an e-stop: motors stopped")
                 self.publish_diagnostics()
