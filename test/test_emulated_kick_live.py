@@ -104,6 +104,24 @@ def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
     assert rig["kick_started"] and rig["takeoff_velocity"] is not None, rig
     assert rig["ignored"].get("malformed command", 0) == 0
     measured = float(monitor["takeoff_realised_mps"])
-    # same kick seen twice: the rig's exact state against the protocol's quantised replies
-    # (velocity steps 0.12 rad/s, positions 0.4 mrad, rail 1 um/s) -> well under 1 %
-    assert measured == pytest.approx(rig["takeoff_velocity"], rel=0.01), (monitor, rig)
+    # The same kick seen twice: the rig's exact state, and the monitor's view through the
+    # protocol. A loaded machine changes the kick (the wall-clock stream skips periods),
+    # never this agreement; what separates the two is the quantisation of the joint rates
+    # (truncated: at most one step, 2 v_max / 4095) times the joint's lever on dG_y/dt,
+    # at most (mass below the joint) x (chain length below it) / total mass, plus the
+    # rail encoder's 1 um/s.
+    assert measured == pytest.approx(rig["takeoff_velocity"], abs=_quantisation_bound()), \
+        (monitor, rig)
+
+
+def _quantisation_bound() -> float:
+    from kick_ros.core.params import RobotParams
+    from kick_ros.hardware.motors import load_motors
+
+    p, motors = RobotParams(), load_motors(ROOT / "config" / "motors.yaml")
+    m, l, total = p.masses_kg, p.lengths_m, sum(p.masses_kg)
+    bound = 1e-6
+    for i, joint in enumerate(("ankle", "knee", "hip")):
+        step = 2 * motors.motor(joint).ranges.v_max / 4095 / motors.motor(joint).gear_ratio
+        bound += step * sum(m[: i + 1]) * sum(l[: i + 1]) / total
+    return bound  # 0.077 m/s for the shipped motors
