@@ -26,7 +26,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.json")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
     ],
@@ -38,7 +38,10 @@ setup(
         "plot": ["matplotlib>=3.7"],
         "opt": ["cma>=3.3"],
         "dist": ["dask[distributed]>=2024.1"],
-        "test": ["pytest>=7", "hypothesis>=6", "colcon-core", "colcon-ros", "colcon-python-setup-py"],
+        "test": ["pytest>=7", "hypothesis>=6", "colcon-core", "colcon-ros", "colcon-python-setup-py",
+                 "urdf-parser-py>=0.0.4"],
+        # the motor bridge and the emulated rig (udp_multicast needs msgpack)
+        "hw": ["python-can>=4.2", "msgpack>=1.0"],
     },
     zip_safe=True,
     maintainer="kick_ros developers",
@@ -55,6 +58,8 @@ setup(
             "bringup = kick_ros.nodes.bringup:main",
             "monitor = kick_ros.nodes.monitor_node:main",
             "recorder = kick_ros.nodes.recorder_node:main",
+            "motor_bridge = kick_ros.nodes.motor_bridge:main",
+            "emulated_rig = kick_ros.hardware.rig:main",
         ],
     },
 )

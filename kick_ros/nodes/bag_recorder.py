@@ -53,7 +53,8 @@ class RecordedTopic:
     qos: QoSProfile
 
 
-#: Every topic of shared/design/architecture.md, plus the simulator's markers.
+#: Every topic of shared/design/architecture.md, plus the simulator's markers and the
+#: monitor's budget numbers.
 CONTRACT_TOPICS: tuple[RecordedTopic, ...] = (
     RecordedTopic("/kick/plan", "trajectory_msgs/msg/JointTrajectory", JointTrajectory,
                   LATCHED_QOS),
@@ -74,6 +75,8 @@ CONTRACT_TOPICS: tuple[RecordedTopic, ...] = (
     RecordedTopic("/kick/timed_trajectory", "trajectory_msgs/msg/JointTrajectory",
                   JointTrajectory, COMMAND_QOS),
     RecordedTopic("/kick/monitor_heartbeat", "std_msgs/msg/Header", Header, COMMAND_QOS),
+    RecordedTopic("/monitor/budget", "std_msgs/msg/Float64MultiArray", Float64MultiArray,
+                  COMMAND_QOS),
 )
 
 
