@@ -148,6 +148,7 @@ class MonitorNode(ReleasingLifecycleNode):
         self.recorder: Recorder | None = None
         self.logic: MonitorLogic | None = None
         self.takeoff = TakeoffObserver()
+        self._plan_key: tuple | None = None
         self._throttle = ThrottledLog(self.get_logger())
         self._active = False
         self._entities: list[Any] = []
@@ -369,7 +370,13 @@ class MonitorNode(ReleasingLifecycleNode):
             [list(p.velocities) for p in msg.points], [list(p.effort) for p in msg.points],
             accelerations=[list(p.accelerations) for p in msg.points])
         if action.ok:
-            self.takeoff.reset()
+            # A new plan is a new kick; the same plan delivered again (latched, to a late
+            # joiner's path, or replayed from a bag mid-kick) must not wipe the take-off.
+            key = (tuple(times), tuple(tuple(p.effort) for p in msg.points),
+                   tuple(tuple(p.positions) for p in msg.points))
+            if key != self._plan_key:
+                self._plan_key = key
+                self.takeoff.reset()
             self.get_logger().info(f"{PLAN_TOPIC}: plan accepted ({action.detail})")
         else:
             self._report(action, PLAN_TOPIC, "arm will be refused")
