@@ -320,14 +320,26 @@ def test_stale_commands_cut_never_before_the_watchdog_timeout(rig_factory):
     rig = rig_factory(watchdog_timeout_s=timeout)
     # Steady-clock time of every publish on /effort_controller/commands by the monitor
     # (the real publisher still publishes: this only notes when).
+    # Each publish is noted with the monitor's own last steady-clock reading before it: on a
+    # loaded machine the callback can wait for the GIL (up to its 5 ms switch interval)
+    # between deciding on a command and publishing it, so the last good command's publish
+    # can be late by that much and its gap to the cut shorter than the timeout. The
+    # watchdog runs from the decision, and that is what is measured.
     published: list[tuple[float, tuple[float, ...]]] = []
     publisher = rig.monitor._cmd_pub
     real_publish = publisher.publish
+    logic = rig.monitor.logic
+    real_steady, readings = logic._steady, [0.0]
+
+    def noting_steady():
+        readings[0] = real_steady()
+        return readings[0]
 
     def noting_publish(msg):
-        published.append((time.monotonic(), tuple(msg.data)))
+        published.append((readings[0], tuple(msg.data)))
         real_publish(msg)
 
+    logic._steady = noting_steady
     publisher.publish = noting_publish
     rig.ready_and_arm()
     at_monitor, at_actuator, own_age_ms, stalled = [], [], [], 0
@@ -359,9 +371,9 @@ def test_stale_commands_cut_never_before_the_watchdog_timeout(rig_factory):
     # never before a whole timeout, on the monitor's own steady clock: from the reception of
     # the last valid command to the cut
     assert min(own_age_ms) >= 1e3 * timeout, own_age_ms
-    # the same seen from its publishes: the last good command is forwarded a callback's
-    # processing after its reception (measured up to 0.14 ms on a loaded machine)
-    assert min(at_monitor) >= timeout - 1e-3
+    # the same seen from what it published: from the decision to forward the last good
+    # command to the decision to send zeros (both the monitor's steady-clock readings)
+    assert min(at_monitor) >= timeout, at_monitor
     # Latency is a benchmark's figure (bench/watchdog_trials.py, docs/reliability.md): on
     # a loaded CI machine the timer is late by scheduling, so only a generous bound here;
     # the exact rule (cut at the first check at or after the deadline) is asserted with an

@@ -414,8 +414,7 @@ class MonitorNode(ReleasingLifecycleNode):
         """A request, on the intake's thread (under the lock). The executor sees a timer
         moved earlier from here (the budget check) only when it next waits: wake it."""
         self._on_request(msg)
-        timer = self._budget_timer
-        if timer is not None and not timer.is_canceled():
+        if self._budget_timer is not None and not _parked(self._budget_timer):
             self._wake_executor()
 
     @serialized
@@ -454,7 +453,7 @@ class MonitorNode(ReleasingLifecycleNode):
     @serialized
     def _on_budget_deadline(self) -> None:
         if self._budget_timer is not None:
-            self._budget_timer.cancel()                  # one-shot
+            _park(self._budget_timer)                    # one-shot
         self._on_check()
 
     def _schedule_budget_check(self) -> None:
@@ -466,8 +465,7 @@ class MonitorNode(ReleasingLifecycleNode):
             return
         delay = self.logic.budget_check_in()
         if delay is None or delay >= self.logic.limits.tick_period_s:
-            if not timer.is_canceled():
-                timer.cancel()
+            _park(timer)
             return
         # 1 us after the instant: the integral is then past the budget, not a rounding short.
         timer.timer_period_ns = max(1, math.ceil(delay * 1e9) + 1000)
@@ -561,17 +559,14 @@ class MonitorNode(ReleasingLifecycleNode):
         # is enough there, and leaves the cores to the nodes that run the kick
         period_ns = int(round(1e9 * (TIMED_CHECK_PERIOD_S if self.logic.execution is not None
                                      else self.logic.limits.tick_period_s)))
-        if self._check_timer.timer_period_ns != period_ns:
-            self._check_timer.timer_period_ns = period_ns
-            if armed:
+        if armed:
+            if _parked(self._check_timer) or self._check_timer.timer_period_ns != period_ns:
+                self._check_timer.timer_period_ns = period_ns
                 self._check_timer.reset()
-        if armed and self._check_timer.is_canceled():
-            self._check_timer.reset()
-        elif not armed and not self._check_timer.is_canceled():
-            self._check_timer.cancel()
-        if not armed and self._budget_timer is not None and \
-                not self._budget_timer.is_canceled():
-            self._budget_timer.cancel()
+        else:
+            _park(self._check_timer)
+            if self._budget_timer is not None:
+                _park(self._budget_timer)
 
     def _report(self, action: Action, source: str, consequence: str = "") -> None:
         assert action.reason is not None
@@ -632,6 +627,25 @@ class MonitorNode(ReleasingLifecycleNode):
         if intake is not None and intake.clock_ns is not None:
             return intake.clock_ns * 1e-9
         return self.get_clock().now().nanoseconds * 1e-9
+
+
+#: Period of a parked timer, ns: an hour, never reached while the node runs.
+_PARKED_NS = 3_600 * 10**9
+
+
+def _park(timer: Any) -> None:
+    """Stop a timer without cancelling it. rclpy 7.1.6 raises out of the executor's spin when
+    a timer found ready is cancelled before the executor calls it (ros2/rclpy#1485, fixed
+    after 7.1.6), and these timers are stopped from the request intake's thread and from
+    other callbacks. A parked timer still ready runs once more; its callbacks allow that."""
+    if timer.timer_period_ns != _PARKED_NS:
+        timer.timer_period_ns = _PARKED_NS
+        timer.reset()
+
+
+def _parked(timer: Any) -> bool:
+    """Whether a timer is stopped: parked, or created with ``autostart=False``."""
+    return timer.is_canceled() or timer.timer_period_ns == _PARKED_NS
 
 
 def _stamp_seconds(msg: Any) -> float:
