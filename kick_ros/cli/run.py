@@ -243,6 +243,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     rclpy.init(args=["kick_run"], context=context, signal_handler_options=SignalHandlerOptions.NO)
     stack: Stack | None = None
     t_wall = time.perf_counter()
+    switch_interval = sys.getswitchinterval()
     try:
         stack = Stack(context, optimizer=optimizer, monitor=monitor, sim=sim,
                       bag_path=bag_path)
@@ -253,6 +254,10 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
             executor.add_node(node)
         gc.collect()
         gc.freeze()  # a full collection later would pause the loop for 50-100 ms
+        # The executor, the monitor's request intake and the bag recorder's thread share
+        # one GIL here: hand it over every 0.5 ms, not every 5 ms, so that the recorder's
+        # thread keeps up with the kick (a kill then loses no more than the writer's bound).
+        sys.setswitchinterval(0.0005)
         t_kick = time.perf_counter()
         deadline = t_kick + timeout_s
         opt, sim_node = stack.optimizer, stack.sim
@@ -280,6 +285,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         executor.shutdown(timeout_sec=1.0)
     finally:
         gc.unfreeze()
+        sys.setswitchinterval(switch_interval)
         if stack is not None:
             stack.shutdown()
         rclpy.try_shutdown(context=context)

@@ -20,7 +20,7 @@ subscribes                         type                            notes
 Timed execution: ``~/execute`` arms and approves the timed plan of
 ``/kick/trajectory_request`` (its exact held J within the budget) and hands it to the
 actuators on ``/kick/timed_trajectory``, stamped with its start on the node clock; while
-armed the monitor sends ``/kick/monitor_heartbeat`` (std_msgs/Header) from a thread of its
+the timed plan is armed the monitor sends ``/kick/monitor_heartbeat`` (std_msgs/Header) from a thread of its
 own every ``heartbeat_period_s``, so that the actuators drop to zero when it goes silent.
 
 publishes ``/effort_controller/commands`` (std_msgs/Float64MultiArray, what the actuators
@@ -114,7 +114,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               "between valid /joint_states before the monitor stops (sends zeros, latches "
               "stale feedback)", "s", (1e-3, 60.0)),
     ParamSpec("heartbeat_period_s", 0.005, "steady-clock period of /kick/monitor_heartbeat "
-              "while armed (keep it well below the actuators' timeout)", "s", (1e-4, 1.0)),
+              "while a timed plan is armed (keep it well below the actuators' timeout)", "s", (1e-4, 1.0)),
 )
 _LIMIT_FIELDS = tuple(f.name for f in fields(MonitorLimits))
 
@@ -322,13 +322,17 @@ class MonitorNode(ReleasingLifecycleNode):
         self._active = False
 
     def _beat_loop(self) -> None:
-        """While armed, a heartbeat every heartbeat_period_s of steady time, from this
-        thread (not behind the executor's callbacks): the actuators' sign of life."""
+        """While a timed plan is armed, a heartbeat every heartbeat_period_s of steady time,
+        from this thread (not behind the executor's callbacks): the actuators' sign of life.
+        A streamed kick has its commands for that (and the actuators' command timeout); a
+        200 Hz publisher beside it only takes the GIL from the stream (lockstep kick run:
+        2.2 s against 2.7 s)."""
         while not self._beat_stop.wait(self._heartbeat_period):
             logic, pub = self.logic, self._beat_pub
             if logic is None or pub is None or not self.context.ok():
                 continue
-            if self._active and logic.state is MonitorState.ARMED:
+            if self._active and logic.state is MonitorState.ARMED and \
+                    logic.execution is not None:
                 try:
                     pub.publish(Header(stamp=self.get_clock().now().to_msg()))
                     self.heartbeats_sent += 1
