@@ -39,6 +39,12 @@ NODES = ("monitor", "sim_node", "optimizer")
 STOP_TIMEOUT_S = 5.0
 #: Wall time the optimiser gets to end its stream after the simulator stopped, s.
 STOP_GRACE_S = 2.0
+#: Topics the simulator and the monitor publish, which the recorder must be matched with
+#: before the optimiser starts the kick (at R 0.1, 330 ms of discovery lag lost 33 periods'
+#: /joint_states from one bag in 20).
+MATCH_FIRST = ("/joint_states", "/toe_force/wrench", "/clock", "/effort_controller/commands")
+#: Wall time the simulator and the monitor get to come up and match the recorder, s.
+MATCH_TIMEOUT_S = 60.0
 #: Wall time the last messages get to reach the recorder after the kick, s.
 SETTLE_S = 0.5
 _CONFIG = {"sim_node": ("robot.yaml", "sim_node.yaml"), "monitor": ("monitor.yaml",),
@@ -51,6 +57,24 @@ def _executable(name: str) -> str:
         raise RunError(f"kick run --realtime: executable {name} not found next to "
                        f"{sys.executable} (pip install the package with its extras)")
     return str(path)
+
+
+def _await_recorder(recorder: Any, executor: Any, children: "_Children") -> None:
+    """Wait until the recorder is matched with the simulator's and the monitor's topics."""
+    deadline = time.perf_counter() + MATCH_TIMEOUT_S
+    while True:
+        missing = recorder.unmatched(MATCH_FIRST)
+        if not missing:
+            return
+        dead = children.dead()
+        if dead:
+            name, code = dead[0]
+            raise RunError(f"{name} exited with code {code} while starting "
+                           f"({children.log_tail(name)})")
+        if time.perf_counter() > deadline:
+            raise RunError(f"the recorder found no publisher of {', '.join(missing)} within "
+                           f"{MATCH_TIMEOUT_S:g} s of starting sim_node and monitor")
+        executor.spin_once(timeout_sec=0.02)
 
 
 def node_command(name: str, override_file: Path) -> list[str]:
@@ -223,6 +247,8 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         for name in NODES:
+            if name == "optimizer":
+                _await_recorder(recorder, executor, children)
             children.start(name, commands[name])
         t_kick = time.perf_counter()
         deadline = t_kick + timeout_s

@@ -145,6 +145,12 @@ class BagRecorder:
         node.get_logger().info(f"recording {len(topics)} topics to {self.path} (log times: "
                                f"{'sim time' if self.timeline.sim_time else 'reception time'})")
 
+    def unmatched(self, topics: Sequence[str]) -> list[str]:
+        """Those of ``topics`` that no publisher is matched with yet (a recorder started
+        before its publishers would miss their first messages)."""
+        counts = {name: sub.get_publisher_count() for name, sub in self._subs}
+        return [t for t in topics if counts.get(t, 0) < 1]
+
     def _await_matches(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
         while True:
