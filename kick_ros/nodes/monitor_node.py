@@ -229,9 +229,10 @@ class MonitorNode(ReleasingLifecycleNode):
         assert self.logic is not None
         self._active = True
         self._publish_command((0.0, 0.0, 0.0))
-        # The check timer runs only while armed (an idle 1 kHz rclpy timer costs ~half a core).
-        self._check_timer = self.create_timer(self.logic.limits.tick_period_s, self._on_check,
-                                              clock=steady_clock(), autostart=False)
+        # The check runs only while armed, on the request intake's thread (its wait times out
+        # at each check): no executor wake-up per period, none between requests.
+        assert self._intake is not None
+        self._check_timer = self._intake.timer(self.logic.limits.tick_period_s, self._on_check)
         # One-shot check at the instant the held command spends the budget, when that comes
         # before the next periodic check; on the budget's clock (sim time under sim).
         budget_clock = (steady_clock() if self.logic.limits.budget_clock == "steady"
@@ -239,7 +240,7 @@ class MonitorNode(ReleasingLifecycleNode):
         self._budget_timer = self.create_timer(self.logic.limits.tick_period_s,
                                                self._on_budget_deadline, clock=budget_clock,
                                                autostart=False)
-        self._timers += [self._check_timer, self._budget_timer]
+        self._timers.append(self._budget_timer)
         self._start_recorder()
         self._beat_stop.clear()
         self._beat_thread = threading.Thread(target=self._beat_loop, name="monitor_heartbeat",
@@ -256,6 +257,8 @@ class MonitorNode(ReleasingLifecycleNode):
         self._stop_heartbeat()
         while len(self._timers) > 1:
             self.destroy_timer(self._timers.pop())
+        if self._check_timer is not None:
+            self._check_timer.cancel()
         self._check_timer = self._budget_timer = None
         self._stop_recorder()
         self.publish_diagnostics()

@@ -35,7 +35,7 @@ from .latency_histogram import LatencyHistogram
 from .sequence_gaps import SequenceGaps
 from .taking import clock_ns, never_called, private_node, take
 
-__all__ = ["INTAKE_DEPTH", "Intake", "serialized", "with_depth"]
+__all__ = ["INTAKE_DEPTH", "Intake", "IntakeTimer", "serialized", "with_depth"]
 
 #: History depth of an intake's subscription: 1 s of requests at 1 kHz; a burst queues
 #: there instead of overwriting what the thread has not taken yet.
@@ -62,6 +62,53 @@ def with_depth(qos: QoSProfile, depth: int = INTAKE_DEPTH) -> QoSProfile:
     """``qos`` with a KEEP_LAST history of ``depth`` (reliability, durability kept)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
                       reliability=qos.reliability, durability=qos.durability)
+
+
+class IntakeTimer:
+    """A periodic call on an :class:`Intake`'s thread, under its lock: the interface of an
+    rclpy timer (``timer_period_ns``, ``reset``, ``cancel``, ``is_canceled``), created
+    cancelled. The intake's wait times out at the next call, so a 1 kHz check costs no
+    executor wake-ups (each one rebuilds the executor's whole wait set, ~0.3 ms of the GIL
+    that the intake's requests then wait for)."""
+
+    def __init__(self, intake: "Intake", period_s: float, callback: Callable[[], None]) -> None:
+        self._intake = intake
+        self._callback = callback
+        self._period_ns = max(1, int(round(period_s * 1e9)))
+        self._due_ns: int | None = None
+
+    @property
+    def timer_period_ns(self) -> int:
+        return self._period_ns
+
+    @timer_period_ns.setter
+    def timer_period_ns(self, value: int) -> None:
+        self._period_ns = max(1, int(value))
+
+    def reset(self) -> None:
+        """The next call one period from now."""
+        self._due_ns = time.monotonic_ns() + self._period_ns
+        self._intake._poke()
+
+    def cancel(self) -> None:
+        self._due_ns = None
+
+    def is_canceled(self) -> bool:
+        return self._due_ns is None
+
+    def _until_due_ns(self, now_ns: int) -> int | None:
+        due = self._due_ns
+        return None if due is None else max(0, due - now_ns)
+
+    def _fire_if_due(self, now_ns: int) -> None:
+        due = self._due_ns
+        if due is None or now_ns < due:
+            return
+        # the next call one period after this one's due time; after a stall, one period
+        # from now (as rcl skips the calls a late timer missed)
+        nxt = due + self._period_ns
+        self._due_ns = nxt if nxt > now_ns else now_ns + self._period_ns
+        self._callback()
 
 
 class Intake:
@@ -102,8 +149,23 @@ class Intake:
         self.clock_ns: int | None = None
         self._clock_sub = None if clock_topic is None else self._node.create_subscription(
             Clock, clock_topic, never_called, _CLOCK_QOS, raw=True)
+        self._timers: list[IntakeTimer] = []
         self._thread = threading.Thread(target=self._run, name=f"intake{topic}", daemon=True)
         self._thread.start()
+
+    def timer(self, period_s: float, callback: Callable[[], None]) -> IntakeTimer:
+        """A periodic ``callback`` on this thread, under ``lock`` (cancelled until reset)."""
+        timer = IntakeTimer(self, period_s, callback)
+        self._timers.append(timer)
+        return timer
+
+    def _poke(self) -> None:
+        """Wake the thread to recompute its wait (not needed from the thread itself)."""
+        if threading.current_thread() is not self._thread and not self._stop.is_set():
+            try:
+                self._wake.trigger()
+            except Exception:  # noqa: BLE001  (torn down: the thread is ending)
+                pass
 
     def publisher_count(self) -> int:
         """Writers matched with the intake's subscription."""
@@ -135,14 +197,29 @@ class Intake:
                     for sub in subs:
                         wait_set.add_subscription(sub.handle)
                     wait_set.add_guard_condition(self._wake.handle)
-                    wait_set.wait(_WAIT_NS)
+                    wait_set.wait(self._wait_ns())
                     if self._stop.is_set():
                         break
                     self._drain()
+                    self._fire_timers()
         except BaseException as exc:  # noqa: BLE001  (reported by the owner; zeros are its job)
             self.error = exc
             if not self._stop.is_set() and context.ok():
                 self._node.get_logger().error(f"{self.topic} intake stopped: {exc!r}")
+
+    def _wait_ns(self) -> int:
+        now = time.monotonic_ns()
+        waits = [w for w in (t._until_due_ns(now) for t in self._timers) if w is not None]
+        return min([_WAIT_NS, *waits])
+
+    def _fire_timers(self) -> None:
+        if not self._timers:
+            return
+        now = time.monotonic_ns()
+        for timer in self._timers:
+            if timer._until_due_ns(now) == 0:
+                with self._lock:
+                    timer._fire_if_due(now)
 
     def _drain_clock(self) -> None:
         while self._clock_sub is not None:
