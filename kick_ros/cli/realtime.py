@@ -39,10 +39,13 @@ NODES = ("monitor", "sim_node", "optimizer")
 STOP_TIMEOUT_S = 5.0
 #: Wall time the optimiser gets to end its stream after the simulator stopped, s.
 STOP_GRACE_S = 2.0
-#: Topics the simulator and the monitor publish, which the recorder must be matched with
-#: before the optimiser starts the kick (at R 0.1, 330 ms of discovery lag lost 33 periods'
-#: /joint_states from one bag in 20).
-MATCH_FIRST = ("/joint_states", "/toe_force/wrench", "/clock", "/effort_controller/commands")
+#: The simulator's topics, which the recorder must have received a message of (the held
+#: state it republishes before the kick) before the optimiser starts the kick: a reader
+#: matched with a writer may not yet be matched by it, and a volatile writer sends nothing
+#: to a reader it has not matched (one bag in 20 lacked the kick's first 5 to 101 periods).
+RECEIVE_FIRST = ("/joint_states", "/toe_force/wrench", "/clock")
+#: The monitor's output, which it publishes only on change: matched is what can be waited for.
+MATCH_FIRST = ("/effort_controller/commands",)
 #: Wall time the simulator and the monitor get to come up and match the recorder, s.
 MATCH_TIMEOUT_S = 60.0
 #: Wall time the last messages get to reach the recorder after the kick, s.
@@ -60,10 +63,11 @@ def _executable(name: str) -> str:
 
 
 def _await_recorder(recorder: Any, executor: Any, children: "_Children") -> None:
-    """Wait until the recorder is matched with the simulator's and the monitor's topics."""
+    """Wait until the recorder has the simulator's topics and is matched with the monitor's."""
     deadline = time.perf_counter() + MATCH_TIMEOUT_S
     while True:
-        missing = recorder.unmatched(MATCH_FIRST)
+        missing = [t for t in RECEIVE_FIRST if recorder.counts.get(t, 0) < 1]
+        missing += recorder.unmatched(MATCH_FIRST)
         if not missing:
             return
         dead = children.dead()
@@ -72,7 +76,7 @@ def _await_recorder(recorder: Any, executor: Any, children: "_Children") -> None
             raise RunError(f"{name} exited with code {code} while starting "
                            f"({children.log_tail(name)})")
         if time.perf_counter() > deadline:
-            raise RunError(f"the recorder found no publisher of {', '.join(missing)} within "
+            raise RunError(f"the recorder received nothing from {', '.join(missing)} within "
                            f"{MATCH_TIMEOUT_S:g} s of starting sim_node and monitor")
         executor.spin_once(timeout_sec=0.02)
 
