@@ -85,8 +85,10 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 TICK_S = 0.001
 #: Wall time one tick may spend integrating while running free, s (> TICK_S).
 FREE_RUN_BUDGET_S = 0.004
-#: Longest sleep of the real-time stepping thread, s (it polls its messages at least this often).
-LOOP_POLL_S = 0.001
+#: Longest wait of the real-time stepping thread when no period is due, s: its actuator
+#: inputs wake it at once (an rcl wait on their subscriptions); the wait ends this often so
+#: that the timeouts are checked and a stop is seen.
+LOOP_POLL_S = 0.01
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("autostart", True, "configure and activate on start; false waits for lifecycle "
@@ -409,30 +411,44 @@ class SimNode(ReleasingLifecycleNode):
 
     def _run_loop(self) -> None:
         """Real time: take the actuator inputs, check the timeouts, integrate the periods
-        that are due, sleep until the next one (at most LOOP_POLL_S); nothing else runs on
-        this thread, so a period is not held up behind other callbacks."""
+        that are due, then wait in rcl on the inputs until the next period (at most
+        LOOP_POLL_S); nothing else runs on this thread, so a period is not held up behind
+        other callbacks, and a held or stopped simulator does not poll."""
+        import contextlib
+
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        takes = list(self._takes)
+        wait_set = _rclpy.WaitSet(len(takes), 0, 0, 0, 0, 0, self.context.handle)
         try:
-            while not self._loop_stop.is_set() and self.context.ok():
-                with self._lock:
-                    now = time.monotonic()
-                    for sub, callback in self._takes:
-                        while True:
-                            with sub.handle:
+            with contextlib.ExitStack() as handles:
+                for sub, _ in takes:
+                    handles.enter_context(sub.handle)
+                while not self._loop_stop.is_set() and self.context.ok():
+                    with self._lock:
+                        now = time.monotonic()
+                        for sub, callback in takes:
+                            while True:
                                 got = sub.handle.take_message(sub.msg_type, False)
-                            if got is None:
-                                break
-                            callback(got[0])
-                    if self._active and self.schedule is not None:
-                        self._check_timeouts(now)
-                        n = self.schedule.on_tick(time.monotonic())
-                        if n:
-                            self._step(n)
-                        due = self.schedule.next_due_s()
-                    else:
-                        due = None
-                wait = LOOP_POLL_S if due is None else due - time.monotonic()
-                if wait > 0.0:
-                    time.sleep(min(wait, LOOP_POLL_S))
+                                if got is None:
+                                    break
+                                callback(got[0])
+                        if self._active and self.schedule is not None:
+                            self._check_timeouts(now)
+                            n = self.schedule.on_tick(time.monotonic())
+                            if n:
+                                self._step(n)
+                            due = self.schedule.next_due_s()
+                        else:
+                            due = None
+                    wait = LOOP_POLL_S if due is None else min(due - time.monotonic(),
+                                                               LOOP_POLL_S)
+                    if wait > 0.0:
+                        # sleep in rcl's wait on the inputs: a command or a plan wakes it
+                        wait_set.clear_entities()
+                        for sub, _ in takes:
+                            wait_set.add_subscription(sub.handle)
+                        wait_set.wait(int(wait * 1e9))
         except Exception as exc:  # noqa: BLE001  (reported; the timers keep the node visible)
             if self.context.ok():
                 self.get_logger().error(f"stepping thread stopped: {exc!r}")
