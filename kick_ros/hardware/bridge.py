@@ -10,8 +10,8 @@
   replies, the rail encoder, the toe force sensor), check that every motor still answers,
   ask the :class:`CommandSource` for the joint torques, clamp each to the motor's
   ``torque_limit_nm`` and send one pure-torque command (kp = kd = 0) per motor;
-* faults (a motor silent for ``reply_timeout_s``, the source's command timeout, an
-  e-stop, a bus error): zero torque to every motor still answering, then ``exit motor
+* faults (a motor silent for ``reply_timeout_s``, the source's command or heartbeat
+  timeout, an e-stop, a bus error): zero torque to every motor still answering, then ``exit motor
   mode`` to all, latched until the next :meth:`activate`. :meth:`deactivate` does the
   same without a fault.
 
@@ -19,12 +19,14 @@ Frames that do not fit the protocol (wrong length, unknown id, error and remote 
 are counted per reason and never applied. On a multicast bus the bridge also hears its
 own commands (frames of 8 bytes on a motor's id): counted apart, as ``echoes``.
 
-:class:`CommandSource` is the one thing that decides the torque of a period: today
+:class:`CommandSource` is the one thing that decides the torque of a period:
 :class:`HeldCommand` (the latest ``/effort_controller/commands`` held, as ros2_control's
 ``JointGroupEffortController`` holds it, plus the actuator side's own command timeout,
-:class:`kick_ros.nodes.sim_logic.CommandTimeout`). Anything with ``torque(now_s)`` and
-``timed_out`` can replace it (e.g. an executor of the approved plan by the actuator's
-clock).
+:class:`kick_ros.nodes.sim_logic.CommandTimeout`), or
+:class:`kick_ros.hardware.timed_command.TimedCommand` (that, and the monitor's timed plan
+executed by the actuator clock, as ``sim_node`` executes it). Anything with
+``torque(now_s)`` and ``timed_out`` (optionally ``timeout_reason``, a
+:class:`BridgeFault` value, and ``timeout_detail``) can stand there.
 """
 from __future__ import annotations
 
@@ -121,6 +123,7 @@ class BridgeFault(str, Enum):
 
     MOTOR_SILENT = "motor not answering"
     COMMAND_TIMEOUT = "command timeout"
+    HEARTBEAT_TIMEOUT = "heartbeat timeout"
     ESTOP = "e-stop"
     BUS_ERROR = "bus error"
     BAD_COMMAND = "bad command"
@@ -400,8 +403,12 @@ class BridgeCore:
                 return False
             tau = self.source.torque(now)
             if self.source.timed_out:
-                self._stop(BridgeFault.COMMAND_TIMEOUT, "no command for more than "
-                           f"{getattr(self.source, 'timeout_s', 0.0) * 1e3:g} ms")
+                reason = BridgeFault(getattr(self.source, "timeout_reason",
+                                             BridgeFault.COMMAND_TIMEOUT.value))
+                detail = getattr(self.source, "timeout_detail", None) or (
+                    f"no command for more than {getattr(self.source, 'timeout_s', 0.0) * 1e3:g}"
+                    " ms")
+                self._stop(reason, detail)
                 return False
             try:
                 values = [float(v) for v in tau]

@@ -1,7 +1,11 @@
 """``motor_bridge``: the leg's CAN motor drivers on the wire contract (lifecycle node).
 
-Takes the monitor's output exactly as ``sim_node`` does (``/effort_controller/commands``,
-held, with the actuator side's own command timeout) and publishes what
+Takes the monitor's output exactly as ``sim_node`` does: ``/effort_controller/commands``
+held, with the actuator side's own command timeout, and the approved plan on
+``/kick/timed_trajectory`` executed by the node clock (the clock the monitor stamps it on),
+period by period, alive while ``/kick/monitor_heartbeat`` comes
+(:class:`kick_ros.hardware.timed_command.TimedCommand`, the executor ``sim_node`` runs). It
+publishes what
 ``joint_state_broadcaster`` and a ``force_torque_sensor_broadcaster`` named ``toe_force``
 would, from three MIT-mode motors (mini-cheetah drivers, CubeMars AK series) on python-can
 buses described in ``config/motors.yaml``. The logic is
@@ -13,6 +17,9 @@ commands, services and diagnostics.
 topic                              type                            notes
 =================================  ==============================  ===========================
 sub ``/effort_controller/commands`` std_msgs/Float64MultiArray     [ankle, knee, hip] N m
+sub ``/kick/timed_trajectory``     trajectory_msgs/JointTrajectory the monitor's approved plan,
+                                                                   executed by the node clock
+sub ``/kick/monitor_heartbeat``    std_msgs/Header                 the monitor is alive
 sub ``/diagnostics``               diagnostic_msgs/DiagnosticArray the monitor's e-stop
 sub ``rail_topic`` (topic source)  sensor_msgs/JointState          joint ``rail``, m, m/s
 sub ``toe_force_topic`` (topic)    geometry_msgs/WrenchStamped     frame ``toe_force_frame``
@@ -36,17 +43,19 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray, Header, String
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import HardwareConfigError, HardwareError, KickError, ParameterError
-from ..hardware.bridge import BridgeCore, HeldCommand
+from ..hardware.bridge import BridgeCore
+from ..hardware.timed_command import TimedCommand
 from ..hardware.motors import BusConfig, HardwareConfig
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
                      ReleasingLifecycleNode, ThrottledLog, declare_parameters,
                      diagnostic_array, diagnostic_status, read_parameters, run_node,
                      status_values)
-from .messages import joint_state_msg, wrench_msg
+from .messages import held_profile_from_msg, joint_state_msg, wrench_msg
 from .sim_logic import check_command
 
 __all__ = ["PARAMS", "MotorBridgeNode", "main", "toe_force_in_wall"]
@@ -54,6 +63,8 @@ __all__ = ["PARAMS", "MotorBridgeNode", "main", "toe_force_in_wall"]
 NODE_NAME = "motor_bridge"
 DIAGNOSTIC_NAME = "kick_ros/motor_bridge"
 COMMAND_TOPIC = "/effort_controller/commands"
+TIMED_TOPIC = "/kick/timed_trajectory"
+HEARTBEAT_TOPIC = "/kick/monitor_heartbeat"
 JOINT_STATE_TOPIC = "/joint_states"
 WRENCH_TOPIC = "/toe_force/wrench"
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -77,6 +88,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("command_timeout_s", 0.05, "steady-clock time without a command after which a "
               "held non-zero torque is dropped: zero torque, exit motor mode, latched fault "
               "(JointGroupEffortController alone would hold it forever)", "s", (0.001, 10.0)),
+    ParamSpec("heartbeat_timeout_s", 0.2, "during a timed plan (/kick/timed_trajectory), "
+              "steady-clock time without a heartbeat from the monitor after which the plan is "
+              "cancelled: zero torque, exit motor mode, latched fault (as the command "
+              "timeout); 0 = never", "s", (0.0, 10.0)),
     ParamSpec("reply_timeout_s", 0.02, "a motor whose last reply is older than this is a "
               "fault: zero torque to the others, exit motor mode, latched", "s",
               (0.001, 10.0)),
@@ -142,7 +157,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         self._param_errors = declare_parameters(self, PARAMS)
         self._throttle = ThrottledLog(self.get_logger())
         self.core: BridgeCore | None = None
-        self.source: HeldCommand | None = None
+        self.source: TimedCommand | None = None
         self._pubs: dict[str, Any] = {}
         self._entities: list[Any] = []
         self._timers: list[Any] = []
@@ -151,6 +166,8 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         self._fault_reported = False
         self.commands_received = 0
         self.commands_rejected: dict[str, int] = {}
+        self.timed_received = 0
+        self.timed_rejected: dict[str, int] = {}
         self.sensor_rejected: dict[str, int] = {}
         self.states_published = 0
         self.stale_periods = 0
@@ -213,6 +230,8 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         self._entities = [
             self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
                                      COMMAND_QOS),
+            self.create_subscription(JointTrajectory, TIMED_TOPIC, self._on_timed, COMMAND_QOS),
+            self.create_subscription(Header, HEARTBEAT_TOPIC, self._on_heartbeat, COMMAND_QOS),
             self.create_service(Trigger, "~/estop", self._srv_estop),
         ]
         if v["watch_monitor_estop"]:
@@ -227,16 +246,20 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         motors = ", ".join(f"{m.joint} id {m.can_id} on {m.bus.interface}:{m.bus.channel}"
                            for m in config.motors)
         self.get_logger().info(f"configured: {motors}; {v['control_rate_hz']:g} Hz, command "
-                               f"timeout {v['command_timeout_s'] * 1e3:g} ms")
+                               f"timeout {v['command_timeout_s'] * 1e3:g} ms, heartbeat "
+                               f"timeout {v['heartbeat_timeout_s'] * 1e3:g} ms")
         return TransitionCallbackReturn.SUCCESS
 
-    def _make_source(self, values: dict[str, Any]) -> HeldCommand:
-        """The command source of every control period: the latest command held, with the
-        bridge's own timeout. The one place to put another
-        :class:`~kick_ros.hardware.bridge.CommandSource` (an executor of the approved plan
-        by this clock): it needs ``torque(now_s)``, ``timed_out`` and, for
-        ``/effort_controller/commands``, ``on_command(tau, now_s)``."""
-        return HeldCommand(values["command_timeout_s"])
+    def _make_source(self, values: dict[str, Any]) -> TimedCommand:
+        """The command source of every control period: the latest command held with the
+        bridge's own timeout, or the monitor's timed plan by the node clock (the clock it
+        is stamped on), alive while its heartbeat comes. The one place to put another
+        :class:`~kick_ros.hardware.bridge.CommandSource`."""
+        clock = self.get_clock()
+        return TimedCommand(command_timeout_s=values["command_timeout_s"],
+                            heartbeat_timeout_s=values["heartbeat_timeout_s"],
+                            period_s=1.0 / values["control_rate_hz"],
+                            actuator_clock=lambda: clock.now().nanoseconds * 1e-9)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Enter motor mode on every motor (each must answer), start the control thread."""
@@ -378,6 +401,41 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             return
         self.source.on_command(tau, time.monotonic())
 
+    def _on_timed(self, msg: JointTrajectory) -> None:
+        """The monitor's approved plan: execute it by the node clock from its stamp (no
+        stamp: from now); no points = cancel."""
+        if self.source is None:
+            return
+        self.timed_received += 1
+        if self.core is None or not self.core.active:
+            self._reject(self.timed_rejected, "inactive",
+                         f"{TIMED_TOPIC}: rejected: the bridge is not active"
+                         + (f" (fault: {self.core.fault[0].value})"
+                            if self.core is not None and self.core.fault else ""))
+            return
+        if not msg.points:
+            if self.source.cancel("cancelled by the monitor"):
+                self.get_logger().info(f"{TIMED_TOPIC}: plan cancelled, zero torque")
+                self.publish_diagnostics()
+            return
+        now_act = self.get_clock().now().nanoseconds * 1e-9
+        start = None if (msg.header.stamp.sec or msg.header.stamp.nanosec) else now_act
+        try:
+            profile = held_profile_from_msg(msg, start_s=start)
+        except KickError as exc:
+            self._reject(self.timed_rejected, "bad plan", f"{TIMED_TOPIC}: rejected: {exc}")
+            return
+        self.source.load(profile, time.monotonic())
+        self.get_logger().info(
+            f"{TIMED_TOPIC}: executing {len(msg.points)} points from {profile.start_s:.6f} s "
+            f"to {profile.end_s:.6f} s of the node clock (now {now_act:.6f} s, "
+            f"{1e3 * (profile.start_s - now_act):+.3f} ms to the start)")
+        self.publish_diagnostics()
+
+    def _on_heartbeat(self, msg: Header) -> None:
+        if self.source is not None:
+            self.source.heartbeat(time.monotonic())
+
     def _on_rail(self, msg: JointState) -> None:
         try:
             i = list(msg.name).index("rail")
@@ -456,6 +514,9 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             "command_timeouts": self.source.timeouts if self.source else 0,
             "commands_received": self.commands_received,
             "commands_rejected": sum(self.commands_rejected.values()),
+            "timed_received": self.timed_received,
+            "timed_rejected": sum(self.timed_rejected.values()),
+            **(self.source.status() if self.source else {}),
             "frames_rejected": sum(core.counters.rejected.values()),
             "own_command_echoes": core.counters.echoes,
             "backlog_periods": core.counters.backlogs,
@@ -466,6 +527,8 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         }
         for reason, n in sorted(self.commands_rejected.items()):
             values[f"command rejected: {reason}"] = n
+        for reason, n in sorted(self.timed_rejected.items()):
+            values[f"timed plan rejected: {reason}"] = n
         for reason, n in sorted(core.counters.rejected.items()):
             values[f"frame rejected: {reason}"] = n
         for reason, n in sorted(self.sensor_rejected.items()):
@@ -496,6 +559,9 @@ class MotorBridgeNode(ReleasingLifecycleNode):
                 "fault": None if core is None or core.fault is None else
                 f"{core.fault[0].value}: {core.fault[1]}",
                 "commands_received": self.commands_received,
+                "timed_received": self.timed_received,
+                "timed_rejected": dict(self.timed_rejected),
+                **({} if self.source is None else self.source.status()),
                 "frames_rejected": {} if core is None else dict(core.counters.rejected),
                 "states_published": self.states_published}
 

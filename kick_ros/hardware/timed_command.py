@@ -1,0 +1,154 @@
+"""The motor bridge's command source with time-stamped execution, as ``sim_node`` has it.
+
+:class:`TimedCommand` is a :class:`~kick_ros.hardware.bridge.CommandSource` that answers
+each control period from one of two inputs, by the same rules as ``sim_node``:
+
+* the monitor's approved plan (``/kick/timed_trajectory``), a
+  :class:`~kick_ros.actuator.HeldProfile` stamped with its start on the actuators' clock,
+  applied by :class:`~kick_ros.actuator.TimedTorqueExecutor`: the period ``[t0, t0 +
+  period)`` of the actuator clock gets the plan's mean torque over it, zero before the
+  start and after the end; a late plan skips (and counts) what has passed, it never
+  shifts a torque in time;
+* the latest ``/effort_controller/commands`` command, held, with the bridge's own
+  command timeout (:class:`~kick_ros.hardware.bridge.HeldCommand`): a command cancels a
+  plan and takes over, as a direct command does in ``sim_node``.
+
+An empty plan cancels (zero torque held). While a plan is loaded and not over, the
+monitor's heartbeat (``/kick/monitor_heartbeat``) must come every ``heartbeat_timeout_s``
+of steady time; when it goes stale the plan is cancelled and :attr:`TimedCommand.timed_out`
+becomes true with :attr:`TimedCommand.timeout_reason` ``"heartbeat timeout"``: the bridge
+then does what it does on its command timeout (zero torque, exit motor mode, latched
+fault), since both mean the monitor has gone silent with torque on.
+
+Clocks (seconds): ``now_s`` arguments are the steady clock (timeouts, heartbeats); the
+actuator clock, on which plans are stamped, is injected (the node clock on the leg, the
+virtual clock in :func:`kick_ros.hardware.virtual_kick.virtual_kick`).
+"""
+from __future__ import annotations
+
+import threading
+from typing import Any, Callable, Sequence
+
+from ..actuator import ExecutionState, HeldProfile, TimedTorqueExecutor
+from .bridge import HeldCommand
+
+__all__ = ["TimedCommand"]
+
+ZERO3 = (0.0, 0.0, 0.0)
+
+
+class TimedCommand:
+    """Timed plans and held commands (see the module docstring). Thread-safe: inputs come
+    from the executor's callbacks, the torque is read by the control thread.
+
+    Args:
+        command_timeout_s: silence after which a held non-zero command is dropped, s.
+        heartbeat_timeout_s: steady-clock silence of the monitor during a plan after which
+            the plan is cancelled and the source times out, s (0 = never).
+        period_s: the control period, s: each call of :meth:`torque` answers for ``[t0, t0
+            + period_s)`` of the actuator clock.
+        actuator_clock: the actuator clock now, s (the clock plans are stamped on).
+    """
+
+    def __init__(self, *, command_timeout_s: float, heartbeat_timeout_s: float,
+                 period_s: float, actuator_clock: Callable[[], float]) -> None:
+        self.held = HeldCommand(command_timeout_s)
+        self.executor = TimedTorqueExecutor(heartbeat_timeout_s=heartbeat_timeout_s)
+        self.period_s = float(period_s)
+        self._actuator_clock = actuator_clock
+        self._lock = threading.Lock()
+        self._heartbeat_out = False
+        self.heartbeats = 0
+        self.last_tau: tuple[float, float, float] = ZERO3
+
+    # ---------------------------------------------------------------- the source
+    @property
+    def timeout_s(self) -> float:
+        """The command timeout, s."""
+        return self.held.timeout_s
+
+    @property
+    def timeouts(self) -> int:
+        """How many times the command timeout has dropped a command."""
+        return self.held.timeouts
+
+    @property
+    def timed_out(self) -> bool:
+        """The held command was dropped for silence, or the heartbeat went stale during a
+        plan (until the next input)."""
+        return self.held.timed_out or self._heartbeat_out
+
+    @property
+    def timeout_reason(self) -> str:
+        """Which timeout: ``"heartbeat timeout"`` or ``"command timeout"``."""
+        return "heartbeat timeout" if self._heartbeat_out else "command timeout"
+
+    @property
+    def timeout_detail(self) -> str:
+        """What the timeout was, for the fault's text."""
+        if self._heartbeat_out:
+            return self.executor.cancel_reason
+        return f"no command for more than {self.held.timeout_s * 1e3:g} ms"
+
+    def torque(self, now_s: float) -> tuple[float, float, float]:
+        """The torque of the period starting now (steady ``now_s``), N m."""
+        with self._lock:
+            if self.executor.check(now_s):
+                self._heartbeat_out = True
+            if self.executor.holding:
+                t0 = self._actuator_clock()
+                tau = self.executor.torque(t0, t0 + self.period_s)
+                assert tau is not None
+            else:
+                tau = self.held.torque(now_s)
+            self.last_tau = tau
+            return tau
+
+    def clear(self) -> None:
+        """Zero torque, no plan, nothing to time out (activation)."""
+        with self._lock:
+            self.held.clear()
+            self.executor.release()
+            self._heartbeat_out = False
+
+    # ---------------------------------------------------------------- inputs
+    def on_command(self, tau: Sequence[float], now_s: float) -> None:
+        """A valid direct command ``[ankle, knee, hip]`` (N m) at steady ``now_s``: it
+        cancels a plan and is held."""
+        with self._lock:
+            self.executor.release()
+            self._heartbeat_out = False
+            self.held.on_command(tau, now_s)
+
+    def load(self, profile: HeldProfile, now_s: float) -> None:
+        """Execute ``profile`` by the actuator clock (replacing any other); zero torque held
+        until its start."""
+        with self._lock:
+            self.held.clear()
+            self._heartbeat_out = False
+            self.executor.load(profile, now_s)
+
+    def cancel(self, reason: str) -> bool:
+        """Stop a loaded plan, zero torque held; False if none was running."""
+        with self._lock:
+            return self.executor.cancel(reason)
+
+    def heartbeat(self, now_s: float) -> None:
+        """The monitor is alive at steady ``now_s``."""
+        with self._lock:
+            self.heartbeats += 1
+            self.executor.heartbeat(now_s)
+
+    # ---------------------------------------------------------------- state
+    @property
+    def state(self) -> ExecutionState:
+        """The executor's state (IDLE: the held command applies)."""
+        return self.executor.state
+
+    def status(self) -> dict[str, Any]:
+        """Diagnostic values (units in the keys)."""
+        with self._lock:
+            out: dict[str, Any] = dict(self.executor.status())
+            out.update(heartbeat_timeout_s=self.executor.heartbeat_timeout_s,
+                       heartbeats=self.heartbeats)
+            return out

@@ -1,0 +1,306 @@
+"""motor_bridge executes the monitor's timed plan as sim_node does, over real DDS, against
+the emulated rig on python-can's virtual bus (both in this process): each period gets the
+plan's torque at its time on the node clock (zero before the start and after the end), an
+empty plan and a direct command cancel to zero, a heartbeat that goes stale stops the
+motors (zero, exit motor mode, latched fault), and a malformed plan is counted, never
+applied. Each test has its own rclpy Context on this module's ROS_DOMAIN_ID and its own CAN
+channel; waits are hang guards, not timing claims."""
+from __future__ import annotations
+
+import itertools
+import os
+import threading
+import time
+from typing import Any, Callable
+
+import numpy as np
+import pytest
+
+DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 4
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+import can  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_msgs.msg import Float64MultiArray, Header  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from kick_ros.hardware.motors import BusConfig, load_motors  # noqa: E402
+from kick_ros.hardware.protocol import (EXIT_MOTOR_MODE, decode_command,  # noqa: E402
+                                       encode_command, special_frame)
+from kick_ros.hardware.rig import EmulatedRig  # noqa: E402
+from kick_ros.hardware.timed_command import TimedCommand  # noqa: E402
+from kick_ros.nodes.common import COMMAND_QOS  # noqa: E402
+from kick_ros.nodes.messages import held_trajectory_msg  # noqa: E402
+from kick_ros.nodes.motor_bridge import MotorBridgeNode  # noqa: E402
+
+WAIT = 20.0
+PERIOD_S = 0.001
+_channels = itertools.count()
+CFG = load_motors("config/motors.yaml")
+
+
+def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.002)
+    pytest.fail(f"timed out after {timeout} s waiting for {what}")
+
+
+class RecordingBridge(MotorBridgeNode):
+    """The bridge with its command source wrapped (the node's source seam): every period's
+    actuator-clock start and the torque the source gave for it."""
+
+    def _make_source(self, values: dict[str, Any]) -> TimedCommand:
+        source = super()._make_source(values)
+        clock = source._actuator_clock
+        self.periods: list[tuple[float, tuple[float, float, float]]] = []
+        starts: list[float] = []
+
+        def actuator_clock() -> float:
+            t = clock()
+            starts.append(t)
+            return t
+        source._actuator_clock = actuator_clock
+        inner = source.torque
+
+        def torque(now_s: float) -> tuple[float, float, float]:
+            n = len(starts)
+            tau = inner(now_s)
+            if len(starts) > n:  # the executor asked the clock: a timed period
+                self.periods.append((starts[-1], tau))
+            return tau
+        source.torque = torque  # type: ignore[method-assign]
+        return source
+
+
+class Stand:
+    """The bridge node, the rig in a thread, and a monitor stand-in publishing plans."""
+
+    def __init__(self, **overrides: Any) -> None:
+        self.channel = f"test_bridge_timed_{os.getpid()}_{next(_channels)}"
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
+        params = {"can_interface": "virtual", "can_channel": self.channel,
+                  "reply_timeout_s": 2.0, "activate_timeout_s": 2.0,
+                  "command_timeout_s": 0.5, "heartbeat_timeout_s": 0.3,
+                  "diagnostics_rate_hz": 20.0, "autostart": False}
+        params.update(overrides)
+        self.bridge = RecordingBridge(context=self.ctx, parameter_overrides=[
+            Parameter(k, value=v) for k, v in params.items()])
+        self.node = Node("monitor", context=self.ctx)
+        self.timed = self.node.create_publisher(JointTrajectory, "/kick/timed_trajectory",
+                                                COMMAND_QOS)
+        self.beat = self.node.create_publisher(Header, "/kick/monitor_heartbeat", COMMAND_QOS)
+        self.cmd = self.node.create_publisher(Float64MultiArray, "/effort_controller/commands",
+                                              COMMAND_QOS)
+        self.rig_bus = can.Bus(interface="virtual", channel=self.channel)
+        self.spy = can.Bus(interface="virtual", channel=self.channel)
+        self.rig = EmulatedRig(CFG.with_bus(BusConfig("virtual", self.channel)), self.rig_bus,
+                               phi0=[1.2, -0.6, 0.6], motor_timeout_s=0.0, horizon_s=5.0)
+        self.stop = threading.Event()
+        self.beating = threading.Event()
+        self.threads = [threading.Thread(target=self.rig.run, args=(self.stop,), daemon=True),
+                        threading.Thread(target=self._beat_loop, daemon=True)]
+        self.executors = []
+        for n in (self.bridge, self.node):
+            ex = SingleThreadedExecutor(context=self.ctx)
+            ex.add_node(n)
+            self.executors.append(ex)
+            self.threads.append(threading.Thread(target=ex.spin, daemon=True))
+        for th in self.threads:
+            th.start()
+        assert self.bridge.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert self.bridge.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        for pub in (self.timed, self.beat, self.cmd):
+            wait_for(lambda: pub.get_subscription_count() >= 1, "discovery of the bridge")
+
+    def _beat_loop(self) -> None:
+        while not self.stop.is_set():
+            if self.beating.is_set():
+                self.beat.publish(Header())
+            time.sleep(0.005)
+
+    def now_ns(self) -> int:
+        return self.bridge.get_clock().now().nanoseconds
+
+    def rig_torque(self) -> tuple[float, ...]:
+        """The joint torques the emulated drivers apply now (their last command's t_ff)."""
+        out = []
+        for m in CFG.motors:
+            cmd = self.rig.motors[m.can_id].command
+            out.append(0.0 if cmd is None else m.joint_torque(cmd.t_ff))
+        return tuple(out)
+
+    def frames(self) -> list[tuple[int, bytes, float]]:
+        """Every frame heard on the bus so far: (id, data, send time on time.time())."""
+        out = []
+        msg = self.spy.recv(0.0)
+        while msg is not None:
+            out.append((int(msg.arbitration_id), bytes(msg.data), float(msg.timestamp)))
+            msg = self.spy.recv(0.0)
+        return out
+
+    def commands_sent(self) -> list[tuple[float, tuple[float, ...]]]:
+        """The joint torques of every period's commands heard on the bus so far, in order,
+        with the hip's send time (one command per motor per period, ankle to hip)."""
+        by_id = {m.can_id: (i, m) for i, m in enumerate(CFG.motors)}
+        out, cur = [], [0.0, 0.0, 0.0]
+        for ident, data, t in self.frames():
+            if ident in by_id and len(data) == 8 and special_frame(data) is None:
+                i, m = by_id[ident]
+                cur[i] = m.joint_torque(decode_command(data, m.ranges).t_ff)
+                if i == 2:
+                    out.append((t, tuple(cur)))
+        return out
+
+    def close(self) -> None:
+        self.stop.set()
+        for ex in self.executors:
+            ex.shutdown(timeout_sec=2.0)
+        for th in self.threads:
+            th.join(timeout=5.0)
+        self.bridge.destroy_node()
+        self.node.destroy_node()
+        self.rig_bus.shutdown()
+        self.spy.shutdown()
+        rclpy.shutdown(context=self.ctx)
+
+
+def quantised(tau: tuple[float, float, float]) -> tuple[float, ...]:
+    """The joint torques as the drivers apply them: through the 12-bit t_ff field."""
+    out = []
+    for m, t in zip(CFG.motors, tau):
+        data = encode_command(p_des=0.0, v_des=0.0, kp=0.0, kd=0.0,
+                              t_ff=m.motor_torque(m.clamp(t)), ranges=m.ranges)
+        out.append(m.joint_torque(decode_command(data, m.ranges).t_ff))
+    return tuple(out)
+
+
+@pytest.fixture
+def stand():
+    s = Stand()
+    yield s
+    s.close()
+
+
+#: Three held levels of 40 ms each (ankle, knee, hip differ), then zero.
+TIMES = [0.0, 0.04, 0.08, 0.12]
+LEVELS = np.array([[0.5, -0.3, 0.2], [-0.4, 0.6, -0.1], [0.8, 0.1, 0.45], [0.0, 0.0, 0.0]])
+
+
+def planned(t: float, start: float) -> tuple[float, float, float] | None:
+    """The plan's torque over the whole period [t, t + PERIOD_S) of the actuator clock;
+    None for a period that straddles a switch (its torque is a mean of two levels)."""
+    edges = [start + x for x in TIMES]
+    for lo, hi, level in zip([-np.inf, *edges], [*edges, np.inf],
+                             [np.zeros(3), *LEVELS[:-1], np.zeros(3)]):
+        if lo <= t and t + PERIOD_S <= hi:
+            return tuple(float(v) for v in level)
+    return None
+
+
+def test_a_timed_plan_is_applied_period_by_period_at_its_time(stand):
+    s = stand
+    start_ns = s.now_ns() + 300_000_000  # 0.3 s ahead on the node clock
+    start = start_ns * 1e-9
+    s.beating.set()
+    s.timed.publish(held_trajectory_msg(TIMES, LEVELS, start_ns=start_ns))
+    wait_for(lambda: s.bridge.source.state.value == "done", "the end of the plan")
+    s.beating.clear()
+    periods = list(s.bridge.periods)
+    # every period of the plan's time on the node clock got the plan's torque then
+    assert periods[0][0] < start and periods[-1][0] > start + TIMES[-1]
+    checked = 0
+    for t0, tau in periods:
+        want = planned(t0, start)
+        if want is not None:
+            assert tau == pytest.approx(want, abs=1e-12), f"period at {t0 - start:+.6f} s"
+            checked += 1
+        else:  # a switch inside the period: the mean of the two levels around it
+            assert s.bridge.source.executor.profile.mean(t0, t0 + PERIOD_S) == \
+                pytest.approx(tau, abs=1e-12)
+    assert checked >= 50  # a loaded machine may skip periods; far more than this run
+    diag = s.bridge.source.status()
+    assert diag["timed_skipped_s"] == 0.0 and diag["timed_cancels"] == 0
+    # and the drivers were sent each level (through the protocol's quantisation), in
+    # order, no non-zero torque before the period that holds the start, zero after the end
+    # (send times and the node clock are both the system clock)
+    sent = s.commands_sent()
+    zero = quantised((0.0, 0.0, 0.0))
+    first = next(t for t, tau in sent if tau != zero)
+    assert first >= start - PERIOD_S
+    torques = [tau for _, tau in sent]
+    idx = [torques.index(quantised(tuple(level))) for level in LEVELS[:-1]]
+    assert idx == sorted(idx) and torques[-1] == zero
+    wait_for(lambda: s.rig_torque() == quantised((0.0, 0.0, 0.0)), "zero after the plan")
+    assert s.bridge.core.fault is None and s.bridge.core.active
+
+
+def test_an_empty_plan_and_a_direct_command_cancel_to_zero(stand):
+    s = stand
+    level = (0.7, -0.5, 0.3)
+    long_plan = np.array([level, level])
+    for cancel in ("empty plan", "direct command"):
+        s.beating.set()
+        s.timed.publish(held_trajectory_msg([0.0, 5.0], long_plan, start_ns=s.now_ns()))
+        wait_for(lambda: s.rig_torque() == quantised(level), "the plan's torque at the rig")
+        if cancel == "empty plan":
+            s.timed.publish(JointTrajectory())
+        else:
+            s.cmd.publish(Float64MultiArray(data=[0.0, 0.0, 0.0]))
+        wait_for(lambda: s.rig_torque() == quantised((0.0, 0.0, 0.0)),
+                 f"zero at the rig after the {cancel}")
+        want = "cancelled" if cancel == "empty plan" else "idle"
+        assert s.bridge.source.state.value == want
+        s.beating.clear()
+        # a cancel is not a fault: the motors stay in motor mode, the bridge active
+        assert s.bridge.core.fault is None and s.bridge.core.active
+        assert all(m.in_motor_mode for m in s.rig.motors.values())
+    assert s.bridge.source.status()["timed_cancels"] == 2
+
+
+def test_a_stale_heartbeat_stops_the_motors_and_latches(stand):
+    s = stand
+    level = (0.6, 0.4, -0.2)
+    s.beating.set()
+    s.timed.publish(held_trajectory_msg([0.0, 10.0], np.array([level, level]),
+                                        start_ns=s.now_ns()))
+    wait_for(lambda: s.rig_torque() == quantised(level), "the plan's torque at the rig")
+    s.beating.clear()  # the monitor dies
+    wait_for(lambda: s.bridge.core.fault is not None, "the heartbeat timeout")
+    reason, detail = s.bridge.core.fault
+    assert reason.value == "heartbeat timeout" and "no heartbeat from the monitor" in detail
+    wait_for(lambda: not any(m.in_motor_mode for m in s.rig.motors.values()),
+             "exit motor mode at every driver")
+    # zero torque went to every motor before its exit motor mode
+    frames = s.frames()
+    for m in CFG.motors:
+        mine = [f[:2] for f in frames if f[0] == m.can_id]
+        k = max(i for i, f in enumerate(mine) if f[1] == EXIT_MOTOR_MODE)
+        assert m.joint_torque(decode_command(mine[k - 1][1], m.ranges).t_ff) == \
+            quantised((0.0, 0.0, 0.0))[CFG.motors.index(m)]
+    assert s.bridge.source.status()["heartbeat_timeouts"] == 1
+    # latched: a new plan changes nothing until the next activation
+    s.timed.publish(held_trajectory_msg([0.0, 1.0], np.array([level, level]),
+                                        start_ns=s.now_ns()))
+    wait_for(lambda: s.bridge.timed_rejected.get("inactive"), "the plan's rejection")
+    assert not any(m.in_motor_mode for m in s.rig.motors.values())
+
+
+def test_a_malformed_plan_is_counted_and_never_applied(stand):
+    s = stand
+    msg = held_trajectory_msg([0.0, 0.5], np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]]),
+                              start_ns=s.now_ns())
+    msg.joint_names = ["hip", "knee", "ankle"]
+    s.timed.publish(msg)
+    wait_for(lambda: s.bridge.timed_rejected.get("bad plan"), "the plan's rejection")
+    assert s.bridge.source.state.value == "idle"
+    assert s.rig_torque() == quantised((0.0, 0.0, 0.0))
