@@ -55,27 +55,18 @@ def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> 
 
 
 class RecordingBridge(MotorBridgeNode):
-    """The bridge with its command source wrapped (the node's source seam): every period's
-    actuator-clock start and the torque the source gave for it."""
+    """The bridge with its command source wrapped (the node's source seam): every timed
+    period's start (steady clock) and the torque the source gave for it."""
 
     def _make_source(self, values: dict[str, Any]) -> TimedCommand:
         source = super()._make_source(values)
-        clock = source._actuator_clock
         self.periods: list[tuple[float, tuple[float, float, float]]] = []
-        starts: list[float] = []
-
-        def actuator_clock() -> float:
-            t = clock()
-            starts.append(t)
-            return t
-        source._actuator_clock = actuator_clock
         inner = source.torque
 
         def torque(now_s: float) -> tuple[float, float, float]:
-            n = len(starts)
             tau = inner(now_s)
-            if len(starts) > n:  # the executor asked the clock: a timed period
-                self.periods.append((starts[-1], tau))
+            if source.last_period_s == now_s:  # the executor answered: a timed period
+                self.periods.append((now_s, tau))
             return tau
         source.torque = torque  # type: ignore[method-assign]
         return source
@@ -196,47 +187,45 @@ TIMES = [0.0, 0.04, 0.08, 0.12]
 LEVELS = np.array([[0.5, -0.3, 0.2], [-0.4, 0.6, -0.1], [0.8, 0.1, 0.45], [0.0, 0.0, 0.0]])
 
 
-def planned(t: float, start: float) -> tuple[float, float, float] | None:
-    """The plan's torque over the whole period [t, t + PERIOD_S) of the actuator clock;
-    None for a period that straddles a switch (its torque is a mean of two levels)."""
-    edges = [start + x for x in TIMES]
-    for lo, hi, level in zip([-np.inf, *edges], [*edges, np.inf],
-                             [np.zeros(3), *LEVELS[:-1], np.zeros(3)]):
-        if lo <= t and t + PERIOD_S <= hi:
-            return tuple(float(v) for v in level)
-    return None
+def planned(k: int) -> tuple[float, float, float]:
+    """The plan's torque in period k of its grid (k = 0 starts at its start)."""
+    edges = np.round(np.array(TIMES) / PERIOD_S).astype(int)
+    if k < 0 or k >= edges[-1]:
+        return (0.0, 0.0, 0.0)
+    level = LEVELS[int(np.searchsorted(edges, k, side="right")) - 1]
+    return (float(level[0]), float(level[1]), float(level[2]))
 
 
 def test_a_timed_plan_is_applied_period_by_period_at_its_time(stand):
     s = stand
     start_ns = s.now_ns() + 300_000_000  # 0.3 s ahead on the node clock
-    start = start_ns * 1e-9
     s.beating.set()
     s.timed.publish(held_trajectory_msg(TIMES, LEVELS, start_ns=start_ns))
     wait_for(lambda: s.bridge.source.state.value == "done", "the end of the plan")
     s.beating.clear()
     periods = list(s.bridge.periods)
-    # every period of the plan's time on the node clock got the plan's torque then
-    assert periods[0][0] < start and periods[-1][0] > start + TIMES[-1]
-    checked = 0
-    for t0, tau in periods:
-        want = planned(t0, start)
-        if want is not None:
-            assert tau == pytest.approx(want, abs=1e-12), f"period at {t0 - start:+.6f} s"
-            checked += 1
-        else:  # a switch inside the period: the mean of the two levels around it
-            assert s.bridge.source.executor.profile.mean(t0, t0 + PERIOD_S) == \
-                pytest.approx(tau, abs=1e-12)
-    assert checked >= 50  # a loaded machine may skip periods; far more than this run
+    # the periods fall on the plan's grid (its start carried to the steady clock), and each
+    # got the plan's torque of that period: zero before the start, each level, zero after
+    start = s.bridge.source.plan_start_s
+    ks = [(t0 - start) / PERIOD_S for t0, _ in periods]
+    # (the period under way when the plan came is on the old grid: zero, it is 0.3 s early)
+    assert ks[0] < -100 and periods[0][1] == (0.0, 0.0, 0.0)
+    ks, periods = ks[1:], periods[1:]
+    assert max(abs(x - round(x)) for x in ks) < 1e-6
+    assert ks[-1] >= round(TIMES[-1] / PERIOD_S)
+    for x, (_, tau) in zip(ks, periods):
+        assert tau == pytest.approx(planned(round(x)), abs=1e-9), f"period {round(x)}"
+    # a loaded machine may skip periods (overruns), but each level was applied
+    assert {round(x) // 40 for x in ks if 0 <= round(x) < 120} == {0, 1, 2}
     diag = s.bridge.source.status()
     assert diag["timed_skipped_s"] == 0.0 and diag["timed_cancels"] == 0
     # and the drivers were sent each level (through the protocol's quantisation), in
-    # order, no non-zero torque before the period that holds the start, zero after the end
+    # order, no non-zero torque before the start, zero after the end
     # (send times and the node clock are both the system clock)
     sent = s.commands_sent()
     zero = quantised((0.0, 0.0, 0.0))
     first = next(t for t, tau in sent if tau != zero)
-    assert first >= start - PERIOD_S
+    assert first >= start_ns * 1e-9 - 1e-4  # 0.1 ms: epoch seconds' round-off, clock reads
     torques = [tau for _, tau in sent]
     idx = [torques.index(quantised(tuple(level))) for level in LEVELS[:-1]]
     assert idx == sorted(idx) and torques[-1] == zero

@@ -6,9 +6,13 @@ each control period from one of two inputs, by the same rules as ``sim_node``:
 * the monitor's approved plan (``/kick/timed_trajectory``), a
   :class:`~kick_ros.actuator.HeldProfile` stamped with its start on the actuators' clock,
   applied by :class:`~kick_ros.actuator.TimedTorqueExecutor`: the period ``[t0, t0 +
-  period)`` of the actuator clock gets the plan's mean torque over it, zero before the
-  start and after the end; a late plan skips (and counts) what has passed, it never
-  shifts a torque in time;
+  period)`` gets the plan's mean torque over it, zero before the start and after the end;
+  a late plan skips (and counts) what has passed, it never shifts a torque in time. The
+  plan's start is carried over to the steady clock once, when it arrives
+  (:attr:`TimedCommand.plan_start_s`), so that the periods are timed on the steady clock
+  without the round-off of epoch seconds, and the bridge puts its period grid on that
+  start: each period then holds exactly one of the plan's held values, as in ``sim_node``,
+  whose periods fall on the plan's points;
 * the latest ``/effort_controller/commands`` command, held, with the bridge's own
   command timeout (:class:`~kick_ros.hardware.bridge.HeldCommand`): a command cancels a
   plan and takes over, as a direct command does in ``sim_node``.
@@ -20,14 +24,15 @@ becomes true with :attr:`TimedCommand.timeout_reason` ``"heartbeat timeout"``: t
 then does what it does on its command timeout (zero torque, exit motor mode, latched
 fault), since both mean the monitor has gone silent with torque on.
 
-Clocks (seconds): ``now_s`` arguments are the steady clock (timeouts, heartbeats); the
-actuator clock, on which plans are stamped, is injected (the node clock on the leg, the
-virtual clock in :func:`kick_ros.hardware.virtual_kick.virtual_kick`).
+Clocks (seconds): ``now_s`` arguments are the steady clock (periods, timeouts, heartbeats);
+the actuator clock, on which plans are stamped, is injected (the node clock on the leg).
 """
 from __future__ import annotations
 
 import threading
 from typing import Any, Callable, Sequence
+
+import time
 
 from ..actuator import ExecutionState, HeldProfile, TimedTorqueExecutor
 from .bridge import HeldCommand
@@ -45,17 +50,23 @@ class TimedCommand:
         command_timeout_s: silence after which a held non-zero command is dropped, s.
         heartbeat_timeout_s: steady-clock silence of the monitor during a plan after which
             the plan is cancelled and the source times out, s (0 = never).
-        period_s: the control period, s: each call of :meth:`torque` answers for ``[t0, t0
-            + period_s)`` of the actuator clock.
+        period_s: the control period, s: each call of :meth:`torque` answers for ``[now_s,
+            now_s + period_s)``.
         actuator_clock: the actuator clock now, s (the clock plans are stamped on).
+        steady_clock: the steady clock now, s (the clock of the ``now_s`` arguments).
     """
 
     def __init__(self, *, command_timeout_s: float, heartbeat_timeout_s: float,
-                 period_s: float, actuator_clock: Callable[[], float]) -> None:
+                 period_s: float, actuator_clock: Callable[[], float],
+                 steady_clock: Callable[[], float] = time.monotonic) -> None:
         self.held = HeldCommand(command_timeout_s)
         self.executor = TimedTorqueExecutor(heartbeat_timeout_s=heartbeat_timeout_s)
         self.period_s = float(period_s)
         self._actuator_clock = actuator_clock
+        self._steady_clock = steady_clock
+        self.generation = 0
+        self.plan_start_s: float | None = None
+        self.last_period_s: float | None = None
         self._lock = threading.Lock()
         self._heartbeat_out = False
         self.heartbeats = 0
@@ -96,9 +107,9 @@ class TimedCommand:
             if self.executor.check(now_s):
                 self._heartbeat_out = True
             if self.executor.holding:
-                t0 = self._actuator_clock()
-                tau = self.executor.torque(t0, t0 + self.period_s)
+                tau = self.executor.torque(now_s, now_s + self.period_s)
                 assert tau is not None
+                self.last_period_s = now_s
             else:
                 tau = self.held.torque(now_s)
             self.last_tau = tau
@@ -121,12 +132,17 @@ class TimedCommand:
             self.held.on_command(tau, now_s)
 
     def load(self, profile: HeldProfile, now_s: float) -> None:
-        """Execute ``profile`` by the actuator clock (replacing any other); zero torque held
-        until its start."""
+        """Execute ``profile`` (its start on the actuator clock) in place of any other; zero
+        torque held until its start. ``now_s``: steady time of its arrival."""
+        # the two clocks read back to back: the offset errs by the microseconds between
+        offset = self._actuator_clock() - self._steady_clock()
+        steady = HeldProfile(profile.start_s - offset, profile.times_s, profile.efforts_nm)
         with self._lock:
             self.held.clear()
             self._heartbeat_out = False
-            self.executor.load(profile, now_s)
+            self.executor.load(steady, now_s)
+            self.plan_start_s = steady.start_s
+            self.generation += 1
 
     def cancel(self, reason: str) -> bool:
         """Stop a loaded plan, zero torque held; False if none was running."""

@@ -115,6 +115,11 @@ PARAMS: tuple[ParamSpec, ...] = (
               "stale feedback)", "s", (1e-3, 60.0)),
     ParamSpec("heartbeat_period_s", 0.005, "steady-clock period of /kick/monitor_heartbeat "
               "while a timed plan is armed (keep it well below the actuators' timeout)", "s", (1e-4, 1.0)),
+    ParamSpec("execute_lead_s", 0.0, "a timed plan approved by ~/execute starts this long "
+              "after the call on the node clock, so that it reaches actuators on the wall "
+              "clock before its start (they skip what has passed when it arrives); 0 = at the "
+              "call (under sim time the simulator holds its clock until the plan comes)", "s",
+              (0.0, 10.0)),
 )
 _LIMIT_FIELDS = tuple(f.name for f in fields(MonitorLimits))
 
@@ -193,6 +198,7 @@ class MonitorNode(ReleasingLifecycleNode):
                                                           COMMAND_QOS)
         self._beat_pub = self.create_lifecycle_publisher(Header, HEARTBEAT_TOPIC, COMMAND_QOS)
         self._heartbeat_period = float(values["heartbeat_period_s"])
+        self._execute_lead_ns = int(round(float(values["execute_lead_s"]) * 1e9))
         self._entities = [
             self.create_subscription(JointTrajectory, TRAJECTORY_REQUEST_TOPIC,
                                      self._on_trajectory_request, LATCHED_QOS),
@@ -501,7 +507,7 @@ class MonitorNode(ReleasingLifecycleNode):
                 self.logic.reject(Reason.INACTIVE, arm=True)
             response.success, response.message = False, "node inactive: activate it first"
             return response
-        start_ns = self.get_clock().now().nanoseconds
+        start_ns = self.get_clock().now().nanoseconds + self._execute_lead_ns
         action = self.logic.execute(start_ns * 1e-9)
         self._sync_check_timer()
         response.success, response.message = action.ok, action.describe()

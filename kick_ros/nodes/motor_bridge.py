@@ -333,14 +333,30 @@ class MotorBridgeNode(ReleasingLifecycleNode):
 
     # ------------------------------------------------------------------ control thread
     def _control_loop(self) -> None:
-        """One :meth:`BridgeCore.step` per period on an absolute steady-clock schedule, then
-        the state; a period that starts late starts the schedule afresh (counted)."""
-        assert self.core is not None
+        """One :meth:`BridgeCore.step` per period, then the state, on a grid of the steady
+        clock; a timed plan puts the grid on its start (each period then holds one of the
+        plan's values). When the loop is more than a period late it goes on with the period
+        under way, those in between skipped (counted as an overrun)."""
+        assert self.core is not None and self.source is not None
         period = 1.0 / self.values["control_rate_hz"]
-        next_t = time.monotonic()
+        anchor, k, generation = time.monotonic(), 0, self.source.generation
         while not self._stop.is_set():
+            if self.source.generation != generation:
+                generation = self.source.generation
+                if self.source.plan_start_s is not None:
+                    anchor = self.source.plan_start_s
+                    k = math.ceil((time.monotonic() - anchor) / period)
+            t_k = anchor + k * period
+            delay = t_k - time.monotonic()
+            if delay > 0.0:
+                if self._stop.wait(delay):
+                    break
+            elif delay < -period:  # late by more than a period: on to the one under way
+                self.overruns += 1
+                k = math.floor((time.monotonic() - anchor) / period)
+                t_k = anchor + k * period
             try:
-                self.core.step(time.monotonic())
+                self.core.step(t_k)
                 self._publish_state()
             except Exception as exc:  # the thread must never die silently with torque on
                 self.core.estop(f"control loop error: {exc!r}")
@@ -352,13 +368,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
                                         "motors out of motor mode (deactivate and activate "
                                         "to clear)")
                 self.publish_diagnostics()
-            next_t += period
-            delay = next_t - time.monotonic()
-            if delay > 0.0:
-                self._stop.wait(delay)
-            elif delay < -period:
-                self.overruns += 1
-                next_t = time.monotonic()
+            k += 1
 
     def _sensor(self, which: str) -> tuple[float, float] | None:
         core, now = self.core, time.monotonic()
