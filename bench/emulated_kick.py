@@ -1,26 +1,24 @@
 """The emulated kick: the best Case 1 and Case 2 plans through the motor bridge and the
 emulated rig, each node in its own process, against the prediction.
 
-``python bench/emulated_kick.py [--plans FILE,...] [--latencies-ms 0,0.5,1,2]
-[--jitter-ms 0.25,0.5,1] [--seeds 5] [--domain-id 15] [--watchdog-ms MS]
-[--reply-timeout-ms MS] [--busy] [--no-live] [--keep DIR] [--out FILE.json]``
+``python bench/emulated_kick.py [--plans FILE,...] [--latencies-ms 0,0.5,1,2] [--runs 3]
+[--jitter-ms 0.25,0.5,1] [--seeds 5] [--domain-id 45] [--busy] [--no-live] [--keep DIR]
+[--out FILE.json]``
 
 For each plan and CAN latency L it prints:
 
 * the offline predictions: the plan's continuous torques (``simulate``) and the same
-  torques held over each 1 ms period (``simulate_zoh``, what ``kick run`` realises in
-  lockstep);
+  torques held over each 1 ms period (``simulate_zoh``, what the timed execution applies);
 * ``virtual``: the kick through the bridge's logic, the protocol and the emulated rig on
   a virtual clock in this process (:func:`kick_ros.hardware.virtual_kick.virtual_kick`):
-  quantisation and latency alone, no scheduling (deterministic); and at L = 1 ms with a
-  random extra delay per frame in [0, J] (``--jitter-ms``, seeded): what an uneven bus
-  does;
-* ``live``: the real thing on the wall clock: ``emulated_rig`` (the leg, L ms on every
-  frame), ``motor_bridge`` (udp_multicast bus on loopback), ``monitor`` and ``optimizer``
-  (``plan_file``, streaming on its wall-clock timer), four processes on ROS_DOMAIN_ID
-  ``--domain-id``; the rig's own take-off velocity (its truth) and the monitor's
-  (measured from the bridge's joint states and toe force), the monitor's faults, the
-  rig's worst lag behind real time and the bridge's overruns.
+  quantisation and latency alone, no scheduling (deterministic); with ``--jitter-ms``, at
+  L = 1 ms with a random extra delay per frame in [0, J] (seeded);
+* ``live``: ``--runs`` runs of ``kick run --hardware emulated --can-latency-ms L``, the
+  real thing on the wall clock: ``emulated_rig`` (the leg, L ms on every frame),
+  ``motor_bridge`` (udp_multicast CAN on loopback, the timed plan by its clock),
+  ``monitor`` and ``optimizer``, four processes on ROS_DOMAIN_ID ``--domain-id``; for each,
+  the rig's own take-off velocity (its truth) against the held prediction, the periods
+  whose planned codes reached the drivers in that period, and the faults.
 
 ``--busy`` adds a CPU-bound busy-loop process beside them. The machine's load
 (``uptime``) is printed before and after: other jobs share the cores.
@@ -39,7 +37,9 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-PLANS = ("results/best_case1_J0.120.yaml", "results/best/push_J0.12/seed1/plan.yaml")
+#: The best plans: Case 1 at J = 0.12 and 0.132, Case 2 (push, the best of its seeds).
+PLANS = ("results/best_case1_J0.120.yaml", "results/best_case1_J0.132.yaml",
+         "results/best/push_J0.12/seed2/plan.yaml")
 
 
 def _load() -> str:
@@ -70,144 +70,64 @@ def offline(plan_file: str, latencies_ms: list[float], jitters_ms: list[float],
     return out
 
 
-class Listener:
-    """Watches the monitor's and the optimizer's diagnostics and /monitor/budget."""
-
-    def __init__(self, domain_id: int) -> None:
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from std_msgs.msg import Float64MultiArray
-
-        from kick_ros.nodes.common import COMMAND_QOS, DIAGNOSTICS_QOS, status_values
-
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.node = Node("emulated_kick_bench", context=self.ctx)
-        self.monitor: dict[str, str] = {}
-        self.optimizer: dict[str, str] = {}
-        self.bridge: dict[str, str] = {}
-        self.faults: set[str] = set()
-        self.budget_msgs = 0
-
-        def on_diag(msg: Any) -> None:
-            for st in msg.status:
-                if st.name == "kick_ros/monitor":
-                    self.monitor = status_values(st)
-                    if self.monitor.get("fault_reason"):
-                        self.faults.add(self.monitor["fault_reason"])
-                elif st.name == "kick_ros/optimizer":
-                    self.optimizer = status_values(st)
-                elif st.name == "kick_ros/motor_bridge":
-                    self.bridge = status_values(st)
-
-        def on_budget(msg: Any) -> None:
-            self.budget_msgs += 1
-
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, DIAGNOSTICS_QOS)
-        self.node.create_subscription(Float64MultiArray, "/monitor/budget", on_budget,
-                                      COMMAND_QOS)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
-
-    def close(self) -> None:
-        import rclpy
-
-        self.executor.shutdown(timeout_sec=2.0)
-        self.thread.join(timeout=5.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
-
-
-def _float(text: str | None) -> float | None:
+def _float(text: Any) -> float | None:
     try:
         return float(text) if text not in (None, "") else None
-    except ValueError:
+    except (TypeError, ValueError):
         return None
 
 
 def live(plan_file: str, latency_ms: float, *, domain_id: int, folder: Path,
-         watchdog_ms: float | None, reply_timeout_ms: float | None,
          timeout_s: float) -> dict[str, Any]:
-    from kick_ros.hardware.emulated import _ros_args, start_emulated_hardware
-
+    """One ``kick run --hardware emulated`` (four processes on the wall clock); the facts
+    of its summary.json."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    os.environ.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    listener = Listener(domain_id)
-    procs: list[subprocess.Popen] = []
-    logs: list[Any] = []
-    hw = None
+    cmd = [sys.executable, "-m", "kick_ros.cli.main", "run", "--hardware", "emulated",
+           "--can-latency-ms", f"{latency_ms:g}", "--plan", str(ROOT / plan_file),
+           "--out", str(folder), "--timeout", f"{timeout_s:g}"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True,
+                          timeout=timeout_s + 300)
     try:
-        bridge_params = ({} if reply_timeout_ms is None else
-                         {"reply_timeout_s": reply_timeout_ms * 1e-3})
-        hw = start_emulated_hardware(folder, plan_file=ROOT / plan_file,
-                                     can_latency_ms=latency_ms, env=env,
-                                     bridge_params=bridge_params, start_timeout_s=180.0)
-        monitor_params: dict[str, Any] = {"use_sim_time": False}
-        if watchdog_ms is not None:
-            monitor_params["watchdog_timeout_s"] = watchdog_ms * 1e-3
-        for name, module, params in (
-            ("monitor", "kick_ros.nodes.monitor_node", monitor_params),
-            ("optimizer", "kick_ros.nodes.optimizer_node",
-             {"plan_file": str(ROOT / plan_file), "use_sim_time": False, "use_cache": False}),
-        ):
-            fh = open(folder / f"{name}.log", "w")
-            logs.append(fh)
-            procs.append(subprocess.Popen([sys.executable, "-m", module, *_ros_args(params)],
-                                          stdout=fh, stderr=subprocess.STDOUT, env=env))
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if listener.optimizer.get("stream") in ("done", "aborted"):
-                break
-            time.sleep(0.05)
-        end = time.monotonic() + 5.0  # the last joint states reach the take-off detector
-        while time.monotonic() < end and not listener.monitor.get("takeoff_realised_mps"):
-            time.sleep(0.05)
-        mon, opt, bridge = dict(listener.monitor), dict(listener.optimizer), dict(listener.bridge)
-    finally:
-        for p in procs:
-            p.send_signal(2)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        rig = hw.stop() if hw is not None else {}
-        for fh in logs:
-            fh.close()
-        listener.close()
-    return {"rig_velocity": rig.get("takeoff_velocity"), "rig_time": rig.get("takeoff_time"),
-            "monitor_velocity": _float(mon.get("takeoff_realised_mps")),
-            "monitor_time": _float(mon.get("takeoff_time_s")),
-            "faults": sorted(listener.faults), "stream": opt.get("stream"),
-            "stream_skipped": opt.get("commands_skipped"),
+        s = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["?"]
+        return {"exit_code": proc.returncode, "error": tail[0], "folder": str(folder)}
+    rig, bridge, applied = s.get("rig", {}), s.get("bridge", {}), s.get("applied", {})
+    return {"exit_code": proc.returncode,
+            "rig_velocity": s.get("realised_velocity_rig"),
+            "monitor_velocity": s.get("realised_velocity_monitor"),
+            "realised_velocity": s.get("realised_velocity"),
+            "predicted_velocity": s.get("predicted_velocity"),
+            "predicted_zoh_velocity": s.get("predicted_zoh_velocity"),
+            "faults": s.get("faults", []),
+            "applied": applied,
+            "bridge_overruns": _float(bridge.get("overruns")),
+            "bridge_periods": _float(bridge.get("periods")),
+            "timed_skipped_s": _float(bridge.get("timed_skipped_s")),
             "rig_max_lag_ms": rig.get("max_lag_ms"), "rig_late_frames": rig.get("late_frames"),
-            "bridge_fault": bridge.get("fault_reason") or None,
-            "bridge_overruns": bridge.get("overruns"),
-            "budget_messages": listener.budget_msgs, "folder": str(folder)}
+            "wall_time_kick_s": s.get("wall_time_kick_s"), "folder": str(folder)}
+
+
+def _rel(v: float | None, ref: float | None) -> str:
+    return "none" if v is None or not ref else f"{100 * (v / ref - 1):+.3f}%"
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--plans", default=",".join(PLANS))
+    p.add_argument("--plans", default=None,
+                   help="comma-separated plan files (default: " + ", ".join(PLANS) +
+                        ", those present)")
     p.add_argument("--latencies-ms", default="0,0.5,1,2")
-    p.add_argument("--jitter-ms", default="0.25,0.5,1",
+    p.add_argument("--runs", type=int, default=3, help="live runs per plan and latency")
+    p.add_argument("--jitter-ms", default="",
                    help="virtual runs at L = 1 ms plus a uniform random delay in [0, J] per "
-                        "frame (empty: none)")
+                        "frame, e.g. 0.25,0.5,1 (default: none)")
     p.add_argument("--seeds", type=int, default=5, help="seeds per jitter (default 5)")
-    p.add_argument("--domain-id", type=int, default=15)
-    p.add_argument("--watchdog-ms", type=float, default=None,
-                   help="the monitor's watchdog (default: its 10 ms)")
-    p.add_argument("--reply-timeout-ms", type=float, default=None,
-                   help="the bridge's reply timeout (default: its 20 ms)")
+    p.add_argument("--domain-id", type=int, default=45)
     p.add_argument("--busy", action="store_true", help="a CPU busy-loop process beside")
     p.add_argument("--no-live", action="store_true", help="offline and virtual only")
-    p.add_argument("--timeout", type=float, default=90.0, help="wall limit per live run, s")
+    p.add_argument("--timeout", type=float, default=120.0, help="wall limit per live kick, s")
     p.add_argument("--keep", type=Path, default=None, help="keep the run folders here")
     p.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
     args = p.parse_args(argv)
@@ -218,50 +138,61 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --latencies-ms / --jitter-ms: expected numbers, got "
               f"{args.latencies_ms!r} / {args.jitter_ms!r}", file=sys.stderr)
         return 2
-    plans = args.plans.split(",")
+    if any(not (0.0 <= x < 1000.0) for x in latencies + jitters):
+        print("error: --latencies-ms / --jitter-ms: must be in [0, 1000)", file=sys.stderr)
+        return 2
+    if args.runs < 1:
+        print(f"error: --runs: must be >= 1, got {args.runs}", file=sys.stderr)
+        return 2
+    plans = (args.plans.split(",") if args.plans else
+             [q for q in PLANS if (ROOT / q).is_file()])
     for plan in plans:
         if not (ROOT / plan).is_file():
             print(f"error: --plans: no file {plan}", file=sys.stderr)
             return 2
+    if args.out is not None and not args.out.parent.is_dir():
+        print(f"error: --out {args.out}: no folder {args.out.parent}", file=sys.stderr)
+        return 2
     busy = (subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.busy else None)
     keep = args.keep or Path(tempfile.mkdtemp(prefix="emulated_kick_"))
-    results: dict[str, Any] = {"load_before": _load(), "busy": args.busy, "runs": []}
+    results: dict[str, Any] = {"load_before": _load(), "busy": args.busy, "runs": [],
+                               "command": " ".join(["bench/emulated_kick.py", *(argv or
+                                                                               sys.argv[1:])])}
     print(f"load: {results['load_before']}" + ("; with a busy-loop process" if busy else ""))
     try:
         for plan in plans:
             off = offline(plan, latencies, jitters, args.seeds)
             print(f"\n{plan}: predicted {off['continuous']:.6f} m/s (continuous), "
-                  f"{off['zoh']:.6f} m/s (held 1 ms)")
-            print(f"{'L ms':>5} {'virtual m/s':>12} {'vs zoh':>8} | {'live rig':>9} {'vs zoh':>8}"
-                  f" {'monitor':>9} {'mon/rig':>8}  faults / notes")
+                  f"{off['zoh']:.6f} m/s (held 1 ms)", flush=True)
+            print(f"{'L ms':>5} {'virtual m/s':>12} {'vs held':>8} | live, rig's truth: "
+                  "each run vs held; periods on time at the drivers; faults")
             for L in latencies:
                 v = off["virtual"][L]
                 row: dict[str, Any] = {"plan": plan, "latency_ms": L,
                                        "predicted_continuous": off["continuous"],
-                                       "predicted_zoh": off["zoh"], "virtual": v}
-                text = (f"{L:5g} {v['velocity']:12.6f} "
-                        f"{100 * (v['velocity'] / off['zoh'] - 1):+7.3f}%")
+                                       "predicted_zoh": off["zoh"], "virtual": v, "live": []}
+                text = f"{L:5g} {v['velocity']:12.6f} {_rel(v['velocity'], off['zoh']):>8}"
                 if not args.no_live:
-                    folder = keep / f"{Path(plan).stem}_{Path(plan).parent.name}_L{L:g}"
-                    r = live(plan, L, domain_id=args.domain_id, folder=folder,
-                             watchdog_ms=args.watchdog_ms,
-                             reply_timeout_ms=args.reply_timeout_ms, timeout_s=args.timeout)
-                    row["live"] = r
-                    rv, mv = r["rig_velocity"], r["monitor_velocity"]
-                    text += (" | " + (f"{rv:9.6f} {100 * (rv / off['zoh'] - 1):+7.3f}%"
-                                      if rv is not None else f"{'none':>9} {'':>8}")
-                             + " " + (f"{mv:9.6f}" if mv is not None else f"{'none':>9}")
-                             + (f" {100 * (mv / rv - 1):+7.3f}%" if mv and rv else f" {'':>8}")
-                             + f"  {','.join(r['faults']) or 'no fault'}; rig lag "
-                             f"{r['rig_max_lag_ms'] or 0:.1f} ms, bridge overruns "
-                             f"{r['bridge_overruns']}")
+                    cells = []
+                    for run in range(1, args.runs + 1):
+                        folder = keep / f"{Path(plan).stem}_{Path(plan).parent.name}_L{L:g}_r{run}"
+                        r = live(plan, L, domain_id=args.domain_id, folder=folder,
+                                 timeout_s=args.timeout)
+                        row["live"].append(r)
+                        a = r.get("applied") or {}
+                        cells.append(
+                            f"{_rel(r.get('rig_velocity'), off['zoh'])} "
+                            f"({a.get('on_time', '?')}/{a.get('periods', '?')}"
+                            + (f"; {', '.join(r['faults'])}" if r.get("faults") else "")
+                            + (f"; {r['error']}" if r.get("error") else "") + ")")
+                    text += " | " + ", ".join(cells)
                 print(text, flush=True)
                 results["runs"].append(row)
             for J, vs in off["jitter"].items():
                 rel = [100 * (v / off["zoh"] - 1) for v in vs]
                 print(f"virtual, L = 1 ms + jitter [0, {J:g}] ms, {len(vs)} seeds: "
                       f"{min(vs):.6f}-{max(vs):.6f} m/s ({min(rel):+.3f}% to {max(rel):+.3f}% "
-                      "vs zoh)", flush=True)
+                      "vs held)", flush=True)
                 results["runs"].append({"plan": plan, "latency_ms": 1.0, "jitter_ms": J,
                                         "virtual_velocities": vs,
                                         "predicted_zoh": off["zoh"]})
@@ -272,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nload: {results['load_after']}")
     if args.out is not None:
         args.out.write_text(json.dumps(results, indent=2, default=str) + "\n")
+        print(f"written: {args.out}")
     return 0
 
 

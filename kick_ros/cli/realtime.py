@@ -13,9 +13,24 @@ monitor's heartbeat keeps it alive. This process records the bag (a recorder of 
 lockstep ``kick run``'s (:func:`kick_ros.cli.run.summarise`), the predictions computed from
 the plan that ran with the core, as the optimiser computes them.
 
+``kick run --hardware emulated [--can-latency-ms L]`` is the same run with the leg's
+hardware side in place of ``sim_node``, as on the leg: ``emulated_rig`` (the leg behind
+emulated MIT-mode drivers, every CAN frame L ms late) and ``motor_bridge`` on a private
+``udp_multicast`` CAN bus (a free port of its own), the monitor and the optimiser on the
+wall clock (no ``use_sim_time``, nothing publishes ``/clock``), four processes. The rig
+takes its initial posture from the plan, so it starts once the optimiser has written it;
+the bridge once the rig serves. The monitor starts the approved plan
+:data:`HARDWARE_EXECUTE_LEAD_S` after ``/monitor/execute`` on the node clock, so that the
+bridge has it before its start and applies it from its first period (it puts its period
+grid on the plan's start). The summary adds the rig's own take-off velocity
+(``realised_velocity_rig``, its truth), the bridge's and the rig's counters, and
+``applied`` from the drivers' decoded commands
+(:func:`kick_ros.hardware.applied.applied_at_rig`).
+
 Children: their output goes to ``DIR/logs/<node>.log``; on success, failure or Ctrl-C each
 gets SIGINT (its entry point then sends its last zeros and shuts down), then SIGKILL after
-:data:`STOP_TIMEOUT_S`. None outlives this process's ``run_realtime``.
+:data:`STOP_TIMEOUT_S`; the motor bridge goes first (zero torque, exit motor mode while
+the rig still listens). None outlives this process's ``run_realtime``.
 """
 from __future__ import annotations
 
@@ -31,10 +46,26 @@ import yaml
 
 from ..core.errors import RunError
 
-__all__ = ["NODES", "STOP_TIMEOUT_S", "node_command", "run_realtime"]
+__all__ = ["HARDWARE", "HARDWARE_NODES", "NODES", "STOP_TIMEOUT_S", "node_command",
+           "run_realtime"]
 
 #: The executables, in start order (the monitor first: the others need it).
 NODES = ("monitor", "sim_node", "optimizer")
+#: With ``--hardware emulated``, in start order (the rig once the plan is written, the
+#: bridge once the rig serves).
+HARDWARE_NODES = ("monitor", "optimizer", "emulated_rig", "motor_bridge")
+#: The values of ``--hardware``.
+HARDWARE = ("emulated",)
+#: With hardware, how long after ``/monitor/execute`` the plan starts on the node clock, s:
+#: the plan's trip to the bridge (a few ms here, more on a loaded machine) fits well inside.
+HARDWARE_EXECUTE_LEAD_S = 0.1
+#: The bridge's reply timeout against the emulated rig, s (the leg's default is 20 ms): the
+#: rig is a Python process on cores shared with the other nodes, and a stall of it (50 ms
+#: seen on a loaded 2-core machine) is the emulator's, not a motor gone silent; it applies
+#: every command at its frame's time when it catches up, and reports its worst lag.
+EMULATED_REPLY_TIMEOUT_S = 0.25
+#: Wall time the rig gets to load its compiled kernels and serve, s.
+RIG_START_TIMEOUT_S = 120.0
 #: Wall time a child gets to exit after SIGINT before SIGKILL, s.
 STOP_TIMEOUT_S = 5.0
 #: Wall time the optimiser gets to end its stream after the simulator stopped, s.
@@ -42,7 +73,7 @@ STOP_GRACE_S = 2.0
 #: Wall time the last messages get to reach the recorder after the kick, s.
 SETTLE_S = 0.5
 _CONFIG = {"sim_node": ("robot.yaml", "sim_node.yaml"), "monitor": ("monitor.yaml",),
-           "optimizer": ("robot.yaml", "optimizer_node.yaml")}
+           "optimizer": ("robot.yaml", "optimizer_node.yaml"), "motor_bridge": ()}
 
 
 def _executable(name: str) -> str:
@@ -113,25 +144,44 @@ class _Children:
             return ""
         return " | ".join(text[-lines:])
 
-    def stop(self) -> dict[str, int | None]:
-        """SIGINT to every child still running, SIGKILL to those still there after
-        STOP_TIMEOUT_S; returns the exit codes."""
-        for p in self.procs.values():
-            if p.poll() is None:
+    def stop(self, first: tuple[str, ...] = ()) -> dict[str, int | None]:
+        """SIGINT to the children named in ``first`` and a wait for them, then to every
+        other child still running; SIGKILL to those still there after STOP_TIMEOUT_S;
+        returns the exit codes."""
+        for group in ([n for n in first if n in self.procs],
+                      [n for n in self.procs if n not in first]):
+            for n in group:
+                if self.procs[n].poll() is None:
+                    try:
+                        self.procs[n].send_signal(signal.SIGINT)
+                    except ProcessLookupError:
+                        pass
+            deadline = time.monotonic() + STOP_TIMEOUT_S
+            for n in group:
                 try:
-                    p.send_signal(signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + STOP_TIMEOUT_S
-        for p in self.procs.values():
-            try:
-                p.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+                    self.procs[n].wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    self.procs[n].kill()
+                    self.procs[n].wait()
         for log in self._logs:
             log.close()
+        self._logs = []
         return {n: p.returncode for n, p in self.procs.items()}
+
+    def wait_for_log(self, name: str, text: str, timeout_s: float, what: str) -> None:
+        """Until ``text`` is in the child's log; RunError if it exits or ``timeout_s``
+        passes first."""
+        deadline = time.monotonic() + timeout_s
+        path = self.log_dir / f"{name}.log"
+        while text not in path.read_text(errors="replace"):
+            code = self.procs[name].poll()
+            if code is not None:
+                raise RunError(f"{name} exited with code {code} before {what} "
+                               f"({self.log_tail(name)}; log {path})")
+            if time.monotonic() > deadline:
+                raise RunError(f"{name}: no {what} within {timeout_s:g} s "
+                               f"({self.log_tail(name)}; log {path})")
+            time.sleep(0.05)
 
 
 class _Watcher:
@@ -160,8 +210,12 @@ class _Watcher:
 def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: str, seed: int,
                  control_rate_hz: float, real_time_factor: float, horizon_s: float,
                  use_cache: bool, timeout_s: float, arm_timeout_s: float,
+                 hardware: str | None = None, can_latency_ms: float = 0.0,
                  log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Run one kick in separate processes (see the module docstring); the summary."""
+    """Run one kick in separate processes (see the module docstring); the summary.
+
+    ``hardware``: None (``sim_node``) or ``"emulated"`` (the emulated rig and the motor
+    bridge, every CAN frame ``can_latency_ms`` late); see the module docstring."""
     try:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
@@ -181,6 +235,12 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
 
     if real_time_factor <= 0.0:
         raise RunError("--realtime: --real-time-factor must be > 0 (0 is lockstep)")
+    if hardware is not None and hardware not in HARDWARE:
+        raise RunError(f"--hardware: expected one of {', '.join(HARDWARE)}, got {hardware!r}")
+    if hardware is not None and real_time_factor != 1.0:
+        raise RunError("--real-time-factor: hardware runs on the wall clock (R = 1)")
+    if not (can_latency_ms >= 0.0 and can_latency_ms < 1e3):
+        raise RunError(f"--can-latency-ms: must be in [0, 1000), got {can_latency_ms!r}")
     out = Path(out)
     check_out(out)
     env = isolate_ros_environment()
@@ -203,10 +263,36 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
                      "stop_time_s": float(horizon_s), "hold_until_command": True},
         "optimizer": optimizer,
     }
-    log(f"kick run --realtime: {out} (R {rtf:g}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
+    nodes = NODES if hardware is None else HARDWARE_NODES
+    port = 0
+    if hardware is not None:
+        from ..hardware.canbus import DEFAULT_MULTICAST_GROUP
+        from ..hardware.emulated import free_udp_port
+
+        port = free_udp_port()
+        optimizer["use_sim_time"] = False
+        # the rig and the bridge start after the plan is written: the optimiser waits
+        optimizer["arm_timeout_s"] = float(arm_timeout_s) + RIG_START_TIMEOUT_S
+        overrides["monitor"] = {"use_sim_time": False, "hold_time_scale": 1.0,
+                                "execute_lead_s": HARDWARE_EXECUTE_LEAD_S}
+        overrides["motor_bridge"] = {"can_interface": "udp_multicast",
+                                     "can_channel": DEFAULT_MULTICAST_GROUP, "can_port": port,
+                                     "control_rate_hz": float(control_rate_hz),
+                                     "reply_timeout_s": EMULATED_REPLY_TIMEOUT_S}
+    mode = ("realtime" if hardware is None else
+            f"--hardware {hardware}, CAN latency {can_latency_ms:g} ms, bus port {port}")
+    log(f"kick run {mode}: {out} (R {rtf:g}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']})")
     commands = {n: node_command(n, _write_overrides(params_dir, n, overrides[n]))
-                for n in NODES}
+                for n in nodes if n in overrides}
+    if hardware is not None:
+        from ..hardware.canbus import DEFAULT_MULTICAST_GROUP
+
+        commands["emulated_rig"] = [
+            _executable("emulated_rig"), "--plan", str(out / PLAN_FILE), "--port", str(port),
+            "--channel", DEFAULT_MULTICAST_GROUP, "--can-latency-ms", f"{can_latency_ms!r}",
+            "--summary", str(out / RIG_SUMMARY_FILE), "--horizon", f"{horizon_s + 0.1!r}"]
+    stop_first = ("motor_bridge",) if hardware is not None else ()
     context = rclpy.Context()
     rclpy.init(args=["kick_run"], context=context, signal_handler_options=SignalHandlerOptions.NO)
     children = _Children(log_dir)
@@ -216,13 +302,19 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
     interrupted = False
     try:
         node = Node("kick_run", context=context,
-                    parameter_overrides=[Parameter("use_sim_time", value=True)])
+                    parameter_overrides=[Parameter("use_sim_time", value=hardware is None)])
         node.create_subscription(DiagnosticArray, "/diagnostics", watcher.on_diagnostics,
                                  DIAGNOSTICS_QOS)
         recorder = BagRecorder(node, bag_path)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        for name in NODES:
+        for name in nodes:
+            if name == "emulated_rig":  # its posture is the plan's
+                children.wait_for_log("optimizer", "plan written to", timeout_s,
+                                      "the plan")
+            if name == "motor_bridge":  # its activation needs every motor to answer
+                children.wait_for_log("emulated_rig", "serving", RIG_START_TIMEOUT_S,
+                                      "CAN bus served")
             children.start(name, commands[name])
         t_kick = time.perf_counter()
         deadline = t_kick + timeout_s
@@ -235,7 +327,10 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
                 raise RunError(f"{name} exited with code {code} during the kick "
                                f"({children.log_tail(name)}; log {log_dir / (name + '.log')})")
             stream = watcher.get("optimizer", "stream")
-            mode = watcher.get("sim_node", "mode")
+            if hardware is not None:
+                mode = _bridge_mode(watcher)
+            else:
+                mode = watcher.get("sim_node", "mode")
             if stream == "aborted" and watcher.get("optimizer", "stream_start_s") == "":
                 raise RunError(f"the monitor did not execute the plan (its last reply: "
                                f"{watcher.get('optimizer', 'last_arm_reply') or 'none'})")
@@ -249,9 +344,10 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
                     time.perf_counter() - stopped_at > STOP_GRACE_S:
                 break
             if time.perf_counter() > deadline:
+                where = (f"bridge {mode or '?'}" if hardware is not None else
+                         f"sim {mode or '?'} at {watcher.get('sim_node', 'sim_time_s') or '?'} s")
                 raise RunError(f"the kick did not finish within {timeout_s:g} s of wall time "
-                               f"(stream {stream or '?'}, sim {mode or '?'} at "
-                               f"{watcher.get('sim_node', 'sim_time_s') or '?'} s)")
+                               f"(stream {stream or '?'}, {where})")
         t_done = time.perf_counter()
         settle = time.perf_counter() + SETTLE_S
         while time.perf_counter() < settle:
@@ -260,7 +356,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         interrupted = True
         raise
     finally:
-        codes = children.stop()
+        codes = children.stop(first=stop_first)
         if recorder is not None:
             recorder.close()
         if executor is not None:
@@ -270,16 +366,71 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         rclpy.try_shutdown(context=context)
         if interrupted:
             log(f"interrupted: children stopped ({codes}); bag kept in {bag_path}")
-    parts = _parts(out, watcher, codes, control_rate_hz=control_rate_hz, horizon_s=horizon_s)
+    parts = _parts(out, watcher, codes, control_rate_hz=control_rate_hz, horizon_s=horizon_s,
+                   actuator="sim_node" if hardware is None else "motor_bridge")
     summary = summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
                         wall_total_s=time.perf_counter() - t_wall, env=env,
                         control_rate_hz=control_rate_hz, real_time_factor=rtf)
     summary["faults"] = list(dict.fromkeys(summary["faults"] + _actuator_faults(parts["sim"])))
-    summary["mode"] = "realtime (separate processes, timed execution)"
-    summary["applied"] = applied_against_plan(bag_path, out / PLAN_FILE,
-                                              rate_hz=control_rate_hz)
+    if hardware is None:
+        summary["mode"] = "realtime (separate processes, timed execution)"
+        summary["applied"] = applied_against_plan(bag_path, out / PLAN_FILE,
+                                                  rate_hz=control_rate_hz)
+    else:
+        _add_hardware(summary, out, parts["sim"], hardware=hardware,
+                      can_latency_ms=can_latency_ms, control_rate_hz=control_rate_hz)
     write_summary(out / SUMMARY_FILE, summary)
     return summary
+
+
+#: The emulated rig's own summary in the run folder.
+RIG_SUMMARY_FILE = "rig_summary.json"
+
+
+def _bridge_mode(watcher: _Watcher) -> str:
+    """The bridge's part of the end condition, in sim_node's words: ``stopped`` once its
+    timed plan is over (done or cancelled) or it has faulted."""
+    if watcher.get("motor_bridge", "state") == "FAULT":
+        return "stopped"
+    state = watcher.get("motor_bridge", "timed_state")
+    return "stopped" if state in ("done", "cancelled") else state
+
+
+def _add_hardware(summary: dict[str, Any], out: Path, bridge: dict[str, Any], *,
+                  hardware: str, can_latency_ms: float, control_rate_hz: float) -> None:
+    """The rig's truth, its counters and the drivers' applied torques, in the summary."""
+    import json
+
+    from ..core.plan import load_plan
+    from ..hardware.applied import applied_at_rig
+    from ..hardware.files import package_file
+    from ..hardware.motors import load_motors
+
+    try:
+        rig = json.loads((out / RIG_SUMMARY_FILE).read_text())
+    except (OSError, ValueError):
+        rig = {}
+    applied_rows = rig.pop("applied_torques", [])
+    v_rig = rig.get("takeoff_velocity")
+    predicted = summary["predicted_velocity"]
+    summary["mode"] = (f"hardware {hardware} (emulated rig, motor_bridge, monitor, optimizer "
+                       "as separate processes, timed execution)")
+    summary["realised_velocity_rig"] = v_rig
+    summary["relative_difference_rig"] = (None if v_rig is None or not predicted
+                                          else v_rig / predicted - 1.0)
+    summary["realised_takeoff_time_rig"] = rig.get("takeoff_time")
+    summary["can_latency_ms"] = can_latency_ms
+    summary["bridge"] = bridge
+    summary["rig"] = rig
+    if bridge.get("fault_reason"):
+        summary["faults"] = list(dict.fromkeys(
+            summary["faults"] + [f"motor_bridge: {bridge['fault_reason']}: "
+                                 f"{bridge.get('fault_detail', '')}"]))
+    if not rig:
+        summary["faults"].append(f"emulated_rig: no summary ({out / RIG_SUMMARY_FILE})")
+    summary["applied"] = applied_at_rig(applied_rows, load_plan(out / "plan.yaml"),
+                                        load_motors(package_file("config/motors.yaml")),
+                                        rate_hz=control_rate_hz)
 
 
 def _actuator_faults(sim: dict[str, Any]) -> list[str]:
@@ -293,7 +444,8 @@ def _actuator_faults(sim: dict[str, Any]) -> list[str]:
 
 
 def _parts(out: Path, watcher: _Watcher, codes: dict[str, int | None], *,
-           control_rate_hz: float, horizon_s: float) -> dict[str, dict[str, Any]]:
+           control_rate_hz: float, horizon_s: float,
+           actuator: str = "sim_node") -> dict[str, dict[str, Any]]:
     """The optimiser's part (predictions from the plan that ran, with the core, as the node
     computes them; stream facts from its diagnostics), the monitor's and the simulator's
     (their last diagnostics)."""
@@ -330,8 +482,8 @@ def _parts(out: Path, watcher: _Watcher, codes: dict[str, int | None], *,
                "heartbeats_sent": m.get("heartbeats_sent"),
                "commands_forwarded": m.get("commands_forwarded"),
                "exit_code": codes.get("monitor")}
-    sim = diag("sim_node")
-    sim["exit_code"] = codes.get("sim_node")
+    sim = diag(actuator)
+    sim["exit_code"] = codes.get(actuator)
     return {"optimizer": optimizer, "monitor": monitor, "sim": sim}
 
 

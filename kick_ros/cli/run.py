@@ -115,6 +115,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sim_node, monitor and optimizer as separate processes, the simulator "
                         "on the wall clock, the plan executed by time at the actuator side "
                         "(docs/nodes.md)")
+    p.add_argument("--hardware", default=None, metavar="KIND",
+                   help="the kick through the motor bridge instead of sim_node, each node in "
+                        "its own process as on the leg: emulated = the emulated rig on a "
+                        "private CAN bus (the only kind here; README, Hardware)")
+    p.add_argument("--can-latency-ms", type=_non_negative, default=None, metavar="L",
+                   help="with --hardware emulated: extra one-way delay of every CAN frame, "
+                        "ms (default 0)")
     p.add_argument("--horizon", type=_positive, default=0.2, metavar="S",
                    help="sim time to run and record (default 0.2 s, the paper's)")
     p.add_argument("--no-cache", action="store_true", help="always run the DE afresh")
@@ -128,15 +135,27 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _cli(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / datetime.now().strftime("kick_%Y%m%d_%H%M%S")
-    if args.realtime:
+    if args.can_latency_ms is not None and args.hardware is None:
+        raise RunError("--can-latency-ms: only with --hardware emulated")
+    if args.hardware is not None:
+        from .realtime import HARDWARE
+
+        if args.hardware not in HARDWARE:
+            raise RunError(f"--hardware {args.hardware}: expected one of {', '.join(HARDWARE)}")
+        if args.real_time_factor not in (None, 1.0):
+            raise RunError("--real-time-factor: not with --hardware (the leg runs on the wall "
+                           "clock)")
+        if args.can_latency_ms is not None and args.can_latency_ms >= 1000.0:
+            raise RunError(f"--can-latency-ms {args.can_latency_ms:g}: must be < 1000")
+    if args.realtime or args.hardware is not None:
         from .realtime import run_realtime
 
         rtf = 1.0 if args.real_time_factor is None else args.real_time_factor
         if rtf <= 0.0:
             raise RunError("--real-time-factor: must be > 0 with --realtime (0 is lockstep)")
         if args.watchdog is not None:
-            raise RunError("--watchdog: not with --realtime (the monitor's own watchdog "
-                           "runs; a timed plan is watched through its feedback)")
+            raise RunError("--watchdog: not with --realtime or --hardware (the monitor's own "
+                           "watchdog runs; a timed plan is watched through its feedback)")
         if args.plan is not None and not Path(args.plan).is_file():
             raise RunError(f"--plan {args.plan}: no such file")
         try:
@@ -144,7 +163,9 @@ def _cli(args: argparse.Namespace) -> int:
                                    case=args.case, seed=args.seed,
                                    control_rate_hz=args.control_rate, real_time_factor=rtf,
                                    horizon_s=args.horizon, use_cache=not args.no_cache,
-                                   timeout_s=args.timeout, arm_timeout_s=ARM_TIMEOUT_S)
+                                   timeout_s=args.timeout, arm_timeout_s=ARM_TIMEOUT_S,
+                                   hardware=args.hardware,
+                                   can_latency_ms=args.can_latency_ms or 0.0)
         except KeyboardInterrupt:
             print("kick run: interrupted", file=sys.stderr)
             return 130
@@ -409,6 +430,14 @@ def format_summary(s: dict[str, Any]) -> str:
         f"J                    plan {s['J_plan']:.6g}, stream {s['J_stream']:.6g}, applied "
         + ("?" if s["J_applied"] is None else f"{s['J_applied']:.6g}") + " N^2 m^2 s",
         f"faults               {', '.join(s['faults']) if s['faults'] else 'none'}",
+    ]
+    if "realised_velocity_rig" in s:
+        a = s.get("applied") or {}
+        lines += [
+            f"rig (its own truth)  {v(s['realised_velocity_rig'])}, CAN latency "
+            f"{s['can_latency_ms']:g} ms; periods applied on time {a.get('on_time')} of "
+            f"{a.get('periods')} at the drivers"]
+    lines += [
         f"bag                  {s['bag']} ({sum(s['message_counts'].values())} messages)",
         f"wall time            {s['wall_time_kick_s']:.2f} s for the kick, "
         f"{s['wall_time_total_s']:.2f} s in all",

@@ -19,8 +19,9 @@ instant is t = 0 of the kick. After ``horizon_s`` the leg stands still (caught).
 CAN latency: every frame, either way, takes ``can_latency_s`` longer to arrive than the
 bus itself takes (commands act that much later, replies and sensor frames carry the
 state of that much earlier). The rig's own truth (take-off time and velocity from its
-1 kHz samples through :class:`kick_ros.core.takeoff.TakeoffDetector`, the torques it
-applied, how late it ran) is in :meth:`EmulatedRig.summary`.
+1 kHz samples through :class:`kick_ros.core.takeoff.TakeoffDetector`, the joint torques it
+applied from kick time 0, each with the kick time it took effect, how late it ran) is in
+:meth:`EmulatedRig.summary`.
 
 Run as a process: ``python -m kick_ros.hardware.rig`` (console script ``emulated_rig``),
 see :func:`main`.
@@ -341,6 +342,7 @@ class EmulatedRig:
             "late_frames": self.late_frames,
             "contacts": int(self.stepper.contacts),
             "cog_velocity_y": self.stepper.cog_velocity_y,
+            "applied_torques": [list(a) for a in self.applied],
         }
 
 

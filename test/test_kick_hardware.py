@@ -1,0 +1,95 @@
+"""``kick run --hardware emulated``: the kick through motor_bridge and the emulated rig, each
+node in its own OS process (emulated_rig, motor_bridge, monitor, optimizer) on the wall
+clock, with the plan executed by the bridge's clock.
+
+Behaviour, not timing: one kick of the best Case 2 plan with a CAN latency of 1 ms. The
+summary is the real-time runner's, plus the rig's own truth; the monitor's take-off
+velocity, measured through the protocol's quantised replies and the sensor frames, equals
+the rig's within the quantisation bound (as in test_emulated_kick_live.py); the bridge
+loaded the plan once before its start (nothing skipped) and every child exited cleanly.
+How close the kick comes to the prediction on this machine is bench/emulated_kick.py's.
+Bad flags: one line, exit 2, nothing written.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("can")
+
+ROOT = Path(__file__).resolve().parents[1]
+PLAN = ROOT / "results" / "best" / "push_J0.12" / "seed2" / "plan.yaml"
+DOMAIN_ID = 60 + (os.getpid() + 11) % 30
+
+
+def _kick(*args: str, domain: int) -> subprocess.CompletedProcess:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return subprocess.run([sys.executable, "-m", "kick_ros.cli.main", "run", *args], env=env,
+                          capture_output=True, text=True, timeout=900)
+
+
+def _quantisation_bound() -> float:
+    """The monitor's view against the rig's truth: one step of each joint rate's 12-bit
+    field (2 v_max / 4095) times the joint's lever on dG_y/dt, plus the rail's 1 um/s."""
+    from kick_ros.core.params import RobotParams
+    from kick_ros.hardware.motors import load_motors
+
+    p, motors = RobotParams(), load_motors(ROOT / "config" / "motors.yaml")
+    m, length, total = p.masses_kg, p.lengths_m, sum(p.masses_kg)
+    bound = 1e-6
+    for i, joint in enumerate(("ankle", "knee", "hip")):
+        step = 2 * motors.motor(joint).ranges.v_max / 4095 / motors.motor(joint).gear_ratio
+        bound += step * sum(m[: i + 1]) * sum(length[: i + 1]) / total
+    return bound
+
+
+def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):
+    out = tmp_path / "hw"
+    proc = _kick("--hardware", "emulated", "--can-latency-ms", "1", "--plan", str(PLAN),
+                 "--out", str(out), domain=DOMAIN_ID)
+    logs = "\n".join(f"{f.name}: {f.read_text()[-800:]}" for f in (out / "logs").glob("*.log")) \
+        if (out / "logs").is_dir() else ""
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:] + logs
+    s = json.loads((out / "summary.json").read_text())
+    assert s["mode"].startswith("hardware emulated") and s["can_latency_ms"] == 1.0
+    assert s["faults"] == []
+    assert s["rig"]["kick_started"] and s["rig"]["can_latency_s"] == pytest.approx(1e-3)
+    assert s["rig"]["ignored"].get("malformed command", 0) == 0
+    v_rig, v_mon = s["realised_velocity_rig"], s["realised_velocity_monitor"]
+    assert v_rig is not None and v_mon is not None
+    assert v_mon == pytest.approx(v_rig, abs=_quantisation_bound())
+    assert s["realised_velocity"] == v_mon
+    # the bridge ran the timed plan by its clock, from before its start, to its end
+    b = s["bridge"]
+    assert b["timed_loaded"] == 1 and b["timed_state"] == "done"
+    assert b["timed_skipped_s"] == 0 and b["heartbeat_timeouts"] == 0
+    assert b["state"] == "ACTIVE" and b["fault_reason"] in ("", None)
+    assert s["optimizer"]["execution"] == "timed" and s["message_counts"][
+        "/kick/timed_trajectory"] == 1
+    a = s["applied"]
+    assert a["on_time"] + a["late_or_early"] + a["missing_or_wrong"] == a["periods"]
+    assert a["on_time"] >= 1
+    assert {s["optimizer"]["exit_code"], s["monitor"]["exit_code"], b["exit_code"]} <= {0}
+    for name in ("emulated_rig", "motor_bridge", "monitor", "optimizer"):
+        assert (out / "logs" / f"{name}.log").is_file()
+
+
+@pytest.mark.parametrize("args, text", [
+    (("--can-latency-ms", "1"), "only with --hardware"),
+    (("--hardware", "leg"), "expected one of emulated"),
+    (("--hardware", "emulated", "--real-time-factor", "2"), "not with --hardware"),
+    (("--hardware", "emulated", "--can-latency-ms", "-1"), "must be >= 0"),
+    (("--hardware", "emulated", "--watchdog", "0.5"), "not with --realtime or --hardware"),
+])
+def test_bad_hardware_options_are_one_line(tmp_path, args, text):
+    proc = _kick("--out", str(tmp_path / "x"), *args, domain=DOMAIN_ID + 1)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and text in lines[0], proc.stderr
+    assert not (tmp_path / "x").exists()
