@@ -1,7 +1,8 @@
 """Start the emulated rig and the motor bridge, each in its own process, as on the leg.
 
-:func:`start_emulated_hardware` is what ``kick run --hardware emulated`` and
-``bench/emulated_kick.py`` build on: it picks a free UDP port for a private
+:func:`start_emulated_hardware` is for scripts that bring their own commander
+(``kick run --hardware emulated`` starts the same two processes itself, with the monitor
+and the optimiser, in :mod:`kick_ros.cli.realtime`): it picks a free UDP port for a private
 ``udp_multicast`` CAN bus, starts ``emulated_rig`` on it (initial posture from the plan),
 waits for the rig to serve, then starts ``motor_bridge`` on the same bus. The nodes that
 command the bridge (monitor, optimizer or a streamer) are the caller's: they run on the
