@@ -45,7 +45,7 @@ def _load() -> str:
 
 
 def offline(plan_file: str, latencies_ms: list[float], jitters_ms: list[float],
-            seeds: int) -> dict[str, Any]:
+            seeds: int, rate_hz: float = 1000.0) -> dict[str, Any]:
     from kick_ros.core.plan import load_plan
     from kick_ros.core.simulate import simulate
     from kick_ros.core.zoh import simulate_zoh
@@ -55,15 +55,17 @@ def offline(plan_file: str, latencies_ms: list[float], jitters_ms: list[float],
     plan = load_plan(ROOT / plan_file)
     cfg = load_motors(ROOT / "config" / "motors.yaml")
     out = {"continuous": simulate(plan, horizon=0.2).takeoff_velocity,
-           "zoh": simulate_zoh(plan).takeoff_velocity, "virtual": {}}
+           "zoh": simulate_zoh(plan, rate_hz=rate_hz,
+                               horizon=max(0.2, plan.t_f + 0.05)).takeoff_velocity,
+           "virtual": {}}
     for L in latencies_ms:
-        r = virtual_kick(plan, cfg, can_latency_s=L * 1e-3)
+        r = virtual_kick(plan, cfg, can_latency_s=L * 1e-3, rate_hz=rate_hz)
         out["virtual"][L] = {"velocity": r["takeoff_velocity"], "time": r["takeoff_time"],
                              "fault": r["bridge_fault"]}
     out["jitter"] = {}
     for J in jitters_ms:
         vs = [virtual_kick(plan, cfg, can_latency_s=1e-3, can_jitter_s=J * 1e-3,
-                           seed=seed)["takeoff_velocity"] for seed in range(1, seeds + 1)]
+                           seed=seed, rate_hz=rate_hz)["takeoff_velocity"] for seed in range(1, seeds + 1)]
         out["jitter"][J] = vs
     return out
 
@@ -76,14 +78,14 @@ def _float(text: Any) -> float | None:
 
 
 def live(plan_file: str, latency_ms: float, *, domain_id: int, folder: Path,
-         timeout_s: float) -> dict[str, Any]:
+         timeout_s: float, rate_hz: float = 1000.0) -> dict[str, Any]:
     """One ``kick run --hardware emulated`` (four processes on the wall clock); the facts
     of its summary.json."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     cmd = [sys.executable, "-m", "kick_ros.cli.main", "run", "--hardware", "emulated",
            "--can-latency-ms", f"{latency_ms:g}", "--plan", str(ROOT / plan_file),
-           "--out", str(folder), "--timeout", f"{timeout_s:g}"]
+           "--out", str(folder), "--timeout", f"{timeout_s:g}", "--control-rate", f"{rate_hz:g}"]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True,
                           timeout=timeout_s + 300)
     try:
@@ -118,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
                         ", those present)")
     p.add_argument("--latencies-ms", default="0,0.5,1,2")
     p.add_argument("--runs", type=int, default=3, help="live runs per plan and latency")
+    p.add_argument("--control-rate", type=float, default=1000.0, metavar="HZ",
+                   help="control rate of the whole run (optimizer, monitor, bridge, the "
+                        "rig's sensors) and of the held prediction (default 1000)")
     p.add_argument("--jitter-ms", default="",
                    help="virtual runs at L = 1 ms plus a uniform random delay in [0, J] per "
                         "frame, e.g. 0.25,0.5,1 (default: none)")
@@ -139,6 +144,10 @@ def main(argv: list[str] | None = None) -> int:
     if any(not (0.0 <= x < 1000.0) for x in latencies + jitters):
         print("error: --latencies-ms / --jitter-ms: must be in [0, 1000)", file=sys.stderr)
         return 2
+    if not 1.0 <= args.control_rate <= 10000.0:
+        print(f"error: --control-rate: must be in [1, 10000], got {args.control_rate:g}",
+              file=sys.stderr)
+        return 2
     if args.runs < 1:
         print(f"error: --runs: must be >= 1, got {args.runs}", file=sys.stderr)
         return 2
@@ -154,14 +163,15 @@ def main(argv: list[str] | None = None) -> int:
     busy = (subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.busy else None)
     keep = args.keep or Path(tempfile.mkdtemp(prefix="emulated_kick_"))
     results: dict[str, Any] = {"load_before": _load(), "busy": args.busy, "runs": [],
+                               "control_rate_hz": args.control_rate,
                                "command": " ".join(["bench/emulated_kick.py", *(argv or
                                                                                sys.argv[1:])])}
     print(f"load: {results['load_before']}" + ("; with a busy-loop process" if busy else ""))
     try:
         for plan in plans:
-            off = offline(plan, latencies, jitters, args.seeds)
+            off = offline(plan, latencies, jitters, args.seeds, rate_hz=args.control_rate)
             print(f"\n{plan}: predicted {off['continuous']:.6f} m/s (continuous), "
-                  f"{off['zoh']:.6f} m/s (held 1 ms)", flush=True)
+                  f"{off['zoh']:.6f} m/s (held {1e3 / args.control_rate:g} ms)", flush=True)
             print(f"{'L ms':>5} {'virtual m/s':>12} {'vs held':>8} | live, rig's truth: "
                   "each run vs held; periods on time at the drivers; faults")
             for L in latencies:
@@ -175,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
                     for run in range(1, args.runs + 1):
                         folder = keep / f"{Path(plan).stem}_{Path(plan).parent.name}_L{L:g}_r{run}"
                         r = live(plan, L, domain_id=args.domain_id, folder=folder,
-                                 timeout_s=args.timeout)
+                                 timeout_s=args.timeout, rate_hz=args.control_rate)
                         row["live"].append(r)
                         a = r.get("applied") or {}
                         cells.append(

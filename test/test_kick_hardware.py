@@ -2,7 +2,8 @@
 node in its own OS process (emulated_rig, motor_bridge, monitor, optimizer) on the wall
 clock, with the plan executed by the bridge's clock.
 
-Behaviour, not timing: one kick of the best Case 2 plan with a CAN latency of 1 ms. The
+Behaviour, not timing: one kick of the best Case 2 plan with a CAN latency of 1 ms, at
+250 Hz. The
 summary is the real-time runner's, plus the rig's own truth; the monitor's take-off
 velocity, measured through the protocol's quantised replies and the sensor frames, equals
 the rig's within the quantisation bound (as in test_emulated_kick_live.py); the bridge
@@ -51,8 +52,11 @@ def _quantisation_bound() -> float:
 
 def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):
     out = tmp_path / "hw"
-    proc = _kick("--hardware", "emulated", "--can-latency-ms", "1", "--plan", str(PLAN),
-                 "--out", str(out), domain=DOMAIN_ID)
+    # 250 Hz: the emulated rig and the bridge are Python processes exchanging 8 frames a
+    # period over udp_multicast; at 1 kHz they need about a core each, which a shared
+    # 2-core machine does not always give (bench/emulated_kick.py measures 1 kHz)
+    proc = _kick("--hardware", "emulated", "--can-latency-ms", "1", "--control-rate", "250",
+                 "--plan", str(PLAN), "--out", str(out), domain=DOMAIN_ID)
     logs = "\n".join(f"{f.name}: {f.read_text()[-800:]}" for f in (out / "logs").glob("*.log")) \
         if (out / "logs").is_dir() else ""
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:] + logs
@@ -67,7 +71,9 @@ def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):
     assert s["realised_velocity"] == v_mon
     # the bridge ran the timed plan by its clock, from before its start, to its end
     b = s["bridge"]
-    assert b["timed_loaded"] == 1 and b["timed_state"] == "done"
+    # (done, then released to the monitor's zeros at its end)
+    assert b["timed_loaded"] == 1 and b["timed_state"] in ("done", "idle")
+    assert b["timed_cancels"] == 0 and b["timed_periods_applied"] >= 1
     assert b["timed_skipped_s"] == 0 and b["heartbeat_timeouts"] == 0
     assert b["state"] == "ACTIVE" and b["fault_reason"] in ("", None)
     assert s["optimizer"]["execution"] == "timed" and s["message_counts"][

@@ -271,6 +271,9 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
 
         port = free_udp_port()
         optimizer["use_sim_time"] = False
+        # it follows the plan's time from its execute reply, the plan starts the lead later:
+        # its tail covers the lead, so that it disarms (zeros) after the plan's end
+        optimizer["stream_tail_s"] = HARDWARE_EXECUTE_LEAD_S + 0.05
         # the rig and the bridge start after the plan is written: the optimiser waits
         optimizer["arm_timeout_s"] = float(arm_timeout_s) + RIG_START_TIMEOUT_S
         overrides["monitor"] = {"use_sim_time": False, "hold_time_scale": 1.0,
@@ -291,7 +294,8 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         commands["emulated_rig"] = [
             _executable("emulated_rig"), "--plan", str(out / PLAN_FILE), "--port", str(port),
             "--channel", DEFAULT_MULTICAST_GROUP, "--can-latency-ms", f"{can_latency_ms!r}",
-            "--summary", str(out / RIG_SUMMARY_FILE), "--horizon", f"{horizon_s + 0.1!r}"]
+            "--summary", str(out / RIG_SUMMARY_FILE), "--horizon", f"{horizon_s + 0.1!r}",
+            "--sensor-rate-hz", f"{float(control_rate_hz)!r}"]
     stop_first = ("motor_bridge",) if hardware is not None else ()
     context = rclpy.Context()
     rclpy.init(args=["kick_run"], context=context, signal_handler_options=SignalHandlerOptions.NO)
@@ -388,12 +392,14 @@ RIG_SUMMARY_FILE = "rig_summary.json"
 
 
 def _bridge_mode(watcher: _Watcher) -> str:
-    """The bridge's part of the end condition, in sim_node's words: ``stopped`` once its
-    timed plan is over (done or cancelled) or it has faulted."""
+    """The bridge's part of the end condition, in sim_node's words: ``stopped`` once it has
+    loaded the timed plan and is no longer executing it (done, cancelled, or released by
+    the monitor's zeros at its end), or it has faulted."""
     if watcher.get("motor_bridge", "state") == "FAULT":
         return "stopped"
     state = watcher.get("motor_bridge", "timed_state")
-    return "stopped" if state in ("done", "cancelled") else state
+    loaded = (_number(watcher.get("motor_bridge", "timed_loaded")) or 0) >= 1
+    return "stopped" if loaded and state not in ("waiting", "running") else state
 
 
 def _add_hardware(summary: dict[str, Any], out: Path, bridge: dict[str, Any], *,

@@ -377,6 +377,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="seed of the jitter (default 1)")
     p.add_argument("--motor-timeout-ms", type=float, default=50.0, metavar="T",
                    help="the drivers' own command timeout, ms (0 = none; default 50)")
+    p.add_argument("--sensor-rate-hz", type=float, default=1000.0, metavar="HZ",
+                   help="rate of the rail encoder's and the toe force sensor's frames "
+                        "(default 1000)")
     p.add_argument("--rail-can-id", type=int, default=DEFAULT_RAIL_CAN_ID)
     p.add_argument("--toe-force-can-id", type=int, default=DEFAULT_TOE_FORCE_CAN_ID)
     p.add_argument("--horizon", type=float, default=0.3, metavar="S",
@@ -408,6 +411,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.motor_timeout_ms < 0 or not math.isfinite(args.motor_timeout_ms):
             raise HardwareConfigError(f"--motor-timeout-ms: must be >= 0, got "
                                       f"{args.motor_timeout_ms}")
+        if not (math.isfinite(args.sensor_rate_hz) and 1.0 <= args.sensor_rate_hz <= 1e5):
+            raise HardwareConfigError(f"--sensor-rate-hz: must be in [1, 100000], got "
+                                      f"{args.sensor_rate_hz}")
         if not 0 <= args.port <= 65535:
             raise HardwareConfigError(f"--port: {args.port} is outside [0, 65535]")
         config = load_motors(args.motors or default_motors_file())
@@ -425,6 +431,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rig = EmulatedRig(config, bus, phi0=phi0, can_latency_s=args.can_latency_ms * 1e-3,
                           can_jitter_s=args.can_jitter_ms * 1e-3, seed=args.seed,
                           motor_timeout_s=args.motor_timeout_ms * 1e-3,
+                          sensor_rate_hz=args.sensor_rate_hz,
                           rail_can_id=args.rail_can_id, toe_force_can_id=args.toe_force_can_id,
                           horizon_s=args.horizon)
         print(f"emulated_rig: serving {bus_cfg.interface}:{bus_cfg.channel}"
