@@ -425,7 +425,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"emulated_rig: error: {exc}", file=sys.stderr)
         return 2
     bus = open_bus(bus_cfg, port=args.port)
+    # SIGINT too: a process started in the background inherits it ignored, and Python then
+    # leaves it so (no KeyboardInterrupt, no summary)
     previous = signal.signal(signal.SIGTERM, _interrupt)
+    previous_int = signal.signal(signal.SIGINT, _interrupt)
     rig = None
     try:
         rig = EmulatedRig(config, bus, phi0=phi0, can_latency_s=args.can_latency_ms * 1e-3,
@@ -443,6 +446,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         pass
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
         bus.shutdown()
         if rig is not None and args.summary is not None:
             tmp = args.summary.with_name(args.summary.name + ".tmp")
