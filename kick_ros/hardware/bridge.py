@@ -7,7 +7,9 @@
   motor, and a reply from each within a timeout, else every motor is sent ``exit motor
   mode`` and :class:`~kick_ros.core.errors.HardwareError` names the silent ones;
 * :meth:`BridgeCore.step`, once per control period: read every frame that came in (motor
-  replies, the rail encoder, the toe force sensor), check that every motor still answers,
+  replies, the rail encoder, the toe force sensor), check that every motor still answers
+  (a command of its unanswered for ``reply_timeout_s`` is a fault; a stall of the bridge
+  itself, which sends nothing, is not),
   ask the :class:`CommandSource` for the joint torques, clamp each to the motor's
   ``torque_limit_nm`` and send one pure-torque command (kp = kd = 0) per motor;
 * faults (a motor silent for ``reply_timeout_s``, the source's command or heartbeat
@@ -140,6 +142,8 @@ class MotorStatus:
     clamped: int = 0
     saturated_replies: int = 0
     last_reply_s: float | None = None
+    #: steady time of the oldest command sent since its last reply (None: none unanswered)
+    awaiting_since_s: float | None = None
     position: float = math.nan
     velocity: float = math.nan
     torque: float = math.nan
@@ -275,6 +279,7 @@ class BridgeCore:
             m = status.config
             status.replies += 1
             status.last_reply_s = now_s
+            status.awaiting_since_s = None
             status.saturated_replies += int(reply.saturated)
             status.position = m.joint_position(reply.position)
             status.velocity = m.joint_velocity(reply.velocity)
@@ -313,6 +318,7 @@ class BridgeCore:
             t0 = self._clock()
             for s in self.motors:
                 s.last_reply_s = None
+                s.awaiting_since_s = None
                 s.in_motor_mode = False
             try:
                 for s in self.motors:
@@ -394,11 +400,14 @@ class BridgeCore:
             now = self._clock() if now_s is None else float(now_s)
             if not self.active:
                 return False
+            # silent: a command unanswered for longer than the timeout (the bridge's own
+            # stalls, when it sends nothing, are not the motors' silence)
             silent = [s for s in self.motors if s.last_reply_s is None
-                      or now - s.last_reply_s > self.reply_timeout_s]
+                      or (s.awaiting_since_s is not None
+                          and now - s.awaiting_since_s > self.reply_timeout_s)]
             if silent:
                 names = ", ".join(f"{s.config.joint} (id {s.config.can_id})" for s in silent)
-                self._stop(BridgeFault.MOTOR_SILENT, f"no reply for more than "
+                self._stop(BridgeFault.MOTOR_SILENT, f"no reply to a command for more than "
                            f"{self.reply_timeout_s * 1e3:g} ms from {names}", silent=silent)
                 return False
             tau = self.source.torque(now)
@@ -421,6 +430,8 @@ class BridgeCore:
                 for s, t in zip(self.motors, values):
                     self._send(s.config, self._command(s, t))
                     s.commands += 1
+                    if s.awaiting_since_s is None:
+                        s.awaiting_since_s = self._clock()
             except Exception as exc:
                 self._stop(BridgeFault.BUS_ERROR, f"send failed: {exc}")
                 return False
