@@ -7,11 +7,13 @@
   motor, and a reply from each within a timeout, else every motor is sent ``exit motor
   mode`` and :class:`~kick_ros.core.errors.HardwareError` names the silent ones;
 * :meth:`BridgeCore.step`, once per control period: read every frame that came in (motor
-  replies, the rail encoder, the toe force sensor), check that every motor still answers,
+  replies, the rail encoder, the toe force sensor), check that every motor still answers
+  (a command of its unanswered for ``reply_timeout_s`` is a fault; a stall of the bridge
+  itself, which sends nothing, is not),
   ask the :class:`CommandSource` for the joint torques, clamp each to the motor's
   ``torque_limit_nm`` and send one pure-torque command (kp = kd = 0) per motor;
-* faults (a motor silent for ``reply_timeout_s``, the source's command timeout, an
-  e-stop, a bus error): zero torque to every motor still answering, then ``exit motor
+* faults (a motor silent for ``reply_timeout_s``, the source's command or heartbeat
+  timeout, an e-stop, a bus error): zero torque to every motor still answering, then ``exit motor
   mode`` to all, latched until the next :meth:`activate`. :meth:`deactivate` does the
   same without a fault.
 
@@ -19,12 +21,14 @@ Frames that do not fit the protocol (wrong length, unknown id, error and remote 
 are counted per reason and never applied. On a multicast bus the bridge also hears its
 own commands (frames of 8 bytes on a motor's id): counted apart, as ``echoes``.
 
-:class:`CommandSource` is the one thing that decides the torque of a period: today
+:class:`CommandSource` is the one thing that decides the torque of a period:
 :class:`HeldCommand` (the latest ``/effort_controller/commands`` held, as ros2_control's
 ``JointGroupEffortController`` holds it, plus the actuator side's own command timeout,
-:class:`kick_ros.nodes.sim_logic.CommandTimeout`). Anything with ``torque(now_s)`` and
-``timed_out`` can replace it (e.g. an executor of the approved plan by the actuator's
-clock).
+:class:`kick_ros.nodes.sim_logic.CommandTimeout`), or
+:class:`kick_ros.hardware.timed_command.TimedCommand` (that, and the monitor's timed plan
+executed by the actuator clock, as ``sim_node`` executes it). Anything with
+``torque(now_s)`` and ``timed_out`` (optionally ``timeout_reason``, a
+:class:`BridgeFault` value, and ``timeout_detail``) can stand there.
 """
 from __future__ import annotations
 
@@ -121,6 +125,7 @@ class BridgeFault(str, Enum):
 
     MOTOR_SILENT = "motor not answering"
     COMMAND_TIMEOUT = "command timeout"
+    HEARTBEAT_TIMEOUT = "heartbeat timeout"
     ESTOP = "e-stop"
     BUS_ERROR = "bus error"
     BAD_COMMAND = "bad command"
@@ -137,6 +142,8 @@ class MotorStatus:
     clamped: int = 0
     saturated_replies: int = 0
     last_reply_s: float | None = None
+    #: steady time of the oldest command sent since its last reply (None: none unanswered)
+    awaiting_since_s: float | None = None
     position: float = math.nan
     velocity: float = math.nan
     torque: float = math.nan
@@ -272,6 +279,7 @@ class BridgeCore:
             m = status.config
             status.replies += 1
             status.last_reply_s = now_s
+            status.awaiting_since_s = None
             status.saturated_replies += int(reply.saturated)
             status.position = m.joint_position(reply.position)
             status.velocity = m.joint_velocity(reply.velocity)
@@ -310,6 +318,7 @@ class BridgeCore:
             t0 = self._clock()
             for s in self.motors:
                 s.last_reply_s = None
+                s.awaiting_since_s = None
                 s.in_motor_mode = False
             try:
                 for s in self.motors:
@@ -391,17 +400,24 @@ class BridgeCore:
             now = self._clock() if now_s is None else float(now_s)
             if not self.active:
                 return False
+            # silent: a command unanswered for longer than the timeout (the bridge's own
+            # stalls, when it sends nothing, are not the motors' silence)
             silent = [s for s in self.motors if s.last_reply_s is None
-                      or now - s.last_reply_s > self.reply_timeout_s]
+                      or (s.awaiting_since_s is not None
+                          and now - s.awaiting_since_s > self.reply_timeout_s)]
             if silent:
                 names = ", ".join(f"{s.config.joint} (id {s.config.can_id})" for s in silent)
-                self._stop(BridgeFault.MOTOR_SILENT, f"no reply for more than "
+                self._stop(BridgeFault.MOTOR_SILENT, f"no reply to a command for more than "
                            f"{self.reply_timeout_s * 1e3:g} ms from {names}", silent=silent)
                 return False
             tau = self.source.torque(now)
             if self.source.timed_out:
-                self._stop(BridgeFault.COMMAND_TIMEOUT, "no command for more than "
-                           f"{getattr(self.source, 'timeout_s', 0.0) * 1e3:g} ms")
+                reason = BridgeFault(getattr(self.source, "timeout_reason",
+                                             BridgeFault.COMMAND_TIMEOUT.value))
+                detail = getattr(self.source, "timeout_detail", None) or (
+                    f"no command for more than {getattr(self.source, 'timeout_s', 0.0) * 1e3:g}"
+                    " ms")
+                self._stop(reason, detail)
                 return False
             try:
                 values = [float(v) for v in tau]
@@ -414,6 +430,8 @@ class BridgeCore:
                 for s, t in zip(self.motors, values):
                     self._send(s.config, self._command(s, t))
                     s.commands += 1
+                    if s.awaiting_since_s is None:
+                        s.awaiting_since_s = self._clock()
             except Exception as exc:
                 self._stop(BridgeFault.BUS_ERROR, f"send failed: {exc}")
                 return False
