@@ -7,7 +7,8 @@ import pytest
 pytest.importorskip("rclpy")
 
 from kick_ros.nodes.bag_recorder import CONTRACT_TOPICS  # noqa: E402
-from kick_ros.nodes.budget_topic import BUDGET_TOPIC, FIELDS, budget_msg  # noqa: E402
+from kick_ros.contract import MONITOR_BUDGET  # noqa: E402
+from kick_ros.nodes.budget_topic import FIELDS, budget_msg  # noqa: E402
 from kick_ros.safety.limits import MonitorLimits  # noqa: E402
 from kick_ros.safety.monitor_logic import MonitorLogic  # noqa: E402
 
@@ -25,7 +26,7 @@ def test_budget_message_follows_the_logic():
 
 def test_recorder_records_the_budget_topic():
     names = {t.name: t.type_name for t in CONTRACT_TOPICS}
-    assert names[BUDGET_TOPIC] == "std_msgs/msg/Float64MultiArray"
+    assert names[MONITOR_BUDGET.name] == "std_msgs/msg/Float64MultiArray"
 
 
 def test_foxglove_layout_plots_only_recorded_topics():

@@ -39,7 +39,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS,  # noqa: E402
                                    autostart, status_values)
-from kick_ros.nodes.monitor_node import DIAGNOSTIC_NAME, MonitorNode  # noqa: E402
+from kick_ros.contract import MONITOR_STATUS as DIAGNOSTIC_NAME  # noqa: E402
+from kick_ros.nodes.monitor_node import MonitorNode  # noqa: E402
 
 POSTURE = (0.6, -1.2, 0.6)
 CONTROL_PERIOD = 0.001      # s, the optimiser's rate

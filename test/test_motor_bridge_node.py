@@ -33,8 +33,8 @@ from kick_ros.hardware.motors import BusConfig, load_motors  # noqa: E402
 from kick_ros.hardware.rig import EmulatedRig  # noqa: E402
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  # noqa: E402
                                    STATE_QOS, status_values)
-from kick_ros.nodes.motor_bridge import (DIAGNOSTIC_NAME, MotorBridgeNode,  # noqa: E402
-                                         toe_force_in_wall)
+from kick_ros.contract import MOTOR_BRIDGE_STATUS as DIAGNOSTIC_NAME  # noqa: E402
+from kick_ros.nodes.motor_bridge import MotorBridgeNode, toe_force_in_wall  # noqa: E402
 
 WAIT = 20.0
 _channels = itertools.count()

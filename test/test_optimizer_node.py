@@ -41,7 +41,8 @@ from kick_ros.core.zoh import period_mean_torques, stream_J  # noqa: E402
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  # noqa: E402
                                    STATE_QOS, diagnostic_status, status_values)
 from kick_ros.nodes.messages import clock_msg, time_msg, trajectory_arrays  # noqa: E402
-from kick_ros.nodes.optimizer_node import DIAGNOSTIC_NAME, PARAMS, OptimizerNode  # noqa: E402
+from kick_ros.contract import OPTIMIZER_STATUS as DIAGNOSTIC_NAME  # noqa: E402
+from kick_ros.nodes.optimizer_node import PARAMS, OptimizerNode  # noqa: E402
 from kick_ros.nodes.stream_logic import StreamState, TorqueStream  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,6 +1,6 @@
 """The README says what the code does: every node parameter is in its node's "ROS 2
 interface" table with its unit, the opening commands are the ones CI and users run, and
-every file the README names exists."""
+every file the README names exists (its topics and services: test/test_contract.py)."""
 from __future__ import annotations
 
 import re
@@ -37,13 +37,6 @@ def test_every_parameter_is_documented_with_its_unit(node):
         assert row, f"{node}: parameter {p.name} missing from the README"
         cells = [c.strip() for c in row.group(1).split("|")]
         assert cells[2] == (p.unit or "-"), f"{node}.{p.name}: unit {cells[2]!r} != {p.unit!r}"
-
-
-@pytest.mark.parametrize("node", ["sim_node", "optimizer", "monitor", "motor_bridge"])
-def test_topics_and_services_are_documented(node):
-    section = readme_section(node)
-    for heading in ("#### Subscribers", "#### Publishers"):
-        assert heading in section, f"{node}: {heading}"
 
 
 def test_the_opening_commands_are_what_ci_and_users_run():

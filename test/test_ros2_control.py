@@ -67,7 +67,7 @@ def test_ros2_control_block_has_the_contracts_interfaces():
 
 
 def test_controllers_match_the_wire_contract():
-    from kick_ros.nodes import monitor_node, sim_node
+    from kick_ros.contract import EFFORT_COMMANDS, TOE_WRENCH
 
     doc = yaml.safe_load(CONTROLLERS.read_text())
     cm = doc["controller_manager"]["ros__parameters"]
@@ -79,8 +79,8 @@ def test_controllers_match_the_wire_contract():
         "force_torque_sensor_broadcaster/ForceTorqueSensorBroadcaster"
     assert doc["effort_controller"]["ros__parameters"]["joints"] == EFFORT_JOINTS
     # a controller named N listens / publishes on /N/commands, /N/wrench
-    assert "/effort_controller/commands" == monitor_node.COMMAND_TOPIC == sim_node.COMMAND_TOPIC
-    assert "/toe_force/wrench" == monitor_node.WRENCH_TOPIC == sim_node.WRENCH_TOPIC
+    assert EFFORT_COMMANDS.name == "/effort_controller/commands"
+    assert TOE_WRENCH.name == "/toe_force/wrench"
     ft = doc["toe_force"]["ros__parameters"]
     assert ft["frame_id"] == "wall"
     declared = {f"toe_force/{s.get('name')}" for s in _block().find("sensor")

@@ -48,7 +48,8 @@ from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  #
 from kick_ros.nodes.messages import plan_to_trajectory_msg, stamp_ns  # noqa: E402
 from kick_ros.nodes.sim_logic import (CommandTimeout, SimMode, SimSchedule,  # noqa: E402
                                       check_command)
-from kick_ros.nodes.sim_node import DIAGNOSTIC_NAME, PARAMS, SimNode  # noqa: E402
+from kick_ros.contract import SIM_STATUS as DIAGNOSTIC_NAME  # noqa: E402
+from kick_ros.nodes.sim_node import PARAMS, SimNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PHI0 = (1.2, -0.6, 0.6)

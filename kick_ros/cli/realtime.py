@@ -142,12 +142,13 @@ class _Watcher:
         self.faults: list[str] = []
 
     def on_diagnostics(self, msg: Any) -> None:
+        from ..contract import MONITOR_STATUS
         from ..nodes.common import status_values
 
         for status in msg.status:
             values = status_values(status)
             self.last[status.name] = values
-            if status.name == "kick_ros/monitor" and values.get("fault_reason"):
+            if status.name == MONITOR_STATUS and values.get("fault_reason"):
                 text = values["fault_reason"] + (f": {values['fault_detail']}"
                                                  if values.get("fault_detail") else "")
                 if text not in self.faults:
@@ -172,7 +173,8 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
 
         from ..nodes.bag_recorder import BagRecorder
         from ..nodes.bringup import isolate_ros_environment
-        from ..nodes.common import DIAGNOSTICS_QOS
+        from ..contract import DIAGNOSTICS
+        from ..nodes.common import qos_profile
         from ..nodes.transport import prefer_udp
     except ImportError as exc:
         raise RunError(f"kick run --realtime needs the ROS 2 wheels and the bag writer "
@@ -217,8 +219,8 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
     try:
         node = Node("kick_run", context=context,
                     parameter_overrides=[Parameter("use_sim_time", value=True)])
-        node.create_subscription(DiagnosticArray, "/diagnostics", watcher.on_diagnostics,
-                                 DIAGNOSTICS_QOS)
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, watcher.on_diagnostics,
+                                 qos_profile(DIAGNOSTICS))
         recorder = BagRecorder(node, bag_path)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -346,13 +348,14 @@ def applied_against_plan(bag: Path, plan_file: Path, *, rate_hz: float,
     from ..bag import read_bag
     from ..core.plan import load_plan
     from ..core.zoh import period_mean_torques, stream_periods
-    from ..nodes.messages import PLAN_JOINTS, stamp_ns
+    from ..contract import JOINT_STATES, PLAN_JOINTS
+    from ..nodes.messages import stamp_ns
 
     plan = load_plan(plan_file)
     n = stream_periods(plan, rate_hz)
     want = period_mean_torques(plan, rate_hz, n + 2)
     got: dict[int, np.ndarray] = {}
-    for _topic, _type, _t, msg in read_bag(bag, topics=["/joint_states"]):
+    for _topic, _type, _t, msg in read_bag(bag, topics=[JOINT_STATES.name]):
         k = int(round(stamp_ns(msg.header.stamp) * 1e-9 * rate_hz)) - 1   # period k ends at k+1
         if 0 <= k < n + 2:
             names = list(msg.name)

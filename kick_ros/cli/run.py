@@ -318,13 +318,15 @@ def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dic
     """The take-off in a recorded bag (joint states + toe wrenches through
     :class:`kick_ros.core.takeoff.TakeoffDetector`) and facts about the stamps."""
     from ..bag import read_bag
+    from ..contract import JOINT_STATES, STATE_JOINTS, TOE_WRENCH
     from ..core.takeoff import TakeoffDetector
-    from ..nodes.messages import STATE_JOINTS, stamp_ns
+    from ..nodes.messages import stamp_ns
 
     det = TakeoffDetector(params)
-    last = {"/joint_states": -1, "/toe_force/wrench": -1}
-    decreasing = {"/joint_states": 0, "/toe_force/wrench": 0}
-    repeated = {"/joint_states": 0, "/toe_force/wrench": 0}
+    topics = (JOINT_STATES.name, TOE_WRENCH.name)
+    last = dict.fromkeys(topics, -1)
+    decreasing = dict.fromkeys(topics, 0)
+    repeated = dict.fromkeys(topics, 0)
     for topic, _type, _t, msg in read_bag(bag, topics=list(last)):
         ns = stamp_ns(msg.header.stamp)
         if ns < last[topic]:
@@ -332,7 +334,7 @@ def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dic
         elif ns == last[topic]:
             repeated[topic] += 1
         last[topic] = max(last[topic], ns)
-        if topic == "/joint_states":
+        if topic == JOINT_STATES.name:
             names = list(msg.name)
             idx = [names.index(j) for j in STATE_JOINTS]
             det.add_joint_state(ns * 1e-9, [msg.position[i] for i in idx],

@@ -22,6 +22,8 @@ from typing import Any
 
 import yaml
 
+from ..contract import ROBOT_DESCRIPTION
+
 __all__ = ["DRIVERS", "NodeSpec", "controller_names", "hardware_nodes"]
 
 DRIVERS = ("ros2_control", "motor_bridge")
@@ -67,7 +69,7 @@ def hardware_nodes(share: str, *, urdf: str, driver: str = "ros2_control",
         controllers = os.path.join(config, "controllers.yaml")
         nodes.append(NodeSpec("controller_manager", "ros2_control_node", "controller_manager",
                               parameters=[controllers, wall],
-                              remappings=[("~/robot_description", "/robot_description")]))
+                              remappings=[("~/robot_description", ROBOT_DESCRIPTION.name)]))
         for name in controller_names(controllers):
             nodes.append(NodeSpec("controller_manager", "spawner", f"spawner_{name}",
                                   arguments=[name, "--controller-manager",

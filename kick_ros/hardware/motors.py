@@ -46,14 +46,15 @@ from typing import Any, Mapping
 
 import yaml
 
+from ..contract import PLAN_JOINTS
 from ..core.errors import HardwareConfigError
 from .protocol import MotorRanges
 
 __all__ = ["BusConfig", "HardwareConfig", "JOINTS", "MotorConfig", "load_motors",
            "motors_from_mapping"]
 
-#: The motor joints, in the order of the torque commands.
-JOINTS = ("ankle", "knee", "hip")
+#: The motor joints, in the order of the torque commands (the contract's).
+JOINTS = PLAN_JOINTS
 _MOTOR_KEYS = {"can_id", "interface", "channel", "bitrate", "direction", "gear_ratio",
                "zero_offset_rad", "p_max_rad", "v_max_radps", "t_max_nm", "kp_max", "kd_max",
                "torque_limit_nm"}

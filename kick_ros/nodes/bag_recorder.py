@@ -18,29 +18,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Header
-from trajectory_msgs.msg import JointTrajectory
-from visualization_msgs.msg import MarkerArray
 
 from ..bag import BagWriter
 from ..bag.logtime import LogTimeline
-from .common import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS
+from ..contract import CLOCK, RECORDED_TOPICS
+from .common import qos_profile
+from .messages import message_class
 from .taking import clock_ns, never_called, private_node, take
 
 __all__ = ["BagRecorder", "CONTRACT_TOPICS", "RecordedTopic", "recorder_factory"]
 
-CLOCK_TOPIC = "/clock"
 #: Depth of the recorder's own subscriptions: it must never be the one that drops.
 RECORD_DEPTH = 1000
-_CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
 
 
 @dataclass(frozen=True)
@@ -53,31 +44,10 @@ class RecordedTopic:
     qos: QoSProfile
 
 
-#: Every topic of shared/design/architecture.md, plus the simulator's markers and the
-#: monitor's budget numbers.
-CONTRACT_TOPICS: tuple[RecordedTopic, ...] = (
-    RecordedTopic("/kick/plan", "trajectory_msgs/msg/JointTrajectory", JointTrajectory,
-                  LATCHED_QOS),
-    RecordedTopic("/kick/torque_request", "std_msgs/msg/Float64MultiArray", Float64MultiArray,
-                  COMMAND_QOS),
-    RecordedTopic("/effort_controller/commands", "std_msgs/msg/Float64MultiArray",
-                  Float64MultiArray, COMMAND_QOS),
-    RecordedTopic("/joint_states", "sensor_msgs/msg/JointState", JointState, STATE_QOS),
-    RecordedTopic("/toe_force/wrench", "geometry_msgs/msg/WrenchStamped", WrenchStamped,
-                  STATE_QOS),
-    RecordedTopic("/clock", "rosgraph_msgs/msg/Clock", Clock, _CLOCK_QOS),
-    RecordedTopic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DiagnosticArray,
-                  DIAGNOSTICS_QOS),
-    RecordedTopic("/sim_node/markers", "visualization_msgs/msg/MarkerArray", MarkerArray,
-                  STATE_QOS),
-    RecordedTopic("/kick/trajectory_request", "trajectory_msgs/msg/JointTrajectory",
-                  JointTrajectory, LATCHED_QOS),
-    RecordedTopic("/kick/timed_trajectory", "trajectory_msgs/msg/JointTrajectory",
-                  JointTrajectory, COMMAND_QOS),
-    RecordedTopic("/kick/monitor_heartbeat", "std_msgs/msg/Header", Header, COMMAND_QOS),
-    RecordedTopic("/monitor/budget", "std_msgs/msg/Float64MultiArray", Float64MultiArray,
-                  COMMAND_QOS),
-)
+#: The topics of a kick's bag (:data:`kick_ros.contract.RECORDED_TOPICS`).
+CONTRACT_TOPICS: tuple[RecordedTopic, ...] = tuple(
+    RecordedTopic(t.name, t.type, message_class(t.type), qos_profile(t))
+    for t in RECORDED_TOPICS)
 
 
 def _subscription_qos(topic: RecordedTopic) -> QoSProfile:
@@ -180,7 +150,7 @@ class BagRecorder:
         ready, self._held = batch[:cut], batch[cut:]
         timeline, clock = self.timeline, self.node.get_clock()
         for received, _, name, data in ready:
-            if name == CLOCK_TOPIC:
+            if name == CLOCK.name:
                 sim_ns = clock_ns(data)
                 if sim_ns is not None:
                     timeline.clock(sim_ns)

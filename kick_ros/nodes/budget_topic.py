@@ -13,11 +13,11 @@ from typing import Any
 
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from .common import COMMAND_QOS
+from ..contract import MONITOR_BUDGET
+from .common import qos_profile
 
-__all__ = ["BUDGET_TOPIC", "FIELDS", "STATE_CODES", "BudgetPublisher", "budget_msg"]
+__all__ = ["FIELDS", "STATE_CODES", "BudgetPublisher", "budget_msg"]
 
-BUDGET_TOPIC = "/monitor/budget"
 FIELDS = ("budget_used_n2m2s", "budget_left_n2m2s", "budget_n2m2s", "state")
 STATE_CODES = {"DISARMED": 0.0, "ARMED": 1.0, "FAULT": 2.0}
 _LAYOUT = MultiArrayLayout(dim=[MultiArrayDimension(label=",".join(FIELDS), size=len(FIELDS),
@@ -35,7 +35,8 @@ class BudgetPublisher:
     """A ``/monitor/budget`` publisher on ``node`` (reliable, volatile, depth 10)."""
 
     def __init__(self, node: Any) -> None:
-        self.pub = node.create_publisher(Float64MultiArray, BUDGET_TOPIC, COMMAND_QOS)
+        self.pub = node.create_publisher(Float64MultiArray, MONITOR_BUDGET.name,
+                                         qos_profile(MONITOR_BUDGET))
 
     def publish(self, logic: Any) -> None:
         """Publish ``logic``'s budget and state now."""

@@ -47,34 +47,41 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from .. import contract
 from ..core.errors import ParameterError
 
 __all__ = [
     "COMMAND_QOS", "DIAGNOSTICS_QOS", "HARDWARE_ID", "LATCHED_QOS", "LEVELS", "STATE_QOS",
     "ParamSpec", "ReleasingLifecycleNode", "ThrottledLog", "autostart", "declare_parameters",
-    "diagnostic_array", "diagnostic_status", "format_value", "read_parameters",
+    "diagnostic_array", "diagnostic_status", "format_value", "qos_profile", "read_parameters",
     "ros_arguments_error", "run_node", "status_values", "steady_clock",
 ]
 
 #: ``DiagnosticStatus.hardware_id`` of everything about the leg.
-HARDWARE_ID = "kick_leg"
+HARDWARE_ID = contract.HARDWARE_ID
 
-#: ``/kick/plan``: reliable, transient-local, keep last 1 (late joiners get the plan).
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+def qos_profile(qos: contract.Qos | contract.Topic, *, depth: int | None = None) -> QoSProfile:
+    """The rclpy profile of a contract :class:`~kick_ros.contract.Qos` or of a contract
+    topic's QoS (keep last ``depth``, default the contract's)."""
+    if isinstance(qos, contract.Topic):
+        qos = qos.qos
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                      depth=qos.depth if depth is None else int(depth),
+                      reliability=(ReliabilityPolicy.RELIABLE if qos.reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local
+                                  else DurabilityPolicy.VOLATILE))
+
+
+#: ``/kick/plan``, ``/kick/trajectory_request``: reliable, transient-local, keep last 1.
+LATCHED_QOS = qos_profile(contract.QOS_LATCHED)
 #: ``/kick/torque_request``, ``/effort_controller/commands``: reliable, volatile, depth 10.
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-#: ``/joint_states``, ``/toe_force/wrench`` at 1 kHz: reliable, volatile, depth 100.
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+COMMAND_QOS = qos_profile(contract.QOS_COMMAND)
+#: ``/joint_states``, ``/toe_force/wrench``, ``/clock`` at 1 kHz: reliable, volatile, depth 100.
+STATE_QOS = qos_profile(contract.QOS_STATE)
 #: ``/diagnostics``: reliable, volatile, depth 10.
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS_QOS = qos_profile(contract.QOS_DIAGNOSTICS)
 
 #: Level names used by the pure logic, mapped to the message constants.
 LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,

@@ -28,25 +28,19 @@ from std_msgs.msg import ColorRGBA, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ..contract import PLAN_JOINTS, STATE_JOINTS, WALL_FRAME
 from ..core import model
 from ..core.errors import PlanError
 from ..core.params import RobotParams
 from ..core.plan import KickPlan
 
 __all__ = [
-    "PLAN_JOINTS", "STATE_JOINTS", "WALL_FRAME", "TrajectoryArrays", "clock_msg",
-    "command_msg", "duration_msg", "duration_s", "held_profile_from_msg", "held_trajectory_msg",
-    "initial_phi_from_plan_msg", "joint_state_msg",
-    "leg_markers", "message_class", "plan_sample_times", "plan_to_trajectory_msg",
+    "TrajectoryArrays", "clock_msg", "command_msg", "duration_s", "held_profile_from_msg",
+    "held_trajectory_msg", "initial_phi_from_plan_msg", "joint_state_msg", "leg_markers",
+    "message_class", "plan_sample_times", "plan_to_trajectory_msg",
     "stamp_ns", "time_msg", "trajectory_arrays", "trajectory_msg", "wrench_msg",
 ]
 
-#: Joints of ``/kick/plan`` and of the torque commands, in order.
-PLAN_JOINTS = ("ankle", "knee", "hip")
-#: Joints of ``/joint_states``, in order (the rail is the passive prismatic joint).
-STATE_JOINTS = ("ankle", "knee", "hip", "rail")
-#: Frame of the toe wrench and of the markers: the wall line is y = 0.
-WALL_FRAME = "wall"
 _NS = 1_000_000_000
 
 
@@ -60,12 +54,6 @@ def time_msg(ns: int) -> Time:
 def stamp_ns(stamp: Any) -> int:
     """Nanoseconds of a ``Time`` (or anything with ``sec`` and ``nanosec``)."""
     return int(stamp.sec) * _NS + int(stamp.nanosec)
-
-
-def duration_msg(seconds: float) -> Duration:
-    """``builtin_interfaces/Duration`` of ``seconds`` (>= 0), rounded to the nanosecond."""
-    ns = int(round(float(seconds) * _NS))
-    return Duration(sec=ns // _NS, nanosec=ns % _NS)
 
 
 def duration_s(d: Any) -> float:

@@ -47,30 +47,21 @@ from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from ..contract import (CLOCK, DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, MONITOR_ARM,
+                        MONITOR_DISARM, MONITOR_ESTOP, MONITOR_EXECUTE, MONITOR_HEARTBEAT,
+                        MONITOR_NODE, MONITOR_STATUS, PLAN, STATE_JOINTS, TIMED_TRAJECTORY,
+                        TOE_WRENCH, TORQUE_REQUEST, TRAJECTORY_REQUEST)
 from ..core.errors import KickError, ParameterError
-from ..safety import (STATE_JOINTS, Action, MonitorLimits, MonitorLogic, MonitorState, Reason,
-                      TakeoffObserver)
+from ..safety import Action, MonitorLimits, MonitorLogic, MonitorState, Reason, TakeoffObserver
 from . import gc_policy
-from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
-                     ReleasingLifecycleNode, ThrottledLog, declare_parameters,
-                     diagnostic_array, diagnostic_status, read_parameters, run_node,
-                     steady_clock)
+from .common import (ParamSpec, ReleasingLifecycleNode, ThrottledLog, declare_parameters,
+                     diagnostic_array, diagnostic_status, qos_profile, read_parameters,
+                     run_node, steady_clock)
 from .messages import duration_s, held_trajectory_msg
 from .request_intake import Intake, serialized, with_depth
 
 __all__ = ["MonitorNode", "PARAMS", "Recorder", "main"]
 
-NODE_NAME = "monitor"
-DIAGNOSTIC_NAME = "kick_ros/monitor"
-PLAN_TOPIC = "/kick/plan"
-REQUEST_TOPIC = "/kick/torque_request"
-COMMAND_TOPIC = "/effort_controller/commands"
-JOINT_STATE_TOPIC = "/joint_states"
-WRENCH_TOPIC = "/toe_force/wrench"
-DIAGNOSTICS_TOPIC = "/diagnostics"
-TRAJECTORY_REQUEST_TOPIC = "/kick/trajectory_request"
-TIMED_TOPIC = "/kick/timed_trajectory"
-HEARTBEAT_TOPIC = "/kick/monitor_heartbeat"
 #: Period of the steady-clock check during a timed plan, s (feedback and applied budget).
 TIMED_CHECK_PERIOD_S = 0.01
 
@@ -142,7 +133,7 @@ class MonitorNode(ReleasingLifecycleNode):
 
     def __init__(self, *, recorder_factory: RecorderFactory | None = None,
                  **node_kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
+        super().__init__(MONITOR_NODE, **node_kwargs)
         self._param_errors = declare_parameters(self, PARAMS)
         self._recorder_factory = recorder_factory
         self.recorder: Recorder | None = None
@@ -185,32 +176,37 @@ class MonitorNode(ReleasingLifecycleNode):
         budget_clock = time.monotonic if limits.budget_clock == "steady" else self._ros_seconds
         self.logic = MonitorLogic(limits, steady_clock=time.monotonic, budget_clock=budget_clock)
         self._diag_period = 1.0 / float(values["diagnostics_rate_hz"])
-        self._cmd_pub = self.create_lifecycle_publisher(Float64MultiArray, COMMAND_TOPIC,
-                                                        COMMAND_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
-                                               DIAGNOSTICS_QOS)
-        self._timed_pub = self.create_lifecycle_publisher(JointTrajectory, TIMED_TOPIC,
-                                                          COMMAND_QOS)
-        self._beat_pub = self.create_lifecycle_publisher(Header, HEARTBEAT_TOPIC, COMMAND_QOS)
+        self._cmd_pub = self.create_lifecycle_publisher(Float64MultiArray, EFFORT_COMMANDS.name,
+                                                        qos_profile(EFFORT_COMMANDS))
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name,
+                                               qos_profile(DIAGNOSTICS))
+        self._timed_pub = self.create_lifecycle_publisher(JointTrajectory, TIMED_TRAJECTORY.name,
+                                                          qos_profile(TIMED_TRAJECTORY))
+        self._beat_pub = self.create_lifecycle_publisher(Header, MONITOR_HEARTBEAT.name,
+                                                         qos_profile(MONITOR_HEARTBEAT))
         self._heartbeat_period = float(values["heartbeat_period_s"])
         self._entities = [
-            self.create_subscription(JointTrajectory, TRAJECTORY_REQUEST_TOPIC,
-                                     self._on_trajectory_request, LATCHED_QOS),
-            self.create_service(Trigger, "~/execute", self._srv_execute),
-            self.create_subscription(JointTrajectory, PLAN_TOPIC, self._on_plan, LATCHED_QOS),
-            self.create_subscription(JointState, JOINT_STATE_TOPIC, self._on_joint_state,
-                                     STATE_QOS),
-            self.create_subscription(WrenchStamped, WRENCH_TOPIC, self._on_wrench, STATE_QOS),
-            self.create_service(Trigger, "~/arm", self._srv_arm),
-            self.create_service(Trigger, "~/disarm", self._srv_disarm),
-            self.create_service(Trigger, "~/estop", self._srv_estop),
+            self.create_subscription(JointTrajectory, TRAJECTORY_REQUEST.name,
+                                     self._on_trajectory_request,
+                                     qos_profile(TRAJECTORY_REQUEST)),
+            self.create_service(Trigger, MONITOR_EXECUTE.private, self._srv_execute),
+            self.create_subscription(JointTrajectory, PLAN.name, self._on_plan,
+                                     qos_profile(PLAN)),
+            self.create_subscription(JointState, JOINT_STATES.name, self._on_joint_state,
+                                     qos_profile(JOINT_STATES)),
+            self.create_subscription(WrenchStamped, TOE_WRENCH.name, self._on_wrench,
+                                     qos_profile(TOE_WRENCH)),
+            self.create_service(Trigger, MONITOR_ARM.private, self._srv_arm),
+            self.create_service(Trigger, MONITOR_DISARM.private, self._srv_disarm),
+            self.create_service(Trigger, MONITOR_ESTOP.private, self._srv_estop),
         ]
         self._timers = [self.create_timer(self._diag_period, self.publish_diagnostics,
                                           clock=steady_clock())]
         sim_time = bool(self.get_parameter("use_sim_time").value)
-        self._intake = Intake(self, Float64MultiArray, REQUEST_TOPIC, with_depth(COMMAND_QOS),
+        self._intake = Intake(self, Float64MultiArray, TORQUE_REQUEST.name,
+                              with_depth(qos_profile(TORQUE_REQUEST)),
                               self._take_request, lock=self._intake_lock,
-                              clock_topic="/clock" if sim_time else None)
+                              clock_topic=CLOCK.name if sim_time else None)
         self.get_logger().info(
             f"configured: budget {limits.budget:.6g} N^2 m^2 s (alpha {limits.alpha_n2m2s:g}, "
             f"tolerance {limits.budget_tolerance:g}), limits {list(limits.torque_limit_nm)} N m, "
@@ -366,7 +362,7 @@ class MonitorNode(ReleasingLifecycleNode):
             if p.time_from_start.nanosec >= 1_000_000_000:
                 self._report(self.logic.on_plan_malformed(
                     f"points[{k}].time_from_start.nanosec = {p.time_from_start.nanosec} "
-                    f"(must be < 1e9)"), PLAN_TOPIC)
+                    f"(must be < 1e9)"), PLAN.name)
                 return
             times.append(p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
         action = self.logic.on_plan(
@@ -381,16 +377,16 @@ class MonitorNode(ReleasingLifecycleNode):
             if key != self._plan_key:
                 self._plan_key = key
                 self.takeoff.reset()
-            self.get_logger().info(f"{PLAN_TOPIC}: plan accepted ({action.detail})")
+            self.get_logger().info(f"{PLAN.name}: plan accepted ({action.detail})")
         else:
-            self._report(action, PLAN_TOPIC, "arm will be refused")
+            self._report(action, PLAN.name, "arm will be refused")
         self.publish_diagnostics()
 
     def _on_request(self, msg: Float64MultiArray) -> None:
         assert self.logic is not None
         if not self._active:
             self._report(self.logic.reject(Reason.INACTIVE, "activate the node first",
-                                           command=True), REQUEST_TOPIC)
+                                           command=True), TORQUE_REQUEST.name)
             return
         dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
         action = self.logic.on_command(msg.data, dims, msg.layout.data_offset)
@@ -398,7 +394,7 @@ class MonitorNode(ReleasingLifecycleNode):
             # Restart the check from this command: a check then falls on the watchdog
             # deadline (tick_period_s divides the timeout), and checks stay one period apart.
             self._check_timer.reset()
-        self._apply(action, REQUEST_TOPIC)
+        self._apply(action, TORQUE_REQUEST.name)
         if action.ok:
             self._schedule_budget_check()
 
@@ -409,9 +405,9 @@ class MonitorNode(ReleasingLifecycleNode):
             [duration_s(p.time_from_start) for p in msg.points],
             [list(p.effort) for p in msg.points], joint_names=list(msg.joint_names))
         if action.ok:
-            self.get_logger().info(f"{TRAJECTORY_REQUEST_TOPIC}: accepted ({action.detail})")
+            self.get_logger().info(f"{TRAJECTORY_REQUEST.name}: accepted ({action.detail})")
         else:
-            self._report(action, TRAJECTORY_REQUEST_TOPIC, "execute will be refused")
+            self._report(action, TRAJECTORY_REQUEST.name, "execute will be refused")
         self.publish_diagnostics()
 
     def _take_request(self, msg: Float64MultiArray, info: dict) -> None:
@@ -427,10 +423,10 @@ class MonitorNode(ReleasingLifecycleNode):
         action = self.logic.on_joint_state(msg.name, msg.position, msg.velocity, msg.effort,
                                            _stamp_seconds(msg))
         if action.state_changed:
-            self._apply(action, JOINT_STATE_TOPIC)
+            self._apply(action, JOINT_STATES.name)
             return
         if not action.ok:
-            self._report(action, JOINT_STATE_TOPIC)
+            self._report(action, JOINT_STATES.name)
             return
         names = list(msg.name)
         index = [names.index(j) for j in STATE_JOINTS]
@@ -444,7 +440,7 @@ class MonitorNode(ReleasingLifecycleNode):
         f, t = msg.wrench.force, msg.wrench.torque
         action = self.logic.on_wrench((f.x, f.y, f.z), (t.x, t.y, t.z))
         if not action.ok:
-            self._report(action, WRENCH_TOPIC)
+            self._report(action, TOE_WRENCH.name)
             return
         self.takeoff.on_wrench(_stamp_seconds(msg), f.x, f.y)
 
@@ -603,7 +599,7 @@ class MonitorNode(ReleasingLifecycleNode):
         values.update(self._transport_values())
         level = self.logic.level() if self._active or self.logic.level() == "ERROR" else "WARN"
         message = self.logic.message() if self._active else f"inactive; {self.logic.message()}"
-        status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values)
+        status = diagnostic_status(MONITOR_STATUS, level, message, values)
         self._diag_pub.publish(diagnostic_array(self, [status]))
         gc_policy.collect_if_due()       # also while no request comes (idle, disarmed)
 

@@ -39,6 +39,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
+from ..contract import (DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, MONITOR_STATUS,
+                        MOTOR_BRIDGE_ESTOP, MOTOR_BRIDGE_NODE, MOTOR_BRIDGE_STATUS,
+                        ROBOT_DESCRIPTION, TOE_WRENCH)
 from ..core.errors import HardwareConfigError, HardwareError, KickError, ParameterError
 from ..hardware.bridge import BridgeCore, HeldCommand
 from ..hardware.motors import BusConfig, HardwareConfig
@@ -51,14 +54,6 @@ from .sim_logic import check_command
 
 __all__ = ["PARAMS", "MotorBridgeNode", "main", "toe_force_in_wall"]
 
-NODE_NAME = "motor_bridge"
-DIAGNOSTIC_NAME = "kick_ros/motor_bridge"
-COMMAND_TOPIC = "/effort_controller/commands"
-JOINT_STATE_TOPIC = "/joint_states"
-WRENCH_TOPIC = "/toe_force/wrench"
-DIAGNOSTICS_TOPIC = "/diagnostics"
-ROBOT_DESCRIPTION_TOPIC = "/robot_description"
-MONITOR_STATUS = "kick_ros/monitor"
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("autostart", True, "configure and activate on start; false waits for lifecycle "
@@ -138,7 +133,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
     """
 
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
+        super().__init__(MOTOR_BRIDGE_NODE, **node_kwargs)
         self._param_errors = declare_parameters(self, PARAMS)
         self._throttle = ThrottledLog(self.get_logger())
         self.core: BridgeCore | None = None
@@ -202,22 +197,22 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             on_frame_rejected=lambda reason, detail: self._throttle.warning(
                 f"frame:{reason}", f"CAN frame rejected: {detail}"))
         self._pubs = {
-            "js": self.create_publisher(JointState, JOINT_STATE_TOPIC, STATE_QOS),
-            "wrench": self.create_publisher(WrenchStamped, WRENCH_TOPIC, STATE_QOS),
-            "diag": self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS),
+            "js": self.create_publisher(JointState, JOINT_STATES.name, STATE_QOS),
+            "wrench": self.create_publisher(WrenchStamped, TOE_WRENCH.name, STATE_QOS),
+            "diag": self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS_QOS),
         }
         if urdf:
-            self._pubs["urdf"] = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC,
+            self._pubs["urdf"] = self.create_publisher(String, ROBOT_DESCRIPTION.name,
                                                        LATCHED_QOS)
             self._pubs["urdf"].publish(String(data=urdf))
         self._entities = [
-            self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
+            self.create_subscription(Float64MultiArray, EFFORT_COMMANDS.name, self._on_command,
                                      COMMAND_QOS),
-            self.create_service(Trigger, "~/estop", self._srv_estop),
+            self.create_service(Trigger, MOTOR_BRIDGE_ESTOP.private, self._srv_estop),
         ]
         if v["watch_monitor_estop"]:
             self._entities.append(self.create_subscription(
-                DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS))
+                DiagnosticArray, DIAGNOSTICS.name, self._on_diagnostics, DIAGNOSTICS_QOS))
         if v["rail_source"] == "topic":
             self._entities.append(self.create_subscription(JointState, v["rail_topic"],
                                                            self._on_rail, STATE_QOS))
@@ -374,7 +369,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         tau, why = check_command(msg.data)
         if tau is None:
             self._reject(self.commands_rejected, why.split(":")[0],
-                         f"{COMMAND_TOPIC}: command rejected: {why}")
+                         f"{EFFORT_COMMANDS.name}: command rejected: {why}")
             return
         self.source.on_command(tau, time.monotonic())
 
@@ -478,13 +473,13 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             level, message = "WARN", "inactive: motors out of motor mode"
         else:
             level, message = "OK", "active"
-        statuses = [diagnostic_status(DIAGNOSTIC_NAME, level, message, values)]
+        statuses = [diagnostic_status(MOTOR_BRIDGE_STATUS, level, message, values)]
         for s in core.motors:
             silent = s.last_reply_s is None or now - s.last_reply_s > core.reply_timeout_s
             m_level = "ERROR" if fault and fault[0].value == "motor not answering" and silent \
                 else "OK" if s.in_motor_mode else "WARN"
             statuses.append(diagnostic_status(
-                f"{DIAGNOSTIC_NAME}/{s.config.joint}", m_level,
+                f"{MOTOR_BRIDGE_STATUS}/{s.config.joint}", m_level,
                 "motor mode" if s.in_motor_mode else "not in motor mode", s.values(now),
                 hardware_id=f"kick_leg/{s.config.joint}_motor"))
         self._pubs["diag"].publish(diagnostic_array(self, statuses))

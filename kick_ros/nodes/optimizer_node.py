@@ -40,33 +40,26 @@ from typing import Any, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from ..contract import (CLOCK, DIAGNOSTICS, MONITOR_ARM, MONITOR_DISARM, MONITOR_EXECUTE,
+                        MONITOR_STATUS, OPTIMIZER_NODE, OPTIMIZER_STATUS, PLAN, TORQUE_REQUEST,
+                        TRAJECTORY_REQUEST)
 from ..core.errors import KickError, ParameterError
 from ..core.params import RobotParams
 from ..core.plan import KickPlan, load_plan, save_plan
-from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, ParamSpec,
-                     ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
-                     read_parameters, run_node, status_values, steady_clock)
+from .common import (ParamSpec, ThrottledLog, declare_parameters, diagnostic_array,
+                     diagnostic_status, qos_profile, read_parameters, run_node, status_values,
+                     steady_clock)
 from .messages import command_msg, held_trajectory_msg, plan_to_trajectory_msg, stamp_ns
 from .robot_params import ROBOT_PREFIX, robot_params_for
 from .stream_logic import StreamState, TorqueStream
 
 __all__ = ["OptimizerNode", "PARAMS", "default_cache_dir", "main"]
 
-NODE_NAME = "optimizer"
-DIAGNOSTIC_NAME = "kick_ros/optimizer"
-MONITOR_DIAGNOSTIC = "kick_ros/monitor"
-PLAN_TOPIC = "/kick/plan"
-REQUEST_TOPIC = "/kick/torque_request"
-TRAJECTORY_REQUEST_TOPIC = "/kick/trajectory_request"
-ARM_SERVICE = "/monitor/arm"
-EXECUTE_SERVICE = "/monitor/execute"
-DISARM_SERVICE = "/monitor/disarm"
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("case", "impact", "the paper's case: impact (Case 1) or push (Case 2)",
@@ -113,9 +106,7 @@ _PRESET_PREFIX = "presets."
 #: ``/clock`` for the stream: keep only the newest tick, so that a node that falls behind
 #: acts on the current time (and counts the periods in between as skipped) instead of
 #: working through stale ticks; in lockstep only one tick is ever outstanding.
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = qos_profile(CLOCK, depth=1)
 
 
 def default_cache_dir() -> Path:
@@ -136,7 +127,7 @@ class OptimizerNode(Node):
     """
 
     def __init__(self, *, plan: KickPlan | None = None, **node_kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
+        super().__init__(OPTIMIZER_NODE, **node_kwargs)
         overrides = getattr(self, "_parameter_overrides", {}) or {}
         preset_specs = tuple(
             ParamSpec(name, overrides[name].value, "optimiser preset setting "
@@ -165,31 +156,33 @@ class OptimizerNode(Node):
         self._arm_pending = False
         self._arm_started = time.monotonic()
         self._last_clock_ns: int | None = None
-        self._plan_pub = self.create_publisher(JointTrajectory, PLAN_TOPIC, LATCHED_QOS)
-        self._cmd_pub = self.create_publisher(Float64MultiArray, REQUEST_TOPIC, COMMAND_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._plan_pub = self.create_publisher(JointTrajectory, PLAN.name, qos_profile(PLAN))
+        self._cmd_pub = self.create_publisher(Float64MultiArray, TORQUE_REQUEST.name,
+                                              qos_profile(TORQUE_REQUEST))
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name,
+                                               qos_profile(DIAGNOSTICS))
         self.timed = self.values["execution"] == "timed"
-        self._arm_service = EXECUTE_SERVICE if self.timed else ARM_SERVICE
+        self._arm_service = MONITOR_EXECUTE.name if self.timed else MONITOR_ARM.name
         self._arm_client = self.create_client(Trigger, self._arm_service)
-        self._disarm_client = self.create_client(Trigger, DISARM_SERVICE)
-        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
-                                 DIAGNOSTICS_QOS)
+        self._disarm_client = self.create_client(Trigger, MONITOR_DISARM.name)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self._on_diagnostics,
+                                 qos_profile(DIAGNOSTICS))
         wall = steady_clock()
         self._arm_timer = self.create_timer(self.values["arm_retry_period_s"], self._try_arm,
                                             clock=wall)
         self.create_timer(1.0 / self.values["diagnostics_rate_hz"], self.publish_diagnostics,
                           clock=wall)
         if self.get_parameter("use_sim_time").value:
-            self.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
+            self.create_subscription(Clock, CLOCK.name, self._on_clock, CLOCK_QOS)
         else:
             self.create_timer(1.0 / self.values["control_rate_hz"], self._on_timer)
         self._plan_pub.publish(self.plan_msg)
         if self.timed:
-            self._traj_pub = self.create_publisher(JointTrajectory, TRAJECTORY_REQUEST_TOPIC,
-                                                   LATCHED_QOS)
+            self._traj_pub = self.create_publisher(JointTrajectory, TRAJECTORY_REQUEST.name,
+                                                   qos_profile(TRAJECTORY_REQUEST))
             self._traj_pub.publish(self.trajectory_request_msg())
         self.get_logger().info(
-            f"{PLAN_TOPIC}: published {len(self.plan_msg.points)} points over "
+            f"{PLAN.name}: published {len(self.plan_msg.points)} points over "
             f"{self.plan_duration_s:.4f} s; predicted take-off "
             + (f"{self.prediction.takeoff_velocity:.6f} m/s at {self.prediction.takeoff_time:.6f}"
                " s" if self.prediction.takeoff else "none")
@@ -336,7 +329,7 @@ class OptimizerNode(Node):
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name != MONITOR_DIAGNOSTIC:
+            if status.name != MONITOR_STATUS:
                 continue
             state = status_values(status).get("state", "")
             self.monitor_state = state
@@ -391,7 +384,7 @@ class OptimizerNode(Node):
                 if self._disarm_client.service_is_ready():
                     self._disarm_client.call_async(Trigger.Request())
                 else:
-                    self.get_logger().warning(f"{DISARM_SERVICE}: not available")
+                    self.get_logger().warning(f"{MONITOR_DISARM.name}: not available")
             self.publish_diagnostics()
 
     # ------------------------------------------------------------------ reporting
@@ -421,7 +414,7 @@ class OptimizerNode(Node):
             "monitor_state": self.monitor_state,
         }
         level = "ERROR" if self.stream.state is StreamState.ABORTED else "OK"
-        status = diagnostic_status(DIAGNOSTIC_NAME, level, f"stream {self.stream.state.value}",
+        status = diagnostic_status(OPTIMIZER_STATUS, level, f"stream {self.stream.state.value}",
                                    values)
         self._diag_pub.publish(diagnostic_array(self, [status]))
 

@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from ..contract import CLOCK, TOPICS
 from ..core.errors import KickError, ParameterError
 from .common import LATCHED_QOS, ParamSpec, declare_parameters, read_parameters
 from .messages import clock_msg, message_class
@@ -30,8 +31,8 @@ from .messages import clock_msg, message_class
 __all__ = ["PARAMS", "PlaybackNode", "main"]
 
 NODE_NAME = "playback"
-CLOCK_TOPIC = "/clock"
-LATCHED_TOPICS = ("/kick/plan", "/kick/trajectory_request")
+#: Topics played transient local, as their publishers offer them live.
+LATCHED_TOPICS = tuple(t.name for t in TOPICS if t.qos.transient_local)
 PLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -91,9 +92,9 @@ class PlaybackNode(Node):
             raise ParameterError(f"parameter bag: {exc}") from None
         self.values = v
         self.rate = float(v["rate"])
-        self.generate_clock = CLOCK_TOPIC not in topics
+        self.generate_clock = CLOCK.name not in topics
         if self.generate_clock:
-            self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, PLAY_QOS)
+            self._clock_pub = self.create_publisher(Clock, CLOCK.name, PLAY_QOS)
         self._clock_period_ns = int(round(1e9 / v["clock_rate_hz"]))
         self._next_clock_ns: int | None = None
         self.published = 0

@@ -27,10 +27,12 @@ from typing import Any, Callable, TypeVar
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 
+from ..contract import CLOCK
 from . import gc_policy
+from .common import qos_profile
 from .latency_histogram import LatencyHistogram
 from .sequence_gaps import SequenceGaps
 from .taking import clock_ns, never_called, private_node, take
@@ -40,9 +42,7 @@ __all__ = ["INTAKE_DEPTH", "Intake", "serialized", "with_depth"]
 #: History depth of an intake's subscription: 1 s of requests at 1 kHz; a burst queues
 #: there instead of overwriting what the thread has not taken yet.
 INTAKE_DEPTH = 1000
-_CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+_CLOCK_QOS = qos_profile(CLOCK)
 #: How long the thread sleeps in one wait when nothing comes, ns (it re-checks the context).
 _WAIT_NS = 100_000_000
 

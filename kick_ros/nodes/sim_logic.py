@@ -33,6 +33,8 @@ from __future__ import annotations
 import math
 from enum import Enum
 
+from ..contract import PLAN_JOINTS
+
 __all__ = ["CommandTimeout", "SimMode", "SimSchedule", "check_command"]
 
 
@@ -52,9 +54,10 @@ def check_command(data: object) -> tuple[tuple[float, float, float] | None, str]
         values = [float(v) for v in data]  # type: ignore[union-attr]
     except (TypeError, ValueError):
         return None, f"not a list of numbers: {data!r}"
-    if len(values) != 3:
-        return None, f"wrong length: {len(values)} values, expected 3 (ankle, knee, hip)"
-    for name, v in zip(("ankle", "knee", "hip"), values):
+    if len(values) != len(PLAN_JOINTS):
+        return None, (f"wrong length: {len(values)} values, expected {len(PLAN_JOINTS)} "
+                      f"({', '.join(PLAN_JOINTS)})")
+    for name, v in zip(PLAN_JOINTS, values):
         if not math.isfinite(v):
             return None, f"non-finite: {name} = {v}"
     return (values[0], values[1], values[2]), ""

@@ -59,10 +59,12 @@ from ..actuator import TimedTorqueExecutor
 from ..core.errors import KickError, ParameterError
 from ..core.model import joint_from_absolute
 from ..core.params import RobotParams
-from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
-                     ReleasingLifecycleNode, ThrottledLog, declare_parameters,
-                     diagnostic_array, diagnostic_status, read_parameters, run_node,
-                     steady_clock)
+from ..contract import (CLOCK, DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, MONITOR_HEARTBEAT,
+                        MONITOR_NODE, PLAN, SIM_MARKERS, SIM_NODE, SIM_PAUSE, SIM_RESET,
+                        SIM_STATUS, TIMED_TRAJECTORY, TOE_WRENCH)
+from .common import (ParamSpec, ReleasingLifecycleNode, ThrottledLog, declare_parameters,
+                     diagnostic_array, diagnostic_status, qos_profile, read_parameters,
+                     run_node, steady_clock)
 from .messages import (clock_msg, held_profile_from_msg, initial_phi_from_plan_msg,
                        joint_state_msg, leg_markers, time_msg, wrench_msg)
 from .robot_params import ROBOT_PREFIX, robot_params_for
@@ -70,17 +72,6 @@ from .sim_logic import CommandTimeout, SimMode, SimSchedule, check_command
 
 __all__ = ["PARAMS", "SimNode", "main"]
 
-NODE_NAME = "sim_node"
-DIAGNOSTIC_NAME = "kick_ros/sim_node"
-COMMAND_TOPIC = "/effort_controller/commands"
-PLAN_TOPIC = "/kick/plan"
-TIMED_TOPIC = "/kick/timed_trajectory"
-HEARTBEAT_TOPIC = "/kick/monitor_heartbeat"
-JOINT_STATE_TOPIC = "/joint_states"
-WRENCH_TOPIC = "/toe_force/wrench"
-CLOCK_TOPIC = "/clock"
-MARKER_TOPIC = "~/markers"
-DIAGNOSTICS_TOPIC = "/diagnostics"
 #: Wall period of the stepping timer (paced ticks, lockstep timeouts), s.
 TICK_S = 0.001
 #: Wall time one tick may spend integrating while running free, s (> TICK_S).
@@ -122,8 +113,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               "off", "Hz", (0.0, 1000.0)),
     ParamSpec("diagnostics_rate_hz", 2.0, "wall rate of /diagnostics (also sent on every "
               "mode change)", "Hz", (0.1, 100.0)),
-    ParamSpec("allowed_commanders", ["monitor"], "node names allowed to publish on "
-              "/effort_controller/commands (issue 5: only the monitor)"),
+    ParamSpec("allowed_commanders", [MONITOR_NODE], "node names allowed to publish on "
+              "/effort_controller/commands (the monitor is the only path to the actuators)"),
     ParamSpec("foreign_command_policy", "report", "what to do while another node publishes on "
               "/effort_controller/commands: report (diagnostics WARN, commands applied) or "
               "reject (diagnostics ERROR, every command ignored and zero torque held: rclpy "
@@ -143,7 +134,7 @@ class SimNode(ReleasingLifecycleNode):
     """
 
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
+        super().__init__(SIM_NODE, **node_kwargs)
         self._param_errors = declare_parameters(self, PARAMS, ignore_prefixes=(ROBOT_PREFIX,))
         self._throttle = ThrottledLog(self.get_logger())
         self._entities: list[Any] = []
@@ -201,30 +192,34 @@ class SimNode(ReleasingLifecycleNode):
         self._allowed = set(v["allowed_commanders"])
         self._reject_foreign = v["foreign_command_policy"] == "reject"
         self._pubs = {
-            "clock": self.create_publisher(Clock, CLOCK_TOPIC, STATE_QOS),
-            "js": self.create_publisher(JointState, JOINT_STATE_TOPIC, STATE_QOS),
-            "wrench": self.create_publisher(WrenchStamped, WRENCH_TOPIC, STATE_QOS),
-            "markers": self.create_publisher(MarkerArray, MARKER_TOPIC, STATE_QOS),
-            "diag": self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS),
+            "clock": self.create_publisher(Clock, CLOCK.name, qos_profile(CLOCK)),
+            "js": self.create_publisher(JointState, JOINT_STATES.name, qos_profile(JOINT_STATES)),
+            "wrench": self.create_publisher(WrenchStamped, TOE_WRENCH.name,
+                                             qos_profile(TOE_WRENCH)),
+            "markers": self.create_publisher(MarkerArray, SIM_MARKERS.private,
+                                              qos_profile(SIM_MARKERS)),
+            "diag": self.create_publisher(DiagnosticArray, DIAGNOSTICS.name,
+                                           qos_profile(DIAGNOSTICS)),
         }
-        actuator_inputs = ((Float64MultiArray, COMMAND_TOPIC, self._on_command),
-                           (JointTrajectory, TIMED_TOPIC, self._on_timed),
-                           (Header, HEARTBEAT_TOPIC, self._on_heartbeat))
+        actuator_inputs = ((Float64MultiArray, EFFORT_COMMANDS, self._on_command),
+                           (JointTrajectory, TIMED_TRAJECTORY, self._on_timed),
+                           (Header, MONITOR_HEARTBEAT, self._on_heartbeat))
         self._entities = []
         if self.schedule.lockstep:  # each period waits for a command: executor callbacks
-            self._entities += [self.create_subscription(t, name, cb, COMMAND_QOS)
-                               for t, name, cb in actuator_inputs]
+            self._entities += [self.create_subscription(t, topic.name, cb, qos_profile(topic))
+                               for t, topic, cb in actuator_inputs]
         else:  # real time: the stepping thread takes them itself (see _run_loop)
             from rclpy.node import Node
-            self._taker = Node(f"{NODE_NAME}_actuator", context=self.context,
+            self._taker = Node(f"{SIM_NODE}_actuator", context=self.context,
                                start_parameter_services=False, enable_rosout=False)
-            self._takes = [(self._taker.create_subscription(t, name, _never_called,
-                                                            COMMAND_QOS), cb)
-                           for t, name, cb in actuator_inputs]
+            self._takes = [(self._taker.create_subscription(t, topic.name, _never_called,
+                                                            qos_profile(topic)), cb)
+                           for t, topic, cb in actuator_inputs]
         self._entities += [
-            self.create_subscription(JointTrajectory, PLAN_TOPIC, self._on_plan, LATCHED_QOS),
-            self.create_service(Trigger, "~/reset", self._srv_reset),
-            self.create_service(SetBool, "~/pause", self._srv_pause),
+            self.create_subscription(JointTrajectory, PLAN.name, self._on_plan,
+                                     qos_profile(PLAN)),
+            self.create_service(Trigger, SIM_RESET.private, self._srv_reset),
+            self.create_service(SetBool, SIM_PAUSE.private, self._srv_pause),
         ]
         self.get_logger().info(
             f"configured: {self.rate:g} Hz, real_time_factor {self.schedule.rtf:g}"
@@ -399,11 +394,12 @@ class SimNode(ReleasingLifecycleNode):
         if self.command_timeout.tick(now_s):
             self.tau = (0.0, 0.0, 0.0)
             self.get_logger().warning(
-                f"{COMMAND_TOPIC}: no command for {self.command_timeout.timeout_s * 1e3:g} ms: "
-                "zero torque held until the next command")
+                f"{EFFORT_COMMANDS.name}: no command for "
+                f"{self.command_timeout.timeout_s * 1e3:g} ms: zero torque held until the next "
+                "command")
             self.publish_diagnostics()
         if self.timed.check(now_s):
-            self.get_logger().warning(f"{TIMED_TOPIC}: plan cancelled, zero torque: "
+            self.get_logger().warning(f"{TIMED_TRAJECTORY.name}: plan cancelled, zero torque: "
                                       f"{self.timed.cancel_reason}")
             self.publish_diagnostics()
 
@@ -498,7 +494,7 @@ class SimNode(ReleasingLifecycleNode):
             values[f"rejected: {reason}"] = n
         if self.foreign_publishers:
             level = "ERROR" if self._reject_foreign else "WARN"
-            message = (f"foreign publisher(s) on {COMMAND_TOPIC}: "
+            message = (f"foreign publisher(s) on {EFFORT_COMMANDS.name}: "
                        f"{', '.join(self.foreign_publishers)}"
                        + ("; commands ignored, zero torque" if self._reject_foreign else ""))
         elif not self._active:
@@ -511,7 +507,7 @@ class SimNode(ReleasingLifecycleNode):
                                       "until the next command")
         else:
             level, message = "OK", self._mode_text()
-        status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values)
+        status = diagnostic_status(SIM_STATUS, level, message, values)
         msg = diagnostic_array(self, [status])
         msg.header.stamp = time_msg(self.sim_time_ns)
         self._pubs["diag"].publish(msg)
@@ -519,8 +515,8 @@ class SimNode(ReleasingLifecycleNode):
     # ------------------------------------------------------------------ inputs
     def _reject(self, reason: str, detail: str) -> None:
         self.commands_rejected[reason] = self.commands_rejected.get(reason, 0) + 1
-        self._throttle.warning(f"{COMMAND_TOPIC}:{reason}",
-                               f"{COMMAND_TOPIC}: command rejected: {detail}")
+        self._throttle.warning(f"{EFFORT_COMMANDS.name}:{reason}",
+                               f"{EFFORT_COMMANDS.name}: command rejected: {detail}")
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         if not self._active or self.schedule is None:
@@ -534,7 +530,7 @@ class SimNode(ReleasingLifecycleNode):
             self.tau = (0.0, 0.0, 0.0)
             self.command_timeout.clear()
             self._reject("foreign publisher", f"ignored while {', '.join(self.foreign_publishers)}"
-                         f" publish(es) on {COMMAND_TOPIC} (zero torque held)")
+                         f" publish(es) on {EFFORT_COMMANDS.name} (zero torque held)")
             return
         self.timed.release()  # a direct command (the monitor's zeros, a stream) takes over
         self.tau = tau
@@ -554,21 +550,22 @@ class SimNode(ReleasingLifecycleNode):
         now = time.monotonic()
         if not msg.points:
             if self.timed.cancel("cancelled by the monitor"):
-                self.get_logger().info(f"{TIMED_TOPIC}: plan cancelled, zero torque")
+                self.get_logger().info(f"{TIMED_TRAJECTORY.name}: plan cancelled, zero torque")
             return
         start = None if (msg.header.stamp.sec or msg.header.stamp.nanosec) else self.k * self.dt
         try:
             profile = held_profile_from_msg(msg, start_s=start)
         except KickError as exc:
             self.timed_rejected += 1
-            self._throttle.warning(f"{TIMED_TOPIC}:bad", f"{TIMED_TOPIC}: rejected: {exc}")
+            self._throttle.warning(f"{TIMED_TRAJECTORY.name}:bad",
+                                   f"{TIMED_TRAJECTORY.name}: rejected: {exc}")
             return
         self.tau = (0.0, 0.0, 0.0)
         self.command_timeout.clear()
         self.timed.load(profile, now)
         self.schedule.release(now)
         self.get_logger().info(
-            f"{TIMED_TOPIC}: executing {len(msg.points)} points from sim time "
+            f"{TIMED_TRAJECTORY.name}: executing {len(msg.points)} points from sim time "
             f"{profile.start_s:.6f} s to {profile.end_s:.6f} s (now {self.k * self.dt:.6f} s)")
         self.publish_diagnostics()
 
@@ -580,29 +577,29 @@ class SimNode(ReleasingLifecycleNode):
         try:
             phi = initial_phi_from_plan_msg(msg)
         except KickError as exc:
-            self._throttle.warning(f"{PLAN_TOPIC}:bad", f"{PLAN_TOPIC}: ignored: {exc}")
+            self._throttle.warning(f"{PLAN.name}:bad", f"{PLAN.name}: ignored: {exc}")
             return
         self.plan_phi = phi
         if self._active and self.schedule is not None and self.schedule.mode is SimMode.HELD \
                 and self.schedule.k == 0:
-            self.get_logger().info(f"{PLAN_TOPIC}: {self.reset()}")
+            self.get_logger().info(f"{PLAN.name}: {self.reset()}")
         else:
-            self.get_logger().info(f"{PLAN_TOPIC}: initial posture stored for the next reset")
+            self.get_logger().info(f"{PLAN.name}: initial posture stored for the next reset")
 
     def _check_publishers(self) -> None:
-        infos = self.get_publishers_info_by_topic(COMMAND_TOPIC)
+        infos = self.get_publishers_info_by_topic(EFFORT_COMMANDS.name)
         foreign = sorted({(i.node_namespace.rstrip("/") + "/" + i.node_name)
                           for i in infos if i.node_name not in self._allowed})
         if foreign != self.foreign_publishers:
             self.foreign_publishers = foreign
             if foreign:
                 self.get_logger().warning(
-                    f"foreign publisher(s) on {COMMAND_TOPIC}: {', '.join(foreign)} (allowed: "
-                    f"{', '.join(sorted(self._allowed))})"
+                    f"foreign publisher(s) on {EFFORT_COMMANDS.name}: {', '.join(foreign)} "
+                    f"(allowed: {', '.join(sorted(self._allowed))})"
                     + ("; ignoring every command while they are there"
                        if self._reject_foreign else ""))
             else:
-                self.get_logger().info(f"{COMMAND_TOPIC}: no foreign publisher any more")
+                self.get_logger().info(f"{EFFORT_COMMANDS.name}: no foreign publisher any more")
             self.publish_diagnostics()
 
     # ------------------------------------------------------------------ services

@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 
+from kick_ros.contract import (CLOCK, DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLAN,
+                               PLAN_JOINTS, RAIL_JOINT, TOE_WRENCH, TORQUE_REQUEST)
 from kick_ros.core import model
 from kick_ros.core.params import RobotParams
 
@@ -31,20 +33,12 @@ if TYPE_CHECKING:
 
 __all__ = ["CONTRACT_TOPICS", "KICK_TOPICS", "load_recording", "detect_takeoff"]
 
+_FIGURE_TOPICS = (JOINT_STATES, TOE_WRENCH, EFFORT_COMMANDS, TORQUE_REQUEST, PLAN, DIAGNOSTICS,
+                  CLOCK)
 #: Topic -> ROS type of the wire contract that figures use.
-CONTRACT_TOPICS: dict[str, str] = {
-    "/joint_states": "sensor_msgs/msg/JointState",
-    "/toe_force/wrench": "geometry_msgs/msg/WrenchStamped",
-    "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
-    "/kick/torque_request": "std_msgs/msg/Float64MultiArray",
-    "/kick/plan": "trajectory_msgs/msg/JointTrajectory",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "/clock": "rosgraph_msgs/msg/Clock",
-}
+CONTRACT_TOPICS: dict[str, str] = {t.name: t.type for t in _FIGURE_TOPICS}
 #: A bag must hold at least one of these to make any kick figure.
-KICK_TOPICS = ("/joint_states", "/toe_force/wrench", "/effort_controller/commands")
-JOINTS = ("ankle", "knee", "hip")
-RAIL = "rail"
+KICK_TOPICS = (JOINT_STATES.name, TOE_WRENCH.name, EFFORT_COMMANDS.name)
 _SIM_TIME_LIMIT_NS = 10**15  # 1e6 s: stamps below this are sim time (kick time)
 _ERROR_LEVEL = 2  # diagnostic_msgs/DiagnosticStatus.ERROR
 
@@ -180,15 +174,16 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
 
     # /joint_states -> angles, rail, rates, effort
     joint_angles = joint_rates = joint_effort = None
-    js = raw.get("/joint_states", [])
+    js = raw.get(JOINT_STATES.name, [])
     if js:
         names = list(js[0][1].name)
         index = {n: i for i, n in enumerate(names)}
-        if not all(j in index for j in JOINTS):
-            warnings.append(f"{path}: /joint_states names {names} lack one of "
-                            f"{list(JOINTS)}; joint figures skipped")
+        if not all(j in index for j in PLAN_JOINTS):
+            warnings.append(f"{path}: {JOINT_STATES.name} names {names} lack one of "
+                            f"{list(PLAN_JOINTS)}; joint figures skipped")
         else:
-            cols = [index[j] for j in JOINTS] + ([index[RAIL]] if RAIL in index else [])
+            cols = [index[j] for j in PLAN_JOINTS] + ([index[RAIL_JOINT]] if RAIL_JOINT in index
+                                                      else [])
             t = np.array([to_s(_sample_ns(ns, m, segments)) for ns, m in js])
             pos = np.array([_rows(m.position, len(names))[cols] if len(m.position) else
                             np.full(len(cols), math.nan) for _, m in js])
@@ -196,9 +191,9 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
                             np.full(len(cols), math.nan) for _, m in js])
             eff = np.array([_rows(m.effort, len(names))[cols[:3]] if len(m.effort) else
                             np.full(3, math.nan) for _, m in js])
-            if RAIL not in index:
-                warnings.append(f"{path}: /joint_states has no '{RAIL}' joint; posture figures "
-                                "skipped")
+            if RAIL_JOINT not in index:
+                warnings.append(f"{path}: {JOINT_STATES.name} has no '{RAIL_JOINT}' joint; "
+                                "posture figures skipped")
                 pos = np.column_stack([pos, np.full(len(t), math.nan)])
                 vel = np.column_stack([vel, np.full(len(t), math.nan)])
             order = np.argsort(t, kind="stable")
@@ -208,19 +203,19 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
                 joint_effort = Signal(t[order], eff[order])
 
     force = None
-    wr = raw.get("/toe_force/wrench", [])
+    wr = raw.get(TOE_WRENCH.name, [])
     if wr:
         t = np.array([to_s(_sample_ns(ns, m, segments)) for ns, m in wr])
         order = np.argsort(t, kind="stable")
         f = np.array([[m.wrench.force.y, m.wrench.force.x] for _, m in wr], dtype=float)
         force = Signal(t[order], f[order])
 
-    commands = _torque_signal(raw.get("/effort_controller/commands", []), to_s,
-                              "/effort_controller/commands", path, warnings)
-    requests = _torque_signal(raw.get("/kick/torque_request", []), to_s,
-                              "/kick/torque_request", path, warnings)
-    plan_points = _plan_points(raw.get("/kick/plan", []), path, warnings)
-    faults, budget_used, diagnostics = _diagnostics(raw.get("/diagnostics", []), to_s)
+    commands = _torque_signal(raw.get(EFFORT_COMMANDS.name, []), to_s,
+                              EFFORT_COMMANDS.name, path, warnings)
+    requests = _torque_signal(raw.get(TORQUE_REQUEST.name, []), to_s,
+                              TORQUE_REQUEST.name, path, warnings)
+    plan_points = _plan_points(raw.get(PLAN.name, []), path, warnings)
+    faults, budget_used, diagnostics = _diagnostics(raw.get(DIAGNOSTICS.name, []), to_s)
 
     posture = cog = None
     if joint_angles is not None and np.isfinite(joint_angles.y[:, 3]).all():
@@ -237,7 +232,7 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
                         normal_force=normal, impact=None, reactions=None, cog=cog,
                         takeoff_time=takeoff_time, takeoff_velocity=takeoff_velocity,
                         contact_window=window)
-    for topic, sig in (("/joint_states", joint_angles), ("/toe_force/wrench", force)):
+    for topic, sig in ((JOINT_STATES.name, joint_angles), (TOE_WRENCH.name, force)):
         gaps = sig.gaps() if sig is not None else []
         if gaps:
             spans = ", ".join(f"{a:.4f}-{b:.4f} s" for a, b in gaps[:4])
@@ -256,7 +251,7 @@ def _segments(raw: dict[str, list[tuple[int, Any]]]) -> list["ClockSegment"]:
     one segment with no offset: stamps are then log times as they are)."""
     from kick_ros.bag.logtime import clock_segments
 
-    clock = raw.get("/clock", [])
+    clock = raw.get(CLOCK.name, [])
     if not clock or max(ns for ns, _ in clock) >= _SIM_TIME_LIMIT_NS:
         return []
     segments = clock_segments((ns, _stamp_ns(m.clock)) for ns, m in clock)
@@ -269,12 +264,13 @@ def _time_base(raw: dict[str, list[tuple[int, Any]]]):
         return (lambda ns: ns * 1e-9), "no messages"
     if max(stamps) < _SIM_TIME_LIMIT_NS:
         return (lambda ns: ns * 1e-9), "log times are sim time (s from the kick's start)"
-    clock = raw.get("/clock", [])
+    clock = raw.get(CLOCK.name, [])
     if clock:
         offset = int(np.median([ns - _stamp_ns(m.clock) for ns, m in clock]))
         return (lambda ns: (ns - offset) * 1e-9), \
-            f"wall-clock log times mapped to sim time by /clock (offset {offset * 1e-9:.6f} s)"
-    cmds = raw.get("/effort_controller/commands", [])
+            (f"wall-clock log times mapped to sim time by {CLOCK.name} (offset "
+             f"{offset * 1e-9:.6f} s)")
+    cmds = raw.get(EFFORT_COMMANDS.name, [])
     nonzero = [ns for ns, m in cmds if np.any(np.asarray(m.data, dtype=float) != 0.0)]
     origin = min(nonzero) if nonzero else min(stamps)
     what = "the first nonzero command" if nonzero else "the first message"
@@ -302,10 +298,10 @@ def _plan_points(msgs, path: Path, warnings: list[str]) -> PlanPoints | None:
     msg = msgs[-1][1]
     names = list(msg.joint_names)
     index = {n: i for i, n in enumerate(names)}
-    if not all(j in index for j in JOINTS) or not msg.points:
+    if not all(j in index for j in PLAN_JOINTS) or not msg.points:
         warnings.append(f"{path}: /kick/plan has joint_names {names} or no points; ignored")
         return None
-    cols = [index[j] for j in JOINTS]
+    cols = [index[j] for j in PLAN_JOINTS]
 
     def grab(field: str) -> np.ndarray:
         return np.array([_rows(getattr(p, field), len(names))[cols] if len(getattr(p, field))

@@ -10,14 +10,13 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Mapping, Sequence
 
+from ..contract import PLAN_JOINTS
 from ..core.errors import ParameterError
 
-__all__ = ["MonitorLimits", "JOINTS", "STATE_JOINTS", "BUDGET_CLOCKS"]
+__all__ = ["MonitorLimits", "JOINTS", "BUDGET_CLOCKS"]
 
-#: Actuated joints, the layout of every torque array on the wire.
-JOINTS = ("ankle", "knee", "hip")
-#: Joints of ``/joint_states`` (the rail is the passive prismatic joint of the torso).
-STATE_JOINTS = ("ankle", "knee", "hip", "rail")
+#: Actuated joints, the layout of every torque array on the wire (the contract's).
+JOINTS = PLAN_JOINTS
 #: Time bases the budget may be integrated on (see :class:`MonitorLimits`).
 BUDGET_CLOCKS = ("ros", "steady")
 

@@ -23,10 +23,11 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from ..actuator import HeldProfile, ProfileError
+from ..contract import STATE_JOINTS
 from .budget import BudgetIntegrator, squared_norm
 from .command import check_command, clamp_command
 from .faults import LATCHING, FaultRecord, MonitorState, Reason
-from .limits import JOINTS, STATE_JOINTS, MonitorLimits
+from .limits import JOINTS, MonitorLimits
 from .plan_check import PlanCheck, check_plan, posture_error
 from .watchdog import Watchdog
 
