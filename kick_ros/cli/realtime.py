@@ -168,14 +168,13 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.parameter import Parameter
-        from rclpy.signals import SignalHandlerOptions
         from diagnostic_msgs.msg import DiagnosticArray
 
         from ..nodes.bag_recorder import BagRecorder
         from ..nodes.bringup import isolate_ros_environment
         from ..contract import DIAGNOSTICS
         from ..nodes.common import qos_profile
-        from ..nodes.transport import prefer_udp
+        from ..nodes.process import start_ros
     except ImportError as exc:
         raise RunError(f"kick run --realtime needs the ROS 2 wheels and the bag writer "
                        f"({exc}); pip install 'kick_ros[ros,bag]'") from None
@@ -186,7 +185,6 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
     out = Path(out)
     check_out(out)
     env = isolate_ros_environment()
-    prefer_udp()
     out.mkdir(parents=True, exist_ok=True)
     bag_path = out / out.resolve().name
     params_dir, log_dir = out / "params", out / "logs"
@@ -210,7 +208,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
     commands = {n: node_command(n, _write_overrides(params_dir, n, overrides[n]))
                 for n in NODES}
     context = rclpy.Context()
-    rclpy.init(args=["kick_run"], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    ros = start_ros(["kick_run"], context=context)
     children = _Children(log_dir)
     watcher = _Watcher()
     recorder = node = executor = None
@@ -269,7 +267,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        ros.close()
         if interrupted:
             log(f"interrupted: children stopped ({codes}); bag kept in {bag_path}")
     parts = _parts(out, watcher, codes, control_rate_hz=control_rate_hz, horizon_s=horizon_s)

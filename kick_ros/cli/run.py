@@ -193,9 +193,9 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     try:  # before anything is written: without ROS there is nothing to run the kick on
         import rclpy
         from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
 
         from ..nodes.bringup import Stack, isolate_ros_environment
+        from ..nodes.process import start_ros
         from ..nodes.sim_logic import SimMode
         from ..nodes.stream_logic import StreamState
     except ImportError as exc:
@@ -240,7 +240,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         sim["lockstep_timeout_s"] = min(10.0, 2.0 * float(monitor.get("watchdog_timeout_s",
                                                                       LOCKSTEP_WATCHDOG_S)))
     context = rclpy.Context()
-    rclpy.init(args=["kick_run"], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    ros = start_ros(["kick_run"], context=context)
     stack: Stack | None = None
     t_wall = time.perf_counter()
     switch_interval = sys.getswitchinterval()
@@ -263,6 +263,8 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         opt, sim_node = stack.optimizer, stack.sim
         while True:
             executor.spin_once(timeout_sec=0.02)
+            if ros.interrupted:
+                raise KeyboardInterrupt("signal")
             stream_over = opt.stream.state in (StreamState.DONE, StreamState.ABORTED)
             if stream_over and sim_node.mode in (SimMode.STOPPED, SimMode.HELD):
                 break
@@ -288,7 +290,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         sys.setswitchinterval(switch_interval)
         if stack is not None:
             stack.shutdown()
-        rclpy.try_shutdown(context=context)
+        ros.close()
     summary = summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
                          wall_total_s=time.perf_counter() - t_wall, env=env,
                          control_rate_hz=control_rate_hz, real_time_factor=real_time_factor)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -127,17 +126,13 @@ class Stack:
                     print(f"warning: destroying {name}: {exc}", file=sys.stderr)
 
 
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run kick_ros bringup [--bag DIR] [--ros-args ...]``."""
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
 
     from ..core.errors import KickError
+    from .process import start_ros
 
     argv = list(sys.argv[1:] if args is None else args)
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
@@ -150,9 +145,11 @@ def main(args: Sequence[str] | None = None) -> int:
                              "period waits for its command; 1 = wall clock)")
     opts = parser.parse_args(own)
     context = rclpy.Context()
-    rclpy.init(args=["bringup", *ros_args], context=context,
-               signal_handler_options=SignalHandlerOptions.NO)
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        ros = start_ros(["bringup", *ros_args], context=context)
+    except KickError as exc:
+        print(f"bringup: error: {exc}", file=sys.stderr)
+        return 1
     stack: Stack | None = None
     executor: Any = None
     code = 0
@@ -163,7 +160,7 @@ def main(args: Sequence[str] | None = None) -> int:
         executor = MultiThreadedExecutor(context=context)
         for node in stack.nodes:
             executor.add_node(node)
-        while context.ok():
+        while context.ok() and not ros.interrupted:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -175,8 +172,7 @@ def main(args: Sequence[str] | None = None) -> int:
             executor.shutdown(timeout_sec=2.0)
         if stack is not None:
             stack.shutdown()
-        rclpy.try_shutdown(context=context)
-        signal.signal(signal.SIGTERM, previous)
+        ros.close()
     return code
 
 

@@ -31,7 +31,6 @@ from __future__ import annotations
 import gc
 import math
 import re
-import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -45,7 +44,6 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from .. import contract
 from ..core.errors import ParameterError
@@ -334,16 +332,6 @@ def autostart(node: LifecycleNode) -> bool:
     return node.trigger_activate() == TransitionCallbackReturn.SUCCESS
 
 
-#: Set by SIGINT/SIGTERM in :func:`run_node`: the exception it raises is swallowed where it
-#: lands in code whose exceptions Python ignores (a gc callback, a ``__del__``).
-_interrupted: list[int] = []
-
-
-def _interrupt(signum: int, frame: Any) -> None:
-    _interrupted.append(signum)
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
 def ros_arguments_error(exc: BaseException) -> str:
     """One line from rcl's refusal of the ``--ros-args`` (a ``-p`` rule or a params file it
     cannot parse: a key without a value, a list of mixed types...): rcl's message without
@@ -393,41 +381,31 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
     fails: the reason is on the log). Spins until Ctrl-C, SIGTERM or an external shutdown,
     then ``destroy_node()`` each node (last built first) and ``rclpy.try_shutdown()``.
 
-    rclpy's own signal handlers are off: they would shut the context down before
+    rclpy starts through :func:`kick_ros.nodes.process.start_ros`: Fast DDS on UDP only,
+    rclpy's own signal handlers off (they would shut the context down before
     ``destroy_node()`` runs, and a node that drives actuators must still be able to send
-    its last (zero) command there. SIGINT and SIGTERM raise KeyboardInterrupt instead; the
-    executor returns to Python at least every 0.1 s so that it is seen.
+    its last (zero) command there), SIGINT and SIGTERM raising KeyboardInterrupt; the
+    executor returns to Python at least every 0.1 s so that it is seen. With
+    ``warn_shared_memory`` (the nodes on the actuators' path) the node logs a warning when
+    shared memory stays in use.
 
     ``--ros-args`` that rcl cannot parse (e.g. ``-p name:=`` or a params file with a key
     and no value) are one line on stderr (:func:`ros_arguments_error`) and exit code 1.
-
-    Fast DDS is asked for UDP only (:func:`kick_ros.nodes.transport.prefer_udp`); with
-    ``warn_shared_memory`` (the nodes on the actuators' path) the node logs a warning when
-    shared memory stays in use.
     """
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
+    from .process import RosArgumentsError, start_ros
 
-    from .transport import prefer_udp
-
-    transport_warning = prefer_udp()
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except _impl.RCLError as exc:
-        print(f"error: {ros_arguments_error(exc)}", file=sys.stderr)
+        ros = start_ros(args)
+    except RosArgumentsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 1
-    _interrupted.clear()
-    previous = signal.signal(signal.SIGTERM, _interrupt)
-    # SIGINT too, explicitly: a process started with SIGINT ignored (a background job of a
-    # non-interactive shell, nohup) would otherwise keep ignoring it, and could then only
-    # be SIGKILLed -- no zeros on the way out.
-    previous_int = signal.signal(signal.SIGINT, _interrupt)
     nodes: list[Node] = []
     code = 0
     try:
         built = factory()
         nodes = [built] if isinstance(built, Node) else list(built)
-        if transport_warning and warn_shared_memory and nodes:
-            nodes[0].get_logger().warning(transport_warning)
+        if ros.transport_warning and warn_shared_memory and nodes:
+            nodes[0].get_logger().warning(ros.transport_warning)
         for node in nodes:
             if (isinstance(node, LifecycleNode) and node.has_parameter("autostart")
                     and node.get_parameter("autostart").value and not autostart(node)):
@@ -443,7 +421,7 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
         # longer than its 1 ms check.
         gc.collect()
         gc.freeze()
-        while rclpy.ok() and not _interrupted:
+        while rclpy.ok() and not ros.interrupted:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -453,7 +431,5 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
     finally:
         for node in reversed(nodes):
             node.destroy_node()
-        rclpy.try_shutdown()
-        signal.signal(signal.SIGTERM, previous)
-        signal.signal(signal.SIGINT, previous_int)
+        ros.close()
     return code

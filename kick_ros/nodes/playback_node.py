@@ -194,18 +194,25 @@ def main(args: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    rclpy.init(args=args)
+    from .process import start_ros
+
+    try:
+        ros = start_ros(args)
+    except KickError as exc:
+        print(f"playback: error: {exc}", file=sys.stderr)
+        return 1
     node: PlaybackNode | None = None
     code = 0
     try:
         node = PlaybackNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not (node.finished and node.values["exit_when_done"]):
+        while (rclpy.ok() and not ros.interrupted
+               and not (node.finished and node.values["exit_when_done"])):
             executor.spin_once(timeout_sec=0.1)
         if node.finished:  # let reliable subscribers take the last messages
             end = time.monotonic() + 0.5
-            while rclpy.ok() and time.monotonic() < end:
+            while rclpy.ok() and not ros.interrupted and time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -215,7 +222,7 @@ def main(args: Sequence[str] | None = None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        ros.close()
     return code
 
 

@@ -6,7 +6,7 @@ Measured here (bench/crash_trials.py, docs/reliability.md, 60 kills each way): o
 memory the monitor's zeros reached the actuators 1.0-3.0 s late (once blocked in the monitor
 itself) and the simulator's own command timeout fired 1.1 s late, in 4 trials, and 20
 attempts had a new optimiser's first command over 1 s late; over UDP alone, none. So every
-kick_ros executable (:func:`kick_ros.nodes.common.run_node`) asks Fast DDS for UDPv4 only
+kick_ros entry point (:func:`kick_ros.nodes.process.start_ros`) asks Fast DDS for UDPv4 only
 (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``) unless the transports are configured already.
 
 Jazzy's rmw_fastrtps installs shared memory + UDP itself at
