@@ -170,20 +170,6 @@ def unknown_case(node: NodeUnderTest) -> Case:
     return Case("unknown key", spec.name + "_typo", spec.default, "unknown to node")
 
 
-#: Known gaps in other engineers' nodes, found by these cases (strict: the mark must go
-#: when they are fixed). Keys: (node, parameter, what).
-KNOWN_GAPS = {
-    ("sim_node", "robot_file", "file does not exist"):
-        "sim_node: configure fails, but the error names the path, not robot_file",
-    ("optimizer", "robot_file", "file does not exist"):
-        "optimizer: the error names the path, not robot_file",
-    ("optimizer", "plan_file", "file does not exist"):
-        "optimizer: the error names the path, not plan_file",
-    ("optimizer", "presets_file", "file does not exist"):
-        "optimizer: the error names the path, not presets_file",
-}
-
-
 def _all_node_cases() -> list[tuple[NodeUnderTest, Case]]:
     out = []
     for node in NODES:
@@ -199,11 +185,6 @@ NODE_CASES = _all_node_cases()
 def _case_id(item) -> str:
     node, case = item
     return f"{node.name}-{case.param}-{case.what.replace(' ', '_')}-{case.value!r}"[:90]
-
-
-def _marks(node: NodeUnderTest, case: Case) -> list:
-    gap = KNOWN_GAPS.get((node.name, case.param, case.what))
-    return [pytest.mark.xfail(strict=True, reason=gap)] if gap else []
 
 
 # ----------------------------------------------------------------------------- fixtures
@@ -284,8 +265,7 @@ def test_every_parameter_of_every_node_has_cases():
     assert all(len(cases_for(s)) >= 4 for n in NODES for s in n.specs)
 
 
-@pytest.mark.parametrize("item", [pytest.param(i, marks=_marks(*i), id=_case_id(i))
-                                  for i in NODE_CASES])
+@pytest.mark.parametrize("item", [pytest.param(i, id=_case_id(i)) for i in NODE_CASES])
 def test_bad_node_parameter(item, ctx, tmp_path_factory, monkeypatch, capfd):
     node, case = item
     tmp = tmp_path_factory.getbasetemp()

@@ -53,3 +53,13 @@ def test_every_named_file_exists():
     assert named, "the README names files"
     missing = sorted(n for n in named if not (ROOT / n).exists())
     assert not missing, missing
+
+
+def test_the_robot_parameters_are_documented_with_their_units():
+    pytest.importorskip("rclpy")
+    from kick_ros.nodes.robot_params import ROBOT_PARAMETERS
+
+    for name, unit, _text in ROBOT_PARAMETERS:
+        row = re.search(rf"^\| `robot\.{name}` \|([^\n]*)$", README, re.MULTILINE)
+        assert row, f"robot.{name} missing from the README"
+        assert [c.strip() for c in row.group(1).split("|")][2] == (unit or "-"), name

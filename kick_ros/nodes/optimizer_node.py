@@ -142,6 +142,7 @@ class OptimizerNode(Node):
                 raise ParameterError(errors[0])
             self.values = read_parameters(self, PARAMS)
             self.preset_overrides = read_parameters(self, preset_specs)
+            self.presets = self._load_presets()
             self.params: RobotParams = robot_params_for(self, self.values["robot_file"])
             self.plan, self.plan_source = self._obtain_plan(plan)
             self._prepare()
@@ -197,7 +198,10 @@ class OptimizerNode(Node):
         if plan is not None:
             source = "given"
         elif v["plan_file"]:
-            plan = load_plan(v["plan_file"])
+            try:
+                plan = load_plan(v["plan_file"])
+            except KickError as exc:
+                raise ParameterError(f"parameter plan_file: {exc}") from None
             source = f"file {v['plan_file']}"
         else:
             plan, source = self._optimise()
@@ -206,12 +210,23 @@ class OptimizerNode(Node):
             self.get_logger().info(f"plan written to {path}")
         return plan, source
 
+    def _load_presets(self) -> dict[str, Any]:
+        """The presets of ``presets_file`` (read at start-up even when a plan is given: a
+        bad file is a bad parameter either way), else of the package's file."""
+        from ..core.design import find_config_file, load_presets
+
+        if not self.values["presets_file"]:
+            return load_presets(find_config_file("optimizer.yaml"))
+        try:
+            return load_presets(self.values["presets_file"])
+        except KickError as exc:
+            raise ParameterError(f"parameter presets_file: {exc}") from None
+
     def _settings(self) -> Any:
-        from ..core.design import find_config_file, load_presets, settings_from_mapping
+        from ..core.design import settings_from_mapping
 
         v = self.values
-        path = v["presets_file"] or find_config_file("optimizer.yaml")
-        presets = load_presets(path)
+        presets = dict(self.presets)
         changes: dict[str, dict[str, Any]] = {}
         for name, value in self.preset_overrides.items():
             parts = name[len(_PRESET_PREFIX):].split(".")
