@@ -363,6 +363,14 @@ def test_unreadable_plan_is_an_error(text, field, work, capsys):
     _one_line_error(capsys, field)
 
 
+def test_an_output_folder_that_cannot_be_made_is_an_error(plan_file, work, capsys):
+    blocker = work / "a_file"
+    blocker.write_text("")
+    assert run_cli("plot", plan_file, "--out", blocker / "figures") == 2
+    _one_line_error(capsys, "--out", "a_file", "cannot create")
+    assert not (blocker.parent / "figures").exists()
+
+
 def test_nothing_there_and_bad_history_are_errors(work, capsys):
     assert run_cli("plot", work / "no_such_thing") == 2
     _one_line_error(capsys, "no_such_thing", "no such file")

@@ -58,6 +58,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _output_folder(path: Path) -> Path:
+    """``path``, created if needed; OutputError (one line) when it cannot be, or cannot be
+    written."""
+    import os
+
+    from kick_ros.plots.errors import OutputError
+
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"--out {path}: cannot create the folder ({exc.strerror})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise OutputError(f"--out {path}: the folder is not writable")
+    return path
+
+
 def _unique(name: str, used: set[str]) -> str:
     out, k = name, 2
     while out in used:
@@ -68,23 +84,33 @@ def _unique(name: str, used: set[str]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from kick_ros.core.errors import KickError
-    from kick_ros.core.params import load_params
 
     try:
         import matplotlib  # noqa: F401
     except ImportError as exc:
         raise KickError(f"plot support is not installed ({exc}); pip install "
                         "'kick_ros[plot]'") from None
+    from kick_ros.plots.errors import PlotError
+
+    try:
+        return _render(args)
+    except OSError as exc:  # a file that fails after the checks (disk full, a race)
+        if isinstance(exc, KickError):
+            raise
+        raise PlotError(f"{exc.filename or args.out}: {exc.strerror or exc}") from None
+
+
+def _render(args: argparse.Namespace) -> int:
+    from kick_ros.core.params import load_params
     from kick_ros.plots import load_source, render_comparison, render_figures
     from kick_ros.plots.animation import write_animation
     from kick_ros.plots.errors import MissingDataError
     from kick_ros.plots.render import posture_choice
-
     from kick_ros.plots.sweep import is_sweep_folder, render_sweep
 
     sweeps = [src for src in args.sources if is_sweep_folder(src)]
     for src in sweeps:  # a sweep folder: velocity vs its grid key
-        for path in render_sweep(src, args.out or src / "figures"):
+        for path in render_sweep(src, _output_folder(args.out or src / "figures")):
             print(path)
     if len(sweeps) == len(args.sources):
         return 0
@@ -92,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
     kicks = [load_source(src, params=params, horizon=args.horizon) for src in args.sources
              if src not in sweeps]
     several = len(kicks) > 1
-    root = args.out or (Path("figures") if several else default_out_dir(args.sources[0]))
+    root = _output_folder(args.out or (Path("figures") if several
+                                       else default_out_dir(args.sources[0])))
     used: set[str] = set()
     written = 0
     for kick in kicks:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from kick_ros.core.errors import KickError
 
-__all__ = ["PlotError", "SourceError", "MissingDataError", "HistoryError"]
+__all__ = ["PlotError", "SourceError", "MissingDataError", "HistoryError", "OutputError"]
 
 
 class PlotError(KickError):
@@ -26,3 +26,7 @@ class MissingDataError(PlotError, ValueError):
 
 class HistoryError(PlotError, ValueError):
     """An optimiser history CSV is malformed: missing column, non-numeric value, no rows."""
+
+
+class OutputError(PlotError, OSError):
+    """The output folder cannot be created or a figure cannot be written there."""
