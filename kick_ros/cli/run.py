@@ -53,11 +53,11 @@ __all__ = ["check_out", "read_takeoff_from_bag", "register", "run_kick", "summar
            "write_summary"]
 
 PLAN_FILE = "plan.yaml"
-#: The monitor's watchdog in lockstep runs, s: the simulated leg waits for every command
-#: there, so a stall of the Python loop (a garbage collection, a busy machine: we measured
-#: 57-107 ms pauses and 9-13 ms gaps between 1 kHz commands on a loaded 2-core machine)
-#: cannot let it move unattended, but it would trip the 10 ms real-time watchdog.
 SUMMARY_FILE = "summary.json"
+#: The monitor's watchdog in lockstep runs, s: the simulated leg waits for every command
+#: there, so a stall of the Python loop (a garbage collection, a busy machine: pauses of
+#: 57-107 ms and gaps of 9-13 ms between 1 kHz commands on a loaded 2-core machine) cannot
+#: let it move unattended, but it would trip the 10 ms real-time watchdog.
 LOCKSTEP_WATCHDOG_S = 0.5
 #: Wall time the optimiser keeps asking the monitor to arm, s.
 ARM_TIMEOUT_S = 15.0
@@ -236,7 +236,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     if real_time_factor == 0.0:
         # a period waits longer than the watchdog: a stalled stream then ends in the monitor's
         # zeros, never in a free-running sim that holds the last torque (a loaded machine
-        # stalled the loop > 0.1 s, the sim_node default, and the kick ran off the plan)
+        # can stall the loop longer than sim_node's default 0.1 s)
         sim["lockstep_timeout_s"] = min(10.0, 2.0 * float(monitor.get("watchdog_timeout_s",
                                                                       LOCKSTEP_WATCHDOG_S)))
     context = rclpy.Context()

@@ -357,10 +357,10 @@ class ReleasingLifecycleNode(LifecycleNode):
     """A ``LifecycleNode`` whose ``destroy_node()`` releases the rcl node at once.
 
     rclpy 7's lifecycle state machine holds the node's handle and is left to the garbage
-    collector, so the rcl node (and, the last one of a context, its DDS participant) was
-    finalised whenever a collection happened to run: once, inside another node's
-    constructor, where Fast DDS's participant teardown then spun for minutes holding the
-    GIL (seen in test/test_bad_config.py on a fresh clone, under gdb).
+    collector, so otherwise the rcl node (and, the last one of a context, its DDS
+    participant) is finalised whenever a collection happens to run, which can be inside
+    another node's constructor, where Fast DDS's participant teardown can spin for minutes
+    holding the GIL.
     """
 
     def destroy_node(self) -> None:
