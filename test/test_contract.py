@@ -266,3 +266,120 @@ def test_the_checks_can_fail():
     names, _, _ = _bullet_head("`/monitor/arm`, `~/disarm` (`std_srvs/srv/Trigger`)")
     assert [_resolve(n, "monitor") for n in names] == ["/monitor/arm", "/monitor/disarm"]
     assert "/kick/plans" not in TOPICS
+
+
+# ------------------------------------------------------------------ the nodes as they run
+#: rclpy's own endpoints of every node (parameters, lifecycle, type descriptions, logging,
+#: the TimeSource's /clock subscription under use_sim_time).
+_RCLPY_OWN = ("/parameter_events", "/rosout", "/clock")
+_RCLPY_OWN_SUFFIXES = ("/transition_event", "_parameters", "_parameters_atomically",
+                       "/get_parameter_types", "/get_type_description", "/change_state",
+                       "/get_state", "/get_available_states", "/get_available_transitions",
+                       "/get_transition_graph")
+
+
+def _documented(node: str) -> dict[str, dict[str, str | None]]:
+    """The README's endpoints of one node: subsection -> name -> type (None: not given)."""
+    out: dict[str, dict[str, str | None]] = {}
+    for n, sub, text in _bullets():
+        if n != node:
+            continue
+        names, type_name, _ = _bullet_head(text)
+        for raw in names:
+            out.setdefault(sub, {})[_resolve(raw, node)] = type_name
+    return out
+
+
+def _running(node: object, names: tuple[str, ...]) -> dict[str, dict[str, str]]:
+    """What the node (with its private helper nodes ``names``) has on the graph."""
+    found: dict[str, dict[str, str]] = {"Publishers": {}, "Subscribers": {}, "Services": {},
+                                        "Clients": {}}
+    queries = {"Publishers": node.get_publisher_names_and_types_by_node,
+               "Subscribers": node.get_subscriber_names_and_types_by_node,
+               "Services": node.get_service_names_and_types_by_node,
+               "Clients": node.get_client_names_and_types_by_node}
+    for sub, query in queries.items():
+        for name in names:
+            for topic, types in query(name, "/"):
+                if not topic.endswith(_RCLPY_OWN_SUFFIXES):
+                    found[sub][topic] = types[0]
+    return found
+
+
+def _compare(node_name: str, running: dict[str, dict[str, str]]) -> None:
+    documented = _documented(node_name)
+    for sub, got in running.items():
+        want = documented.get(sub, {})
+        extra = {t for t in got if t not in want and t not in _RCLPY_OWN}
+        assert not extra, f"{node_name} {sub}: not in the README: {sorted(extra)}"
+        missing = set(want) - set(got)
+        assert not missing, f"{node_name} {sub}: in the README, not on the node: {missing}"
+        for name, type_name in want.items():
+            assert type_name in (None, got[name]), (node_name, name, got[name])
+
+
+@pytest.fixture
+def ros_context():
+    pytest.importorskip("rclpy")
+    import os
+
+    import rclpy
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=60 + (os.getpid() + 11) % 20)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def _wait_for_graph(check, timeout_s: float = 10.0):
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return check()
+        except AssertionError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+
+
+def test_the_monitor_has_the_endpoints_the_readme_lists(ros_context):
+    from rclpy.parameter import Parameter
+
+    from kick_ros.nodes.common import autostart
+    from kick_ros.nodes.monitor_node import MonitorNode
+
+    node = MonitorNode(context=ros_context, parameter_overrides=[
+        Parameter("autostart", value=False), Parameter("use_sim_time", value=True)])
+    try:
+        assert autostart(node)
+        _wait_for_graph(lambda: _compare(contract.MONITOR_NODE, _running(
+            node, (contract.MONITOR_NODE, f"{contract.MONITOR_NODE}_intake"))))
+    finally:
+        node.destroy_node()
+
+
+def test_sim_node_and_the_optimizer_have_the_endpoints_the_readme_lists(ros_context):
+    from rclpy.parameter import Parameter
+
+    from kick_ros.cli.simulate import default_plan_path
+    from kick_ros.nodes.common import autostart
+    from kick_ros.nodes.optimizer_node import OptimizerNode
+    from kick_ros.nodes.sim_node import SimNode
+
+    sim = SimNode(context=ros_context, parameter_overrides=[Parameter("autostart",
+                                                                      value=False)])
+    opt = OptimizerNode(context=ros_context, parameter_overrides=[
+        Parameter("plan_file", value=str(default_plan_path())),
+        Parameter("use_sim_time", value=True)])
+    try:
+        assert autostart(sim)
+        _wait_for_graph(lambda: _compare(contract.SIM_NODE, _running(
+            sim, (contract.SIM_NODE, f"{contract.SIM_NODE}_actuator"))))
+        _wait_for_graph(lambda: _compare(contract.OPTIMIZER_NODE, _running(
+            opt, (contract.OPTIMIZER_NODE,))))
+    finally:
+        opt.destroy_node()
+        sim.destroy_node()

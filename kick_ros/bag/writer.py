@@ -189,7 +189,8 @@ class BagWriter:
         self._channel_ids: Dict[str, int] = {}
         self._topics: Dict[str, TopicRecord] = {}
         self._durable_count = 0
-        # what metadata.yaml counts: the messages handed to the OS (per channel id)
+        # what metadata.yaml counts: the messages handed to the OS (in all, per channel id)
+        self._durable_total = 0
         self._durable_counts: Dict[int, int] = {}
         self._durable_span = (0, 0)
         self._last_log_time = 0
@@ -262,6 +263,7 @@ class BagWriter:
             self._closed = True
             self._mark_durable()
             self._write_yaml()
+            self._durable_count = self._durable_total
 
     # ------------------------------------------------------------------ topics and messages
     def add_topic(self, topic: str, msgtype: str, *,
@@ -388,7 +390,8 @@ class BagWriter:
 
     @property
     def durable_message_count(self) -> int:
-        """Messages already handed to the operating system (survive a SIGKILL)."""
+        """Messages already handed to the operating system (survive a SIGKILL) and counted
+        in metadata.yaml."""
         return self._durable_count
 
     @property
@@ -438,11 +441,13 @@ class BagWriter:
         self._flush_count += 1
         self._mark_durable()
         self._write_yaml()
+        # published last: a reader that sees the count finds metadata.yaml saying it too
+        self._durable_count = self._durable_total
 
     def _mark_durable(self) -> None:
         """Everything written so far is in the file: metadata.yaml may now count it."""
         st = self._state
-        self._durable_count = st.message_count
+        self._durable_total = st.message_count
         self._durable_counts = dict(st.channel_counts)
         self._durable_span = (st.start_time, st.end_time)
 
@@ -462,7 +467,7 @@ class BagWriter:
         every message written."""
         st = self._state
         channel_counts = self._durable_counts if durable else st.channel_counts
-        total = self._durable_count if durable else st.message_count
+        total = self._durable_total if durable else st.message_count
         start, end = self._durable_span if durable else (st.start_time, st.end_time)
         counts = {t: channel_counts.get(c, 0) for t, c in self._channel_ids.items()}
         topics = [TopicRecord(name=t.name, type=t.type, offered_qos=t.offered_qos,

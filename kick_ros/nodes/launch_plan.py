@@ -25,6 +25,7 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from ..contract import MONITOR_NODE, OPTIMIZER_NODE, SIM_NODE
 from ..core.errors import KickError
 
 __all__ = ["LAUNCH_ARGUMENTS", "LaunchArgument", "LaunchArgumentError", "NodeLaunch", "cmdline",
@@ -126,12 +127,12 @@ def kick_launch(share: str | os.PathLike[str], *, preset: str = "quick", case: s
     config = Path(share) / "config"
     rtf = _number("real_time_factor", real_time_factor)
     nodes = [
-        NodeLaunch(PACKAGE, "monitor", "monitor",
+        NodeLaunch(PACKAGE, "monitor", MONITOR_NODE,
                    parameters=(str(config / "monitor.yaml"), {"use_sim_time": True})),
-        NodeLaunch(PACKAGE, "sim_node", "sim_node",
+        NodeLaunch(PACKAGE, "sim_node", SIM_NODE,
                    parameters=(str(config / "robot.yaml"), str(config / "sim_node.yaml"),
                                {"real_time_factor": rtf})),
-        NodeLaunch(PACKAGE, "optimizer", "optimizer",
+        NodeLaunch(PACKAGE, "optimizer", OPTIMIZER_NODE,
                    parameters=(str(config / "robot.yaml"), str(config / "optimizer_node.yaml"),
                                {"use_sim_time": True, "preset": str(preset), "case": str(case),
                                 "plan_file": str(plan_file)})),

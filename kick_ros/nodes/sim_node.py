@@ -56,12 +56,12 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from ..actuator import TimedTorqueExecutor
-from ..core.errors import KickError, ParameterError
-from ..core.model import joint_from_absolute
-from ..core.params import RobotParams
 from ..contract import (CLOCK, DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, MONITOR_HEARTBEAT,
                         MONITOR_NODE, PLAN, SIM_MARKERS, SIM_NODE, SIM_PAUSE, SIM_RESET,
                         SIM_STATUS, TIMED_TRAJECTORY, TOE_WRENCH)
+from ..core.errors import KickError, ParameterError
+from ..core.model import joint_from_absolute
+from ..core.params import RobotParams
 from .common import (ParamSpec, ReleasingLifecycleNode, ThrottledLog, declare_parameters,
                      diagnostic_array, diagnostic_status, qos_profile, read_parameters,
                      run_node, steady_clock)

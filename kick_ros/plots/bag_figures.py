@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from kick_ros.contract import EFFORT_COMMANDS, JOINT_STATES, PLAN, TORQUE_REQUEST
 from kick_ros.core.model import joint_from_absolute
 
 from .data import KickData, Signal
@@ -62,20 +63,20 @@ def figure_bag_torques(kick: KickData) -> "Figure":
         if kick.plan is not None:
             ax.plot(plan_t, kick.plan.torque(plan_t)[:, k], label="plan", **_PLAN_STYLE)
         elif rec.plan_points is not None and np.isfinite(rec.plan_points.effort[:, k]).any():
-            ax.plot(rec.plan_points.t, rec.plan_points.effort[:, k], label="/kick/plan effort",
+            ax.plot(rec.plan_points.t, rec.plan_points.effort[:, k], label=f"{PLAN.name} effort",
                     **_PLAN_STYLE)
         requests = rec.requests.window(0.0, t_end) if rec.requests is not None else None
         commands = rec.commands.window(0.0, t_end) if rec.commands is not None else None
         if requests is not None:
             ax.step(requests.t, requests.y[:, k], where="post", color="0.55", lw=2.4,
-                    alpha=0.6, label="/kick/torque_request")
+                    alpha=0.6, label=TORQUE_REQUEST.name)
         if commands is not None:
             ax.step(commands.t, commands.y[:, k], where="post", color=color, lw=1.3,
-                    label="/effort_controller/commands")
+                    label=EFFORT_COMMANDS.name)
         if rec.joint_effort is not None:
             eff = rec.joint_effort.broken_at_gaps().window(0.0, t_end)
             ax.plot(eff.t, eff.y[:, k], ls="none", marker=".", ms=2.5,
-                    color="k", alpha=0.6, label="/joint_states effort")
+                    color="k", alpha=0.6, label=f"{JOINT_STATES.name} effort")
         mark_faults(ax, rec.faults, label=k == 0)
         if k == 0:
             mark_time(ax, rec.series.takeoff_time, "take-off", at="bottom")
@@ -108,7 +109,7 @@ def figure_bag_angles(kick: KickData) -> "Figure":
         planned_t = rec.plan_points.t
         planned = np.column_stack([rec.plan_points.positions,
                                    np.full(len(planned_t), np.nan)])
-        source = "/kick/plan positions"
+        source = f"{PLAN.name} positions"
     names = [f"$\\theta_{k + 1}$ {n} (rad)" for k, n in enumerate(JOINT_NAMES)] + \
         ["rail $y_4$ (m)"]
     colors = list(JOINT_COLORS) + ["tab:purple"]
@@ -118,7 +119,7 @@ def figure_bag_angles(kick: KickData) -> "Figure":
         angles = rec.joint_angles.broken_at_gaps().window(0.0, t_end)
         mark_gaps(ax, rec.joint_angles.gaps())
         if np.isfinite(rec.joint_angles.y[:, k]).any():
-            ax.plot(angles.t, angles.y[:, k], color=color, lw=1.4, label="/joint_states")
+            ax.plot(angles.t, angles.y[:, k], color=color, lw=1.4, label=JOINT_STATES.name)
         mark_faults(ax, rec.faults, label=k == 0)
         if k == 0:
             mark_time(ax, rec.series.takeoff_time, "take-off", at="bottom")

@@ -16,6 +16,8 @@ import matplotlib
 
 matplotlib.use("Agg")  # before pyplot is imported anywhere below us
 
+from kick_ros.contract import PLAN_JOINTS  # noqa: E402
+
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -40,8 +42,8 @@ SIZES_PX: dict[str, tuple[int, int]] = {
     "animation": (480, 640),      # GIF frames
     "sweep": (800, 700),          # velocity vs a sweep's grid key, and the hit/push ratio
 }
-#: Joint names in wire order and their colours (paper's Fig. 7).
-JOINT_NAMES = ("ankle", "knee", "hip")
+#: Joint names in wire order (the contract's) and their colours (paper's Fig. 7).
+JOINT_NAMES = PLAN_JOINTS
 JOINT_COLORS = ("tab:red", "tab:blue", "tab:green")
 FAULT_COLOR = "crimson"
 
