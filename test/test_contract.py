@@ -287,6 +287,10 @@ def _documented(node: str) -> dict[str, dict[str, str | None]]:
         names, type_name, _ = _bullet_head(text)
         for raw in names:
             out.setdefault(sub, {})[_resolve(raw, node)] = type_name
+        if sub in ("Services", "Clients"):  # "`/a` instead of `/b` with ..." in the text
+            for raw in re.findall(_NAME, text):
+                if _resolve(raw, node) in SERVICES:
+                    out[sub].setdefault(_resolve(raw, node), None)
     return out
 
 
@@ -304,6 +308,15 @@ def _running(node: object, names: tuple[str, ...]) -> dict[str, dict[str, str]]:
                 if not topic.endswith(_RCLPY_OWN_SUFFIXES):
                     found[sub][topic] = types[0]
     return found
+
+
+def _published(found: dict[str, dict[str, str]], topic: str) -> dict[str, dict[str, str]]:
+    assert topic in found["Publishers"], f"{topic} not on the graph yet"
+    return found
+
+
+def _union(*found: dict[str, dict[str, str]]) -> dict[str, dict[str, str]]:
+    return {sub: {k: v for f in found for k, v in f[sub].items()} for sub in found[0]}
 
 
 def _compare(node_name: str, running: dict[str, dict[str, str]]) -> None:
@@ -371,15 +384,21 @@ def test_sim_node_and_the_optimizer_have_the_endpoints_the_readme_lists(ros_cont
 
     sim = SimNode(context=ros_context, parameter_overrides=[Parameter("autostart",
                                                                       value=False)])
-    opt = OptimizerNode(context=ros_context, parameter_overrides=[
-        Parameter("plan_file", value=str(default_plan_path())),
-        Parameter("use_sim_time", value=True)])
     try:
         assert autostart(sim)
         _wait_for_graph(lambda: _compare(contract.SIM_NODE, _running(
             sim, (contract.SIM_NODE, f"{contract.SIM_NODE}_actuator"))))
-        _wait_for_graph(lambda: _compare(contract.OPTIMIZER_NODE, _running(
-            opt, (contract.OPTIMIZER_NODE,))))
     finally:
-        opt.destroy_node()
         sim.destroy_node()
+    # the optimizer's endpoints in both executions (the README lists their union)
+    found = []
+    for execution in ("stream", "timed"):
+        opt = OptimizerNode(context=ros_context, parameter_overrides=[
+            Parameter("plan_file", value=str(default_plan_path())),
+            Parameter("use_sim_time", value=True), Parameter("execution", value=execution)])
+        try:
+            found.append(_wait_for_graph(lambda: _published(
+                _running(opt, (contract.OPTIMIZER_NODE,)), contract.PLAN.name)))
+        finally:
+            opt.destroy_node()
+    _compare(contract.OPTIMIZER_NODE, _union(*found))

@@ -200,8 +200,8 @@ class OptimizerNode(Node):
         elif v["plan_file"]:
             try:
                 plan = load_plan(v["plan_file"])
-            except KickError as exc:
-                raise ParameterError(f"parameter plan_file: {exc}") from None
+            except KickError as exc:  # the same kind of error, naming the parameter
+                raise type(exc)(f"parameter plan_file: {exc}") from None
             source = f"file {v['plan_file']}"
         else:
             plan, source = self._optimise()
@@ -219,8 +219,8 @@ class OptimizerNode(Node):
             return load_presets(find_config_file("optimizer.yaml"))
         try:
             return load_presets(self.values["presets_file"])
-        except KickError as exc:
-            raise ParameterError(f"parameter presets_file: {exc}") from None
+        except KickError as exc:  # the same kind of error, naming the parameter
+            raise type(exc)(f"parameter presets_file: {exc}") from None
 
     def _settings(self) -> Any:
         from ..core.design import settings_from_mapping
