@@ -1,6 +1,6 @@
 """The README says what the code does: every node parameter is in its node's "ROS 2
 interface" table with its unit, the opening commands are the ones CI and users run, and
-every file the README names exists."""
+every file the README names exists (its topics and services: test/test_contract.py)."""
 from __future__ import annotations
 
 import re
@@ -39,13 +39,6 @@ def test_every_parameter_is_documented_with_its_unit(node):
         assert cells[2] == (p.unit or "-"), f"{node}.{p.name}: unit {cells[2]!r} != {p.unit!r}"
 
 
-@pytest.mark.parametrize("node", ["sim_node", "optimizer", "monitor", "motor_bridge"])
-def test_topics_and_services_are_documented(node):
-    section = readme_section(node)
-    for heading in ("#### Subscribers", "#### Publishers"):
-        assert heading in section, f"{node}: {heading}"
-
-
 def test_the_opening_commands_are_what_ci_and_users_run():
     block = README[README.index("```bash"):]
     block = block[:block.index("```", 3)]
@@ -60,3 +53,13 @@ def test_every_named_file_exists():
     assert named, "the README names files"
     missing = sorted(n for n in named if not (ROOT / n).exists())
     assert not missing, missing
+
+
+def test_the_robot_parameters_are_documented_with_their_units():
+    pytest.importorskip("rclpy")
+    from kick_ros.nodes.robot_params import ROBOT_PARAMETERS
+
+    for name, unit, _text in ROBOT_PARAMETERS:
+        row = re.search(rf"^\| `robot\.{name}` \|([^\n]*)$", README, re.MULTILINE)
+        assert row, f"robot.{name} missing from the README"
+        assert [c.strip() for c in row.group(1).split("|")][2] == (unit or "-"), name

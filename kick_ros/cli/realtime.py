@@ -44,6 +44,7 @@ from typing import Any, Callable
 
 import yaml
 
+from ..contract import CLOCK, EFFORT_COMMANDS, JOINT_STATES, TOE_WRENCH
 from ..core.errors import RunError
 
 __all__ = ["HARDWARE", "HARDWARE_NODES", "NODES", "STOP_TIMEOUT_S", "node_command",
@@ -74,9 +75,9 @@ STOP_GRACE_S = 2.0
 #: state it republishes before the kick) before the optimiser starts the kick: a reader
 #: matched with a writer may not yet be matched by it, and a volatile writer sends nothing
 #: to a reader it has not matched (one bag in 20 lacked the kick's first 5 to 101 periods).
-RECEIVE_FIRST = ("/joint_states", "/toe_force/wrench", "/clock")
+RECEIVE_FIRST = (JOINT_STATES.name, TOE_WRENCH.name, CLOCK.name)
 #: The monitor's output, which it publishes only on change: matched is what can be waited for.
-MATCH_FIRST = ("/effort_controller/commands",)
+MATCH_FIRST = (EFFORT_COMMANDS.name,)
 #: Wall time the simulator and the monitor get to come up and match the recorder, s.
 MATCH_TIMEOUT_S = 60.0
 #: Wall time the last messages get to reach the recorder after the kick, s.
@@ -220,12 +221,13 @@ class _Watcher:
         self.faults: list[str] = []
 
     def on_diagnostics(self, msg: Any) -> None:
+        from ..contract import MONITOR_STATUS
         from ..nodes.common import status_values
 
         for status in msg.status:
             values = status_values(status)
             self.last[status.name] = values
-            if status.name == "kick_ros/monitor" and values.get("fault_reason"):
+            if status.name == MONITOR_STATUS and values.get("fault_reason"):
                 text = values["fault_reason"] + (f": {values['fault_detail']}"
                                                  if values.get("fault_detail") else "")
                 if text not in self.faults:
@@ -249,13 +251,13 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.parameter import Parameter
-        from rclpy.signals import SignalHandlerOptions
         from diagnostic_msgs.msg import DiagnosticArray
 
         from ..nodes.bag_recorder import BagRecorder
         from ..nodes.bringup import isolate_ros_environment
-        from ..nodes.common import DIAGNOSTICS_QOS
-        from ..nodes.transport import prefer_udp
+        from ..contract import DIAGNOSTICS
+        from ..nodes.common import qos_profile
+        from ..nodes.process import start_ros
     except ImportError as exc:
         raise RunError(f"kick run --realtime needs the ROS 2 wheels and the bag writer "
                        f"({exc}); pip install 'kick_ros[ros,bag]'") from None
@@ -272,7 +274,6 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
     out = Path(out)
     check_out(out)
     env = isolate_ros_environment()
-    prefer_udp()
     out.mkdir(parents=True, exist_ok=True)
     bag_path = out / out.resolve().name
     params_dir, log_dir = out / "params", out / "logs"
@@ -326,7 +327,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
             "--sensor-rate-hz", f"{float(control_rate_hz)!r}"]
     stop_first = ("motor_bridge",) if hardware is not None else ()
     context = rclpy.Context()
-    rclpy.init(args=["kick_run"], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    ros = start_ros(["kick_run"], context=context)
     children = _Children(log_dir)
     watcher = _Watcher()
     recorder = node = executor = None
@@ -335,8 +336,8 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
     try:
         node = Node("kick_run", context=context,
                     parameter_overrides=[Parameter("use_sim_time", value=hardware is None)])
-        node.create_subscription(DiagnosticArray, "/diagnostics", watcher.on_diagnostics,
-                                 DIAGNOSTICS_QOS)
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, watcher.on_diagnostics,
+                                 qos_profile(DIAGNOSTICS))
         recorder = BagRecorder(node, bag_path)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -397,7 +398,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        ros.close()
         if interrupted:
             log(f"interrupted: children stopped ({codes}); bag kept in {bag_path}")
     parts = _parts(out, watcher, codes, control_rate_hz=control_rate_hz, horizon_s=horizon_s,
@@ -534,13 +535,14 @@ def applied_against_plan(bag: Path, plan_file: Path, *, rate_hz: float,
     from ..bag import read_bag
     from ..core.plan import load_plan
     from ..core.zoh import period_mean_torques, stream_periods
-    from ..nodes.messages import PLAN_JOINTS, stamp_ns
+    from ..contract import JOINT_STATES, PLAN_JOINTS
+    from ..nodes.messages import stamp_ns
 
     plan = load_plan(plan_file)
     n = stream_periods(plan, rate_hz)
     want = period_mean_torques(plan, rate_hz, n + 2)
     got: dict[int, np.ndarray] = {}
-    for _topic, _type, _t, msg in read_bag(bag, topics=["/joint_states"]):
+    for _topic, _type, _t, msg in read_bag(bag, topics=[JOINT_STATES.name]):
         k = int(round(stamp_ns(msg.header.stamp) * 1e-9 * rate_hz)) - 1   # period k ends at k+1
         if 0 <= k < n + 2:
             names = list(msg.name)

@@ -53,11 +53,11 @@ __all__ = ["check_out", "read_takeoff_from_bag", "register", "run_kick", "summar
            "write_summary"]
 
 PLAN_FILE = "plan.yaml"
-#: The monitor's watchdog in lockstep runs, s: the simulated leg waits for every command
-#: there, so a stall of the Python loop (a garbage collection, a busy machine: we measured
-#: 57-107 ms pauses and 9-13 ms gaps between 1 kHz commands on a loaded 2-core machine)
-#: cannot let it move unattended, but it would trip the 10 ms real-time watchdog.
 SUMMARY_FILE = "summary.json"
+#: The monitor's watchdog in lockstep runs, s: the simulated leg waits for every command
+#: there, so a stall of the Python loop (a garbage collection, a busy machine: pauses of
+#: 57-107 ms and gaps of 9-13 ms between 1 kHz commands on a loaded 2-core machine) cannot
+#: let it move unattended, but it would trip the 10 ms real-time watchdog.
 LOCKSTEP_WATCHDOG_S = 0.5
 #: Wall time the optimiser keeps asking the monitor to arm, s.
 ARM_TIMEOUT_S = 15.0
@@ -214,9 +214,9 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     try:  # before anything is written: without ROS there is nothing to run the kick on
         import rclpy
         from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
 
         from ..nodes.bringup import Stack, isolate_ros_environment
+        from ..nodes.process import start_ros
         from ..nodes.sim_logic import SimMode
         from ..nodes.stream_logic import StreamState
     except ImportError as exc:
@@ -257,11 +257,11 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     if real_time_factor == 0.0:
         # a period waits longer than the watchdog: a stalled stream then ends in the monitor's
         # zeros, never in a free-running sim that holds the last torque (a loaded machine
-        # stalled the loop > 0.1 s, the sim_node default, and the kick ran off the plan)
+        # can stall the loop longer than sim_node's default 0.1 s)
         sim["lockstep_timeout_s"] = min(10.0, 2.0 * float(monitor.get("watchdog_timeout_s",
                                                                       LOCKSTEP_WATCHDOG_S)))
     context = rclpy.Context()
-    rclpy.init(args=["kick_run"], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    ros = start_ros(["kick_run"], context=context)
     stack: Stack | None = None
     t_wall = time.perf_counter()
     switch_interval = sys.getswitchinterval()
@@ -284,6 +284,8 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         opt, sim_node = stack.optimizer, stack.sim
         while True:
             executor.spin_once(timeout_sec=0.02)
+            if ros.interrupted:
+                raise KeyboardInterrupt("signal")
             stream_over = opt.stream.state in (StreamState.DONE, StreamState.ABORTED)
             if stream_over and sim_node.mode in (SimMode.STOPPED, SimMode.HELD):
                 break
@@ -309,7 +311,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         sys.setswitchinterval(switch_interval)
         if stack is not None:
             stack.shutdown()
-        rclpy.try_shutdown(context=context)
+        ros.close()
     summary = summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
                          wall_total_s=time.perf_counter() - t_wall, env=env,
                          control_rate_hz=control_rate_hz, real_time_factor=real_time_factor)
@@ -339,13 +341,15 @@ def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dic
     """The take-off in a recorded bag (joint states + toe wrenches through
     :class:`kick_ros.core.takeoff.TakeoffDetector`) and facts about the stamps."""
     from ..bag import read_bag
+    from ..contract import JOINT_STATES, STATE_JOINTS, TOE_WRENCH
     from ..core.takeoff import TakeoffDetector
-    from ..nodes.messages import STATE_JOINTS, stamp_ns
+    from ..nodes.messages import stamp_ns
 
     det = TakeoffDetector(params)
-    last = {"/joint_states": -1, "/toe_force/wrench": -1}
-    decreasing = {"/joint_states": 0, "/toe_force/wrench": 0}
-    repeated = {"/joint_states": 0, "/toe_force/wrench": 0}
+    topics = (JOINT_STATES.name, TOE_WRENCH.name)
+    last = dict.fromkeys(topics, -1)
+    decreasing = dict.fromkeys(topics, 0)
+    repeated = dict.fromkeys(topics, 0)
     for topic, _type, _t, msg in read_bag(bag, topics=list(last)):
         ns = stamp_ns(msg.header.stamp)
         if ns < last[topic]:
@@ -353,7 +357,7 @@ def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dic
         elif ns == last[topic]:
             repeated[topic] += 1
         last[topic] = max(last[topic], ns)
-        if topic == "/joint_states":
+        if topic == JOINT_STATES.name:
             names = list(msg.name)
             idx = [names.index(j) for j in STATE_JOINTS]
             det.add_joint_state(ns * 1e-9, [msg.position[i] for i in idx],

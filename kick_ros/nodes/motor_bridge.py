@@ -47,6 +47,9 @@ from std_msgs.msg import Float64MultiArray, Header, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from ..contract import (DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, MONITOR_HEARTBEAT,
+                        MONITOR_STATUS, MOTOR_BRIDGE_ESTOP, MOTOR_BRIDGE_NODE,
+                        MOTOR_BRIDGE_STATUS, ROBOT_DESCRIPTION, TIMED_TRAJECTORY, TOE_WRENCH)
 from ..core.errors import HardwareConfigError, HardwareError, KickError, ParameterError
 from ..hardware.bridge import BridgeCore
 from ..hardware.timed_command import TimedCommand
@@ -60,16 +63,6 @@ from .sim_logic import check_command
 
 __all__ = ["PARAMS", "MotorBridgeNode", "main", "toe_force_in_wall"]
 
-NODE_NAME = "motor_bridge"
-DIAGNOSTIC_NAME = "kick_ros/motor_bridge"
-COMMAND_TOPIC = "/effort_controller/commands"
-TIMED_TOPIC = "/kick/timed_trajectory"
-HEARTBEAT_TOPIC = "/kick/monitor_heartbeat"
-JOINT_STATE_TOPIC = "/joint_states"
-WRENCH_TOPIC = "/toe_force/wrench"
-DIAGNOSTICS_TOPIC = "/diagnostics"
-ROBOT_DESCRIPTION_TOPIC = "/robot_description"
-MONITOR_STATUS = "kick_ros/monitor"
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("autostart", True, "configure and activate on start; false waits for lifecycle "
@@ -153,7 +146,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
     """
 
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
+        super().__init__(MOTOR_BRIDGE_NODE, **node_kwargs)
         self._param_errors = declare_parameters(self, PARAMS)
         self._throttle = ThrottledLog(self.get_logger())
         self.core: BridgeCore | None = None
@@ -219,24 +212,26 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             on_frame_rejected=lambda reason, detail: self._throttle.warning(
                 f"frame:{reason}", f"CAN frame rejected: {detail}"))
         self._pubs = {
-            "js": self.create_publisher(JointState, JOINT_STATE_TOPIC, STATE_QOS),
-            "wrench": self.create_publisher(WrenchStamped, WRENCH_TOPIC, STATE_QOS),
-            "diag": self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS),
+            "js": self.create_publisher(JointState, JOINT_STATES.name, STATE_QOS),
+            "wrench": self.create_publisher(WrenchStamped, TOE_WRENCH.name, STATE_QOS),
+            "diag": self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS_QOS),
         }
         if urdf:
-            self._pubs["urdf"] = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC,
+            self._pubs["urdf"] = self.create_publisher(String, ROBOT_DESCRIPTION.name,
                                                        LATCHED_QOS)
             self._pubs["urdf"].publish(String(data=urdf))
         self._entities = [
-            self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
+            self.create_subscription(Float64MultiArray, EFFORT_COMMANDS.name, self._on_command,
                                      COMMAND_QOS),
-            self.create_subscription(JointTrajectory, TIMED_TOPIC, self._on_timed, COMMAND_QOS),
-            self.create_subscription(Header, HEARTBEAT_TOPIC, self._on_heartbeat, COMMAND_QOS),
-            self.create_service(Trigger, "~/estop", self._srv_estop),
+            self.create_subscription(JointTrajectory, TIMED_TRAJECTORY.name, self._on_timed,
+                                     COMMAND_QOS),
+            self.create_subscription(Header, MONITOR_HEARTBEAT.name, self._on_heartbeat,
+                                     COMMAND_QOS),
+            self.create_service(Trigger, MOTOR_BRIDGE_ESTOP.private, self._srv_estop),
         ]
         if v["watch_monitor_estop"]:
             self._entities.append(self.create_subscription(
-                DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS))
+                DiagnosticArray, DIAGNOSTICS.name, self._on_diagnostics, DIAGNOSTICS_QOS))
         if v["rail_source"] == "topic":
             self._entities.append(self.create_subscription(JointState, v["rail_topic"],
                                                            self._on_rail, STATE_QOS))
@@ -407,7 +402,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         tau, why = check_command(msg.data)
         if tau is None:
             self._reject(self.commands_rejected, why.split(":")[0],
-                         f"{COMMAND_TOPIC}: command rejected: {why}")
+                         f"{EFFORT_COMMANDS.name}: command rejected: {why}")
             return
         self.source.on_command(tau, time.monotonic())
 
@@ -419,13 +414,13 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         self.timed_received += 1
         if self.core is None or not self.core.active:
             self._reject(self.timed_rejected, "inactive",
-                         f"{TIMED_TOPIC}: rejected: the bridge is not active"
+                         f"{TIMED_TRAJECTORY.name}: rejected: the bridge is not active"
                          + (f" (fault: {self.core.fault[0].value})"
                             if self.core is not None and self.core.fault else ""))
             return
         if not msg.points:
             if self.source.cancel("cancelled by the monitor"):
-                self.get_logger().info(f"{TIMED_TOPIC}: plan cancelled, zero torque")
+                self.get_logger().info(f"{TIMED_TRAJECTORY.name}: plan cancelled, zero torque")
                 self.publish_diagnostics()
             return
         now_act = self.get_clock().now().nanoseconds * 1e-9
@@ -433,11 +428,11 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         try:
             profile = held_profile_from_msg(msg, start_s=start)
         except KickError as exc:
-            self._reject(self.timed_rejected, "bad plan", f"{TIMED_TOPIC}: rejected: {exc}")
+            self._reject(self.timed_rejected, "bad plan", f"{TIMED_TRAJECTORY.name}: rejected: {exc}")
             return
         self.source.load(profile, time.monotonic())
         self.get_logger().info(
-            f"{TIMED_TOPIC}: executing {len(msg.points)} points from {profile.start_s:.6f} s "
+            f"{TIMED_TRAJECTORY.name}: executing {len(msg.points)} points from {profile.start_s:.6f} s "
             f"to {profile.end_s:.6f} s of the node clock (now {now_act:.6f} s, "
             f"{1e3 * (profile.start_s - now_act):+.3f} ms to the start)")
         self.publish_diagnostics()
@@ -551,13 +546,13 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             level, message = "WARN", "inactive: motors out of motor mode"
         else:
             level, message = "OK", "active"
-        statuses = [diagnostic_status(DIAGNOSTIC_NAME, level, message, values)]
+        statuses = [diagnostic_status(MOTOR_BRIDGE_STATUS, level, message, values)]
         for s in core.motors:
             silent = s.last_reply_s is None or now - s.last_reply_s > core.reply_timeout_s
             m_level = "ERROR" if fault and fault[0].value == "motor not answering" and silent \
                 else "OK" if s.in_motor_mode else "WARN"
             statuses.append(diagnostic_status(
-                f"{DIAGNOSTIC_NAME}/{s.config.joint}", m_level,
+                f"{MOTOR_BRIDGE_STATUS}/{s.config.joint}", m_level,
                 "motor mode" if s.in_motor_mode else "not in motor mode", s.values(now),
                 hardware_id=f"kick_leg/{s.config.joint}_motor"))
         self._pubs["diag"].publish(diagnostic_array(self, statuses))

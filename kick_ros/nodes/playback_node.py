@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from ..contract import CLOCK, TOPICS
 from ..core.errors import KickError, ParameterError
 from .common import LATCHED_QOS, ParamSpec, declare_parameters, read_parameters
 from .messages import clock_msg, message_class
@@ -30,8 +31,8 @@ from .messages import clock_msg, message_class
 __all__ = ["PARAMS", "PlaybackNode", "main"]
 
 NODE_NAME = "playback"
-CLOCK_TOPIC = "/clock"
-LATCHED_TOPICS = ("/kick/plan", "/kick/trajectory_request")
+#: Topics played transient local, as their publishers offer them live.
+LATCHED_TOPICS = tuple(t.name for t in TOPICS if t.qos.transient_local)
 PLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -91,9 +92,9 @@ class PlaybackNode(Node):
             raise ParameterError(f"parameter bag: {exc}") from None
         self.values = v
         self.rate = float(v["rate"])
-        self.generate_clock = CLOCK_TOPIC not in topics
+        self.generate_clock = CLOCK.name not in topics
         if self.generate_clock:
-            self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, PLAY_QOS)
+            self._clock_pub = self.create_publisher(Clock, CLOCK.name, PLAY_QOS)
         self._clock_period_ns = int(round(1e9 / v["clock_rate_hz"]))
         self._next_clock_ns: int | None = None
         self.published = 0
@@ -193,18 +194,25 @@ def main(args: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    rclpy.init(args=args)
+    from .process import start_ros
+
+    try:
+        ros = start_ros(args)
+    except KickError as exc:
+        print(f"playback: error: {exc}", file=sys.stderr)
+        return 1
     node: PlaybackNode | None = None
     code = 0
     try:
         node = PlaybackNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not (node.finished and node.values["exit_when_done"]):
+        while (rclpy.ok() and not ros.interrupted
+               and not (node.finished and node.values["exit_when_done"])):
             executor.spin_once(timeout_sec=0.1)
         if node.finished:  # let reliable subscribers take the last messages
             end = time.monotonic() + 0.5
-            while rclpy.ok() and time.monotonic() < end:
+            while rclpy.ok() and not ros.interrupted and time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -214,7 +222,7 @@ def main(args: Sequence[str] | None = None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        ros.close()
     return code
 
 
