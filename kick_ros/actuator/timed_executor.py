@@ -98,6 +98,12 @@ class HeldProfile:
         if not b > a:
             raise ProfileError(f"mean: empty interval [{t0}, {t1})")
         t = self.times_s
+        # On an absolute clock (steady seconds ~1e4) a period's ends are known to ~4e-12 s:
+        # an end that close to a knot is on it, or the period picks up a sliver of the next
+        # piece (4e-9 N m at a 1 N m step) that no plan asked for.
+        snapped = _snap(t, a), _snap(t, b)
+        if snapped[1] > snapped[0]:
+            a, b = snapped
         lo, hi = max(a, float(t[0])), min(b, float(t[-1]))
         if hi <= lo:
             return ZERO3
@@ -111,6 +117,18 @@ class HeldProfile:
             k += 1
         acc /= (b - a)
         return float(acc[0]), float(acc[1]), float(acc[2])
+
+
+#: Distance within which a period's end is taken to be on a knot of the plan, s.
+KNOT_SNAP_S = 1e-9
+
+
+def _snap(knots: np.ndarray, x: float) -> float:
+    k = bisect.bisect_left(knots, x)
+    for j in (k - 1, k):
+        if 0 <= j < knots.size and abs(float(knots[j]) - x) <= KNOT_SNAP_S:
+            return float(knots[j])
+    return x
 
 
 class ExecutionState(str, Enum):
