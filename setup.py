@@ -34,12 +34,14 @@ setup(
     install_requires=["numpy>=1.24", "scipy>=1.10", "numba>=0.58", "PyYAML>=6", "tqdm>=4.60"],
     extras_require={
         "ros": ROS_WHEELS,
-        "bag": ["mcap>=1.1", "rosbags>=0.10", "mcap-ros2-support>=0.5"],
+        "bag": ["mcap>=1.1", "rosbags>=0.10"],
         "plot": ["matplotlib>=3.7"],
         "opt": ["cma>=3.3"],
         "dist": ["dask[distributed]>=2024.1"],
         "test": ["pytest>=7", "hypothesis>=6", "colcon-core", "colcon-ros", "colcon-python-setup-py",
-                 "urdf-parser-py>=0.0.4"],
+                 "urdf-parser-py>=0.0.4",
+                 # the second, independent decoder the bag tests read bags back with
+                 "mcap-ros2-support>=0.5"],
         # the motor bridge and the emulated rig (udp_multicast needs msgpack)
         "hw": ["python-can>=4.2", "msgpack>=1.0"],
     },

@@ -531,3 +531,15 @@ def test_metadata_yaml_never_describes_more_than_the_file(tmp_path, monkeypatch)
     check("closed")
     # the yaml lagged the file somewhere (between a flush and its yaml) and caught up
     assert any(n < m for _, n, m in seen) and seen[-1][1] == seen[-1][2] == 30
+
+
+def test_open_refuses_a_file_another_process_locked(tmp_path, monkeypatch):
+    # the window between O_EXCL create and flock cannot be hit on purpose: force the loss
+    import kick_ros.bag.writer as writer_mod
+    monkeypatch.setattr(writer_mod, "lock_file", lambda fd: False)
+    w = BagWriter(tmp_path / "raced")
+    with pytest.raises(BagWriteError, match="locked by another process"):
+        w.open()
+    w.close()  # nothing left open: close is a no-op
+    with pytest.raises(BagWriteError, match="already closed"):
+        w.write("/c", b"\x00\x01\x00\x00", log_time_ns=1)

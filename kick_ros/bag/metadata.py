@@ -19,7 +19,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Sequence
+from typing import Any, Dict, List, Mapping
 
 import yaml
 
@@ -176,12 +176,3 @@ def read_metadata_yaml(folder: Path) -> BagSummary:
         raise BagFormatError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
     return parse_document(_get(doc, "rosbag2_bagfile_information", str(path)), where=str(path))
 
-
-def topic_records_from(
-    topics: Sequence[TopicRecord], counts: Mapping[str, int]
-) -> List[TopicRecord]:
-    """Copies of ``topics`` with message counts taken from ``counts`` (by topic name)."""
-    return [TopicRecord(name=t.name, type=t.type, offered_qos=list(t.offered_qos),
-                        type_description_hash=t.type_description_hash,
-                        serialization_format=t.serialization_format,
-                        message_count=int(counts.get(t.name, 0))) for t in topics]

@@ -219,9 +219,14 @@ class BagWriter:
         try:
             self.path.mkdir(parents=True, exist_ok=True)
             self._fd = os.open(self.mcap_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-            lock_file(self._fd)
         except OSError as exc:
             raise BagWriteError(f"bag {self.path}: cannot create: {exc.strerror}") from None
+        if not lock_file(self._fd):
+            # another process opened the file we just created and locked it first
+            os.close(self._fd)
+            self._fd = None
+            self._closed = True
+            raise BagWriteError(f"bag {self.mcap_path}: locked by another process")
         head = header_bytes(library=library_string())
         meta = self._state.add_metadata(name="rosbag2", metadata={
             "serialized_metadata": serialized_metadata(self._summary())}, offset=len(head))

@@ -538,11 +538,3 @@ def plan_source_folder(source: Any) -> Path | None:
     return folder if folder is not None and folder.is_dir() else None
 
 
-def read_result(out_dir: str | Path) -> dict[str, Any]:
-    """The result.json of a run folder."""
-    path = Path(out_dir) / RESULT_FILE
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise OptimizeOutputError(f"{path}: cannot read run result ({exc})") from None
-
