@@ -5,7 +5,7 @@
 [--domain-id D] [--keep DIR] [--out FILE.json]``
 
 Each trial reads the bag as the kill left it, before any recovery
-(:func:`kick_ros.bag.crashtrial.read_as_is`): rosbags (``AnyReader`` on the folder, with
+(``read_as_is`` of test/bag_kill_trial.py): rosbags (``AnyReader`` on the folder, with
 only the bag's own type definitions) and the mcap reader must both read every message and
 agree, the log times must never go back in the file, and ``metadata.yaml`` must list every
 topic of the file and count no more than it holds. Then every message an independent
@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parents[1] / "test"))  # bag_kill_trial
 from crash_trials import (  # noqa: E402
     DEFAULT_PLAN,
     SIM_PARAMS,
@@ -81,7 +82,7 @@ def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
            matched: Callable[[str, bytes | None], bool] | None) -> dict[str, Any]:
     """Read ``bag`` as it is, compare it with the watcher, recover it; the trial's record."""
     from kick_ros.bag import recover_bag
-    from kick_ros.bag.crashtrial import read_as_is
+    from bag_kill_trial import read_as_is  # test/
 
     as_is = read_as_is(bag)
     problems = list(as_is.problems)
@@ -167,7 +168,7 @@ SIM_TOPICS = ("/clock", "/joint_states", "/toe_force/wrench")
 
 
 def _recording(bag: Path) -> bool:
-    from kick_ros.bag.crashtrial import read_as_is
+    from bag_kill_trial import read_as_is  # test/
 
     if not (bag / "metadata.yaml").is_file():
         return False

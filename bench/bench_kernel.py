@@ -10,7 +10,7 @@ the same rows) by
   bench/kernel_baseline/ (every "x frozen" ratio is measured in this run against it);
 * ``plain``: a textbook numba DOPRI5 of the same model without events (bench/plain_dopri.py;
   friction regularised over 1e-4 m/s, take-off at the first step end past the wall), rtol 1e-8;
-* ``scipy``: kick_ros.core.reference (numpy right-hand side, solve_ivp RK45, rtol 1e-8,
+* ``scipy``: bench/reference.py (numpy right-hand side, solve_ivp RK45, rtol 1e-8,
   contact events), on a seeded subset of ``--scipy-n`` rows (the project is timed on the same
   subset for its ratio).
 
@@ -67,7 +67,7 @@ from plain_dopri import plain_batch  # noqa: E402
 
 from kick_ros.core.budget import scale_to_budget  # noqa: E402
 from kick_ros.core.plan import PHI0_BOUNDS  # noqa: E402
-from kick_ros.core.reference import reference_simulate  # noqa: E402
+from reference import reference_simulate  # noqa: E402  (bench/)
 from kick_ros.core.simulate import evaluate_batch, plan_from_design, precompute  # noqa: E402
 from kick_ros.core.optimize_run import KickEvaluator  # noqa: E402
 from kick_ros.core.params import RobotParams  # noqa: E402

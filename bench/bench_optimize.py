@@ -19,7 +19,7 @@ each case, to results/paper_convergence.png.
     .venv/bin/python bench/bench_optimize.py plot results/paper [--png results/paper_convergence.png]
 
 ``speed``: one paper-scale run per case (kick optimize's code path, both cores), its wall time
-and kicks/s, then the plain scipy ``solve_ivp`` baseline (kick_ros.core.reference) on a random
+and kicks/s, then the plain scipy ``solve_ivp`` baseline (bench/reference.py) on a random
 subset of the kicks that run simulated, side by side with the fast core on the same subset
 (one thread each), and the whole run's estimated time with the baseline.
 
@@ -49,7 +49,7 @@ sys.path.insert(0, str(ROOT))
 from kick_ros.core.design import find_config_file, load_preset  # noqa: E402
 from kick_ros.core.optimize_run import KickEvaluator, run_optimize  # noqa: E402
 from kick_ros.core.plan import load_plan  # noqa: E402
-from kick_ros.core.reference import reference_simulate  # noqa: E402
+from reference import reference_simulate  # noqa: E402  (bench/)
 from kick_ros.core.simulate import evaluate_batch, plan_from_design  # noqa: E402
 
 PAPER = {"case1": dict(case="impact", v=1.544, t=0.0874, gy=0.63),

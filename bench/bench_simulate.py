@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from kick_ros.core.plan import KickPlan, load_plan  # noqa: E402
-from kick_ros.core.reference import reference_simulate  # noqa: E402
+from reference import reference_simulate  # noqa: E402  (bench/)
 from kick_ros.core.simulate import design_vector, evaluate_batch, simulate  # noqa: E402
 
 

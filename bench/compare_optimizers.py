@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The paper's DE against standard optimisers at equal J and equal number of simulations.
 
-Every method meets the budget exactly (J == alpha by rescaling, kick_ros.core.compare) and is
+Every method meets the budget exactly (J == alpha by rescaling, bench/other_optimizers.py) and is
 stopped after the same number of kick simulations. Methods:
 
 * ``de-paper``    the paper's DE (best/1/bin, F 0.6, C 0.9) in exact-budget mode;
@@ -34,7 +34,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from kick_ros.core.compare import run_method  # noqa: E402
+from other_optimizers import run_method  # noqa: E402  (bench/)
 from kick_ros.core.de import optimize  # noqa: E402
 from kick_ros.core.design import find_config_file, load_preset  # noqa: E402
 from kick_ros.core.optimize_run import KickEvaluator, recheck_candidates  # noqa: E402

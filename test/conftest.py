@@ -1,5 +1,11 @@
-"""Shared fixtures: a few kicks of each kind, built from the plan format."""
+"""Shared fixtures and rigs: a few kicks of each kind, built from the plan format; the
+live tests' ROS_DOMAIN_IDs, their hang-guard wait and the ``/kick/plan`` they publish."""
 from __future__ import annotations
+
+import math
+import os
+import time
+from typing import Any, Callable
 
 import numpy as np
 import pytest
@@ -62,3 +68,60 @@ def kick_of_the_default_plan(out, *, domain_id: int, **kwargs):
         env.setenv("ROS_DOMAIN_ID", str(domain_id))
         env.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         return run_kick(out, plan_file=default_plan_path(), log=lambda line: None, **kwargs)
+
+
+#: The live test modules, each with a ROS_DOMAIN_ID of its own: :func:`domain_id` gives the
+#: n-th name the n-th id of this pytest process's block.
+DOMAIN_SLOTS: tuple[str, ...] = (
+    "sim_node", "optimizer_node", "kick_run", "kick_run_cli", "playback", "bag_crash_live",
+    "emulated_kick_live", "motor_bridge_node", "bag_recorder", "kick_realtime", "launch_plan",
+    "monitor_node", "monitor_stress_live", "node_release", "plot_live", "request_intake",
+    "transport", "bad_config",
+)
+_DOMAIN_BLOCK = 20      # ids per pytest process: room for a few more modules
+_DOMAIN_BLOCKS = 11     # 1 + 11 * 20 = 221 <= 232, Fast DDS's highest domain id
+
+
+def domain_id(module: str) -> int:
+    """The ROS_DOMAIN_ID of live test ``module`` (a name of :data:`DOMAIN_SLOTS`).
+
+    A block of ids per pytest process (from the pid, so that suites run side by side by
+    different people rarely meet), one id per module within it (so that a module never
+    hears the processes another module of the same run left behind).
+    """
+    return 1 + (os.getpid() % _DOMAIN_BLOCKS) * _DOMAIN_BLOCK + DOMAIN_SLOTS.index(module)
+
+
+def waiter(default_timeout_s: float, *, poll_s: float = 0.002) -> Callable[..., Any]:
+    """A ``wait_for(predicate, what, timeout=default_timeout_s)`` for a test module: it polls
+    ``predicate()`` every ``poll_s`` s until it is truthy and returns its value, and fails the
+    test naming ``what`` after ``timeout`` s (a hang guard, not a timing claim)."""
+    def wait_for(predicate: Callable[[], Any], what: str,
+                 timeout: float = default_timeout_s) -> Any:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            value = predicate()
+            if value:
+                return value
+            time.sleep(poll_s)
+        pytest.fail(f"timed out after {timeout} s waiting for {what}")
+    return wait_for
+
+
+def plan_message(*, posture: tuple[float, float, float], J: float = 0.06, t_f: float = 0.1,
+                 n: int = 101) -> Any:
+    """A ``/kick/plan`` JointTrajectory: a sine half-wave on the ankle with int tau^2 dt = J
+    (N^2 m^2 s) over ``t_f`` s in ``n`` points, every point at ``posture`` (rad)."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    msg = JointTrajectory(joint_names=["ankle", "knee", "hip"])
+    amp = math.sqrt(2.0 * J / t_f)
+    for k in range(n):
+        t = t_f * k / (n - 1)
+        ns = int(round(t * 1e9))
+        msg.points.append(JointTrajectoryPoint(
+            positions=list(posture), velocities=[0.0, 0.0, 0.0],
+            effort=[amp * math.sin(math.pi * t / t_f), 0.0, 0.0],
+            time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
+    return msg

@@ -3,13 +3,13 @@
 Each trial starts a child that records /clock, /joint_states and /kick/torque_request
 at 1 kHz (rclpy-serialised) and reports its durable message count after every flush;
 the parent kills it with SIGKILL at a seeded random moment after three flushes.
-Checked (kick_ros.bag.crashtrial): the bag holds exactly the first N messages written,
+Checked (test/bag_kill_trial.py): the bag holds exactly the first N messages written,
 in order, each decoding to the message written, N >= the last durable count reported;
 rosbags and the mcap reader read it as found (unless the kill landed inside a flush's
 write, which leaves a file not ending in the MCAP magic); after recovery the content is the
 same and metadata.yaml counts match. The loss in wall time (newest recorded message to
 the kill) is printed, not asserted: it is a measurement of the machine, see the report
-of ``python -m kick_ros.bag.crashtrial --trials 20``.
+of ``.venv/bin/python test/bag_kill_trial.py --trials 20``.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ pytest.importorskip("rclpy")
 pytest.importorskip("rosbags")
 pytest.importorskip("mcap")
 
-from kick_ros.bag.crashtrial import run_trial  # noqa: E402
+from bag_kill_trial import run_trial  # noqa: E402
 
 
 @pytest.mark.parametrize("seed", [1, 2])

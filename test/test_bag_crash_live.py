@@ -5,7 +5,6 @@ metadata.yaml, and holds every message an independent subscriber saw more than t
 bound before the kill."""
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -15,7 +14,8 @@ pytest.importorskip("rclpy")
 pytest.importorskip("rosbags")
 
 ROOT = Path(__file__).resolve().parents[1]
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 4
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("bag_crash_live")
 
 
 @pytest.fixture()

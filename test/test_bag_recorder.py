@@ -3,7 +3,6 @@ in order, while nobody spins the recording node (the recorder takes
 from its subscriptions in its own thread); log times are reception times; close drains."""
 from __future__ import annotations
 
-import os
 import time
 
 import pytest
@@ -17,7 +16,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from kick_ros.bag import read_bag, read_bag_raw  # noqa: E402
 from kick_ros.nodes.bag_recorder import CONTRACT_TOPICS, BagRecorder, RECORD_DEPTH  # noqa: E402
 
-DOMAIN_ID = 230 + os.getpid() % 3
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("bag_recorder")
 BURST = 3 * RECORD_DEPTH  # more than one subscription queue can hold
 
 

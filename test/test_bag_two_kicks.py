@@ -16,7 +16,7 @@ from kick_ros.bag.logtime import LogTimeline  # noqa: E402
 from kick_ros.core.params import RobotParams  # noqa: E402
 from kick_ros.core.plan import load_plan  # noqa: E402
 from kick_ros.plots.bag_source import load_recording  # noqa: E402
-from kick_ros.plots.synthetic import CONTRACT_TOPICS, write_synthetic_bag  # noqa: E402
+from synthetic_bags import CONTRACT_TOPICS, write_synthetic_bag  # noqa: E402
 
 PLAN = Path(__file__).resolve().parents[1] / "kick_ros" / "data" / "default_plan.yaml"
 

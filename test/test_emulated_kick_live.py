@@ -20,7 +20,8 @@ import pytest
 pytest.importorskip("can")
 pytest.importorskip("rclpy")
 
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 4
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("emulated_kick_live")
 ROOT = Path(__file__).resolve().parents[1]
 PLAN = ROOT / "results" / "best" / "push_J0.12" / "seed1" / "plan.yaml"
 

@@ -27,7 +27,8 @@ from kick_ros.core.zoh import simulate_zoh  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PLAN = ROOT / "results" / "best_case1_J0.120.yaml"
-DOMAIN_ID = 60 + os.getpid() % 30
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("kick_realtime")
 
 
 def _kick(*args: str, domain: int) -> subprocess.CompletedProcess:

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 import yaml
 
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 2
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("kick_run")
 
 from kick_ros.cli.run import PLAN_FILE, SUMMARY_FILE, read_takeoff_from_bag, run_kick  # noqa: E402
 from kick_ros.cli.simulate import default_plan_path  # noqa: E402
@@ -160,7 +161,7 @@ def test_bag_with_the_mcap_reader(run):
 
 def test_kick_run_cli_quick_preset(tmp_path):
     """The README's command on a fresh cache: the quick DE, then the kick; exit 0."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID + 2),
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id("kick_run_cli")),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", XDG_CACHE_HOME=str(tmp_path / "cache"))
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "kick_ros.cli.main", "run", "--out", str(out),

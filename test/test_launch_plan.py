@@ -15,7 +15,8 @@ import sys
 import time
 from pathlib import Path
 
-DOMAIN_ID = 20 + (os.getpid() + 53) % 70
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("launch_plan")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import pytest  # noqa: E402

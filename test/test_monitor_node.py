@@ -17,13 +17,13 @@ import threading
 import time
 from typing import Any, Callable
 
-DOMAIN_ID = 20 + os.getpid() % 70
+from conftest import domain_id, plan_message, waiter  # noqa: E402
+DOMAIN_ID = domain_id("monitor_node")
 os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
-from builtin_interfaces.msg import Duration  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from lifecycle_msgs.msg import State, Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState  # noqa: E402
@@ -35,7 +35,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS,  # noqa: E402
                                    autostart, status_values)
@@ -44,31 +44,9 @@ from kick_ros.nodes.monitor_node import DIAGNOSTIC_NAME, MonitorNode  # noqa: E4
 POSTURE = (0.6, -1.2, 0.6)
 CONTROL_PERIOD = 0.001      # s, the optimiser's rate
 WAIT = 10.0                 # s, hang guard for anything that should happen
+wait_for = waiter(WAIT)
 
 
-def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
-    """Poll until predicate() is truthy; fail naming ``what`` after ``timeout`` s."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.002)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
-
-
-def plan_message(*, J: float = 0.06, t_f: float = 0.1, n: int = 101) -> JointTrajectory:
-    """A sine half-wave on the ankle with int tau^2 dt = J, point 0 at POSTURE."""
-    msg = JointTrajectory(joint_names=["ankle", "knee", "hip"])
-    amp = math.sqrt(2.0 * J / t_f)
-    for k in range(n):
-        t = t_f * k / (n - 1)
-        ns = int(round(t * 1e9))
-        msg.points.append(JointTrajectoryPoint(
-            positions=list(POSTURE), velocities=[0.0, 0.0, 0.0],
-            effort=[amp * math.sin(math.pi * t / t_f), 0.0, 0.0],
-            time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
-    return msg
 
 
 class Rig:
@@ -159,7 +137,7 @@ class Rig:
         return future.result()
 
     def publish_plan(self, **kw: Any) -> None:
-        self.plan_pub.publish(plan_message(**kw))
+        self.plan_pub.publish(plan_message(posture=POSTURE, **kw))
 
     def publish_posture(self, posture=POSTURE) -> None:
         """Publish one joint state and wait until the monitor has taken it."""

@@ -18,7 +18,6 @@ for the 1 ms figures and why scheduling matters there).
 """
 from __future__ import annotations
 
-import os
 import random
 import sys
 import time
@@ -33,7 +32,8 @@ from kick_ros.nodes.common import COMMAND_QOS
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 import stress_monitor as sm  # noqa: E402
 
-DOMAIN_ID = 160 + os.getpid() % 60
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("monitor_stress_live")
 sm.isolate(DOMAIN_ID)
 
 LIMITS = (2.0, 1.5, 1.0)

@@ -14,7 +14,8 @@ from typing import Any, Callable
 
 import pytest
 
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 4
+from conftest import domain_id, waiter  # noqa: E402
+DOMAIN_ID = domain_id("motor_bridge_node")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import can  # noqa: E402
@@ -37,17 +38,9 @@ from kick_ros.nodes.motor_bridge import (DIAGNOSTIC_NAME, MotorBridgeNode,  # no
                                          toe_force_in_wall)
 
 WAIT = 20.0
+wait_for = waiter(WAIT, poll_s=0.005)
 _channels = itertools.count()
 
-
-def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.005)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
 class Stand:

@@ -15,7 +15,8 @@ import time
 
 import pytest
 
-DOMAIN_ID = 170 + os.getpid() % 20
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("node_release")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import rclpy  # noqa: E402

@@ -12,13 +12,14 @@ import os
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pytest
 import yaml
 
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 1
+from conftest import domain_id, waiter  # noqa: E402
+DOMAIN_ID = domain_id("optimizer_node")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import rclpy  # noqa: E402
@@ -48,16 +49,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PLAN = load_plan(default_plan_path())
 RATE = 1000.0
 WAIT = 20.0
+wait_for = waiter(WAIT)
 
-
-def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.002)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
 # ------------------------------------------------------------------ plain logic

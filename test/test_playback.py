@@ -12,12 +12,13 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pytest
 
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 3
+from conftest import domain_id, waiter  # noqa: E402
+DOMAIN_ID = domain_id("playback")
 
 import rclpy  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
@@ -43,17 +44,9 @@ from kick_ros.nodes.playback_node import PlaybackNode  # noqa: E402
 from conftest import kick_of_the_default_plan  # noqa: E402
 
 WAIT = 30.0
+wait_for = waiter(WAIT)
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
-
-def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.002)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
 @pytest.fixture(scope="module")

@@ -5,14 +5,13 @@ summary and the model.
 
 The synthetic bags of test_plots.py are written by the same BagWriter from the same wire
 contract; this module checks that nothing differs in what the live recorder writes.
-The module runs on its own ROS_DOMAIN_ID (from the pid, 90-99, a range no other test
-module uses) with localhost-only discovery.
+The module runs on its own ROS_DOMAIN_ID (conftest.domain_id) with localhost-only
+discovery.
 """
 from __future__ import annotations
 
 import base64
 import json
-import os
 import re
 from pathlib import Path
 
@@ -22,7 +21,8 @@ import pytest
 pytest.importorskip("matplotlib")
 pytest.importorskip("rclpy")
 
-DOMAIN_ID = 90 + os.getpid() % 10
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("plot_live")
 
 from kick_ros.cli.main import main  # noqa: E402
 from conftest import kick_of_the_default_plan  # noqa: E402

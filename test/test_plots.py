@@ -27,7 +27,7 @@ from kick_ros.plots.bag_figures import budget_curve, figure_bag_torques  # noqa:
 from kick_ros.plots.contact import figure_normal_force  # noqa: E402
 from kick_ros.plots.data import Signal  # noqa: E402
 from kick_ros.plots.posture import POSTURE_TIMES, figure_posture, whole_cog  # noqa: E402
-from kick_ros.plots.synthetic import SyntheticFault, write_synthetic_bag, write_synthetic_run  # noqa: E402
+from synthetic_bags import SyntheticFault, write_synthetic_bag, write_synthetic_run  # noqa: E402
 from kick_ros.plots.torques import figure_torques  # noqa: E402
 
 # Pixel sizes every figure kind is documented to have (kick_ros/plots/style.py).

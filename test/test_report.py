@@ -20,7 +20,7 @@ from kick_ros.cli.main import main  # noqa: E402
 from kick_ros.core.plan import load_plan  # noqa: E402
 from kick_ros.plots import load_source  # noqa: E402
 from kick_ros.plots.report import peak_reactions, summary_rows  # noqa: E402
-from kick_ros.plots.synthetic import SyntheticFault, write_synthetic_bag, write_synthetic_run  # noqa: E402
+from synthetic_bags import SyntheticFault, write_synthetic_bag, write_synthetic_run  # noqa: E402
 
 PLAN = Path(__file__).resolve().parents[1] / "kick_ros" / "data" / "default_plan.yaml"
 

@@ -11,7 +11,8 @@ import os
 import threading
 import time
 
-DOMAIN_ID = 20 + (os.getpid() + 37) % 70
+from conftest import domain_id, waiter  # noqa: E402
+DOMAIN_ID = domain_id("request_intake")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import pytest  # noqa: E402
@@ -21,16 +22,8 @@ from kick_ros.nodes.latency_histogram import LatencyHistogram  # noqa: E402
 from kick_ros.nodes.sequence_gaps import SequenceGaps  # noqa: E402
 
 WAIT = 15.0
+wait_for = waiter(WAIT)
 
-
-def wait_for(predicate, what: str, timeout: float = WAIT):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.002)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
 # ----------------------------------------------------------------------------- gap counter

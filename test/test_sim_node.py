@@ -3,7 +3,7 @@
 The node is checked against the core: driven in lockstep by commands, it publishes exactly
 the states a :class:`kick_ros.core.simulate.LegStepper` reaches with the same held
 torques. Each DDS test builds its own rclpy Context on this module's ROS_DOMAIN_ID
-(from the pid, away from the monitor tests' range) with localhost-only discovery, spins
+(conftest.domain_id: one per module) with localhost-only discovery, spins
 each node in its own executor thread and shuts all down. Waits are hang guards, not
 timing claims.
 """
@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 import yaml
 
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 0
+from conftest import domain_id, waiter  # noqa: E402
+DOMAIN_ID = domain_id("sim_node")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import rclpy  # noqa: E402
@@ -53,16 +54,8 @@ from kick_ros.nodes.sim_node import DIAGNOSTIC_NAME, PARAMS, SimNode  # noqa: E4
 ROOT = Path(__file__).resolve().parents[1]
 PHI0 = (1.2, -0.6, 0.6)
 WAIT = 15.0
+wait_for = waiter(WAIT)
 
-
-def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.002)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
 # ------------------------------------------------------------------ plain logic

@@ -18,7 +18,8 @@ import pytest
 from kick_ros.nodes.transport import UDP_ONLY, prefer_udp
 
 BIN = Path(sys.executable).parent
-DOMAIN_ID = 150 + os.getpid() % 20
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("transport")
 
 
 def test_udp_only_unless_the_user_chose():

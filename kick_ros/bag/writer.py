@@ -33,7 +33,7 @@ leave a cut file; ``kick bag recover PATH`` (:mod:`kick_ros.bag.recover`) then r
 a valid file with a full summary from the readable prefix and rewrites
 ``metadata.yaml`` with exact counts, start and duration. At :meth:`BagWriter.close` the
 summary (statistics, chunk and metadata indexes) is written, as rosbag2 does.
-Measured (``python -m kick_ros.bag.crashtrial --trials 20``: 1 kHz x 3 topics, SIGKILL
+Measured (``python test/bag_kill_trial.py --trials 20``: 1 kHz x 3 topics, SIGKILL
 at random moments, default period): loss 8-195 ms, mean 110 ms; 20/20 bags readable
 without recovery, no message older than the loss missing or altered. ``write`` costs
 about 3 us per message (JointState, this machine).

@@ -33,10 +33,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .budget import scale_to_budget, torque_consumption
-from .de import CASES, FAILURE_COST, kick_cost, optimize
-from .design import OptimizerSettings
-from .errors import OptimizerSettingsError
+from kick_ros.core.budget import scale_to_budget, torque_consumption
+from kick_ros.core.de import CASES, FAILURE_COST, kick_cost, optimize
+from kick_ros.core.design import OptimizerSettings
+from kick_ros.core.errors import OptimizerSettingsError
 
 __all__ = ["METHODS", "MethodResult", "BudgetExhausted", "BudgetedKickObjective", "run_method"]
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .params import RobotParams
-from .plan import KickPlan
+from kick_ros.core.params import RobotParams
+from kick_ros.core.plan import KickPlan
 
 __all__ = ["reference_simulate", "ReferenceResult"]
 

@@ -1,6 +1,6 @@
 """A recorded kick without ROS: a bag and a run folder written from a simulated kick.
 
-For tests and demos of the figures and the report before (or without) a live run. The
+For the tests of the figures and the report without a live run. The
 leg is advanced like ``sim_node`` does it, with :class:`kick_ros.core.simulate.LegStepper`
 holding each command for one control period; the messages are those of the wire contract
 (shared/design/architecture.md), serialised to CDR by rosbags' Jazzy typestore and
@@ -22,7 +22,7 @@ from kick_ros.core.params import RobotParams
 from kick_ros.core.plan import KickPlan, save_plan
 from kick_ros.core.simulate import LegStepper, simulate
 
-from .bag_source import CONTRACT_TOPICS
+from kick_ros.plots.bag_source import CONTRACT_TOPICS
 
 __all__ = ["SyntheticFault", "SyntheticKick", "write_synthetic_bag", "write_synthetic_run"]
 
@@ -213,6 +213,6 @@ def write_synthetic_run(run_dir: str | os.PathLike[str], plan: KickPlan,
                "realised_velocity": kick.realised_velocity,
                "realised_takeoff_time": kick.realised_takeoff_time,
                "J_applied": kick.J_applied, "faults": faults, "bag": bag_name,
-               "note": "synthetic run written by kick_ros.plots.synthetic"}
+               "note": "synthetic run written by test/synthetic_bags.py"}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return kick

@@ -1,4 +1,4 @@
-"""Kill a recording with SIGKILL and check what survives (used by tests and for figures).
+"""Kill a recording with SIGKILL and check what survives (test_bag_crash.py, and the figures).
 
 A child process records three contract topics at a fixed rate with :class:`BagWriter`
 (messages serialised by rclpy, stamped with the steady clock, MCAP ``sequence`` = tick)
@@ -14,7 +14,7 @@ parent kills it with SIGKILL at a random moment after a few flushes and then che
 * after ``recover_bag`` the same N messages are there and ``metadata.yaml`` counts match.
 
 It measures the loss as the steady-clock time from the newest recorded message to the
-kill. Run ``python -m kick_ros.bag.crashtrial --trials 20`` for the figures.
+kill. Run ``.venv/bin/python test/bag_kill_trial.py --trials 20`` for the figures.
 """
 from __future__ import annotations
 
@@ -256,7 +256,7 @@ def run_trial(*, workdir: Path, seed: int, rate_hz: float = 1000.0,
         shutil.rmtree(bag)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     child = subprocess.Popen(
-        [sys.executable, "-m", "kick_ros.bag.crashtrial", "_child", "--bag", str(bag),
+        [sys.executable, str(Path(__file__).resolve()), "_child", "--bag", str(bag),
          "--rate", str(rate_hz), "--flush-period", str(flush_period_s)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     durable = 0
@@ -317,7 +317,7 @@ def run_trial(*, workdir: Path, seed: int, rate_hz: float = 1000.0,
 
 def main(argv: List[str] | None = None) -> int:
     """CLI: ``--trials N`` SIGKILL trials; prints one line per trial and a summary."""
-    parser = argparse.ArgumentParser(prog="python -m kick_ros.bag.crashtrial")
+    parser = argparse.ArgumentParser(prog="test/bag_kill_trial.py")
     parser.add_argument("mode", nargs="?", default="trials", choices=["trials", "_child"])
     parser.add_argument("--bag", type=Path)
     parser.add_argument("--trials", type=int, default=10)
