@@ -65,7 +65,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from kernel_baseline.batch import evaluate_batch_baseline  # noqa: E402
 from plain_dopri import plain_batch  # noqa: E402
 
-from kick_ros.core.budget import scale_to_budget  # noqa: E402
+from kick_ros.core.plan_budget import scale_to_budget  # noqa: E402
 from kick_ros.core.plan import PHI0_BOUNDS  # noqa: E402
 from reference import reference_simulate  # noqa: E402  (bench/)
 from kick_ros.core.simulate import evaluate_batch, plan_from_design, precompute  # noqa: E402

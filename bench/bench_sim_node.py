@@ -62,7 +62,7 @@ def run_one(rtf: float, duration: float, rate: float) -> dict[str, float]:
     from rclpy.lifecycle import TransitionCallbackReturn
     from rclpy.parameter import Parameter
 
-    from kick_ros.nodes.sim_logic import SimMode
+    from kick_ros.simulator.schedule import SimMode
     from kick_ros.nodes.sim_node import SimNode
 
     wall_limit = 10.0 * duration / max(rtf, 0.1) + 30.0

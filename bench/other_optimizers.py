@@ -1,7 +1,7 @@
 """Other optimisers on the kick problem, for comparisons at equal J and equal simulations.
 
 Every method here meets the torque budget exactly: a candidate's sine coefficients are
-rescaled so that ``J == alpha`` (J is analytic, :func:`kick_ros.core.budget.scale_to_budget`),
+rescaled so that ``J == alpha`` (J is analytic, :func:`kick_ros.core.plan_budget.scale_to_budget`),
 so no method profits from the paper's tolerance. ``alpha`` is a parameter: the paper's
 effective budget at the end of a run is ``alpha + eps`` (its tolerance lets J reach that).
 
@@ -33,7 +33,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from kick_ros.core.budget import scale_to_budget, torque_consumption
+from kick_ros.core.plan_budget import scale_to_budget, torque_consumption
 from kick_ros.core.de import CASES, FAILURE_COST, kick_cost, optimize
 from kick_ros.core.design import OptimizerSettings
 from kick_ros.core.errors import OptimizerSettingsError

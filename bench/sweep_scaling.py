@@ -57,7 +57,7 @@ def _noop(x):
 
 
 def cmd_overhead(args) -> dict:
-    from kick_ros.core.budget import scale_to_budget
+    from kick_ros.core.plan_budget import scale_to_budget
     from kick_ros.core.design import PRESETS, sample_population
     from kick_ros.core.simulate import evaluate_batch
     from kick_ros.sweep.population import _evaluate_with

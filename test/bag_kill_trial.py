@@ -69,7 +69,7 @@ def make_payload(topic_index: int, tick: int, stamp_ns: int) -> bytes:
 
 
 def _child(bag: Path, rate_hz: float, flush_period_s: float) -> None:
-    from kick_ros.bag.qos import QosProfile
+    from kick_ros.bag.offered_qos import QosProfile
     from kick_ros.bag.writer import BagWriter
     period_ns = int(1e9 / rate_hz)
     writer = BagWriter(bag, flush_period_s=flush_period_s)

@@ -29,7 +29,7 @@ from kick_ros.bag import (  # noqa: E402
     read_bag_raw,
 )
 from kick_ros.bag.msgdefs import DELIMITER, message_definition  # noqa: E402
-from kick_ros.bag.qos import DURATION_INFINITE_NS  # noqa: E402
+from kick_ros.bag.offered_qos import DURATION_INFINITE_NS  # noqa: E402
 
 TOPICS = {
     "/joint_states": "sensor_msgs/msg/JointState",

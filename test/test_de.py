@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings as hyp_settings, strategies as st
 
-from kick_ros.core.budget import (beta_schedule, budget_feasible, budget_violation,
+from kick_ros.core.plan_budget import (beta_schedule, budget_feasible, budget_violation,
                                   scale_to_budget, torque_consumption)
 from kick_ros.core.de import (FAILURE_COST, HISTORY_COLUMNS, PENALTY_OFFSET, Evaluation,
                               best_index, binomial_crossover, de_minimize, history_table,

@@ -15,7 +15,7 @@ import pytest
 from kick_ros.core.errors import HardwareError
 from kick_ros.core.plan import load_plan
 from kick_ros.core.simulate import LegStepper
-from kick_ros.core.takeoff import TakeoffDetector
+from kick_ros.core.takeoff_detector import TakeoffDetector
 from kick_ros.core.zoh import period_mean_torques, simulate_zoh
 from kick_ros.hardware.bridge import BridgeCore, BridgeFault, HeldCommand
 from kick_ros.hardware.motors import BusConfig, HardwareConfig, load_motors

@@ -30,7 +30,7 @@ from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, pr
 
 from kick_ros.core.errors import ParameterError
 from kick_ros.safety import (JOINTS, ZERO, MonitorLimits, MonitorLogic, MonitorState, Reason,
-                             check_command, check_plan, trapezoid_energy)
+                             check_plan, check_torque_request, trapezoid_energy)
 from kick_ros.safety.faults import LATCHING
 
 POSTURE = (0.6, -1.2, 0.6)
@@ -518,8 +518,8 @@ def test_zeros_held_at_the_budget_are_not_a_fault():
 @settings(max_examples=400, deadline=None, derandomize=True)
 @given(data=st.lists(_floats, max_size=8), dims=_dims,
        offset=st.integers(min_value=0, max_value=2**32 - 1))
-def test_check_command_is_total_and_agrees_with_the_rule(data, dims, offset):
-    check = check_command(data, dims, offset)
+def test_check_torque_request_is_total_and_agrees_with_the_rule(data, dims, offset):
+    check = check_torque_request(data, dims, offset)
     expected = payload_class(data, dims, offset)
     assert check.reason is expected
     assert check.ok == (expected is None) and (check.values is not None) == check.ok

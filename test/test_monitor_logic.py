@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 
 from kick_ros.core.errors import ParameterError
 from kick_ros.safety import (JOINTS, ZERO, BudgetIntegrator, MonitorLimits, MonitorLogic,
-                             MonitorState, Reason, TakeoffObserver, Watchdog, check_command,
-                             check_plan, clamp_command, posture_error, trapezoid_energy,
-                             wrap_angle)
+                             MonitorState, Reason, TakeoffObserver, Watchdog, check_plan,
+                             check_torque_request, clamp_command, posture_error,
+                             trapezoid_energy, wrap_angle)
 
 POSTURE = (0.6, -1.2, 0.6)          # relative joint angles of plan point 0, rad
 STATE_NAMES = ["ankle", "knee", "hip", "rail"]
@@ -152,7 +152,7 @@ def test_watchdog_deadlines():
 # ----------------------------------------------------------------------------- commands
 @pytest.mark.parametrize("data", [[], [1.0], [1.0, 2.0], [1.0, 2.0, 3.0, 4.0]])
 def test_wrong_length_command(data):
-    check = check_command(data)
+    check = check_torque_request(data)
     assert check.reason is Reason.WRONG_LENGTH and f"got {len(data)} values" in check.detail
 
 
@@ -161,7 +161,7 @@ def test_wrong_length_command(data):
 def test_non_finite_command(bad, i):
     data = [0.5, 0.5, 0.5]
     data[i] = bad
-    check = check_command(data)
+    check = check_torque_request(data)
     assert check.reason is Reason.NON_FINITE and f"tau_{JOINTS[i]}" in check.detail
 
 
@@ -172,14 +172,14 @@ def test_non_finite_command(bad, i):
     ((("rows", 1, 3), ("joints", 3, 1)), 0, False),
 ])
 def test_layout_consistency(dims, offset, ok):
-    check = check_command([1.0, 2.0, 3.0], dims, offset)
+    check = check_torque_request([1.0, 2.0, 3.0], dims, offset)
     assert check.ok is ok
     if not ok:
         assert check.reason is Reason.BAD_LAYOUT
 
 
 def test_negative_zero_and_huge_values_are_valid_and_clamped():
-    check = check_command([-0.0, 1e300, -1e300])
+    check = check_torque_request([-0.0, 1e300, -1e300])
     assert check.ok
     values, cut = clamp_command(check.values, (10.0, 5.0, 2.0))
     assert values == (-0.0, 5.0, -2.0) and cut == 2

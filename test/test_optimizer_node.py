@@ -43,7 +43,7 @@ from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  #
                                    STATE_QOS, diagnostic_status, status_values)
 from kick_ros.nodes.messages import clock_msg, time_msg, trajectory_arrays  # noqa: E402
 from kick_ros.nodes.optimizer_node import DIAGNOSTIC_NAME, PARAMS, OptimizerNode  # noqa: E402
-from kick_ros.nodes.stream_logic import StreamState, TorqueStream  # noqa: E402
+from kick_ros.streaming.torque_stream import StreamState, TorqueStream  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PLAN = load_plan(default_plan_path())

@@ -36,7 +36,7 @@ from kick_ros.cli.simulate import default_plan_path  # noqa: E402
 from kick_ros.core.errors import ParameterError  # noqa: E402
 from kick_ros.core.plan import load_plan  # noqa: E402
 from kick_ros.core.simulate import simulate  # noqa: E402
-from kick_ros.core.takeoff import TakeoffDetector, detect_takeoff_trajectory  # noqa: E402
+from kick_ros.core.takeoff_detector import TakeoffDetector, detect_takeoff_trajectory  # noqa: E402
 from kick_ros.nodes.common import STATE_QOS, autostart  # noqa: E402
 from kick_ros.nodes.messages import joint_state_msg, stamp_ns, wrench_msg  # noqa: E402
 from kick_ros.nodes.monitor_node import MonitorNode  # noqa: E402

@@ -47,8 +47,9 @@ from kick_ros.core.simulate import LegStepper  # noqa: E402
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  # noqa: E402
                                    STATE_QOS, autostart, status_values)
 from kick_ros.nodes.messages import plan_to_trajectory_msg, stamp_ns  # noqa: E402
-from kick_ros.nodes.sim_logic import (CommandTimeout, SimMode, SimSchedule,  # noqa: E402
-                                      check_command)
+from kick_ros.actuator.command_timeout import CommandTimeout  # noqa: E402
+from kick_ros.actuator.effort_command import check_effort_command  # noqa: E402
+from kick_ros.simulator.schedule import SimMode, SimSchedule  # noqa: E402
 from kick_ros.nodes.sim_node import DIAGNOSTIC_NAME, PARAMS, SimNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,15 +60,18 @@ wait_for = waiter(WAIT)
 
 
 # ------------------------------------------------------------------ plain logic
-def test_check_command():
-    assert check_command([1.0, -2.0, 0.0]) == ((1.0, -2.0, 0.0), "")
-    assert check_command([1, 2, 3])[0] == (1.0, 2.0, 3.0)
+def test_check_effort_command():
+    ok = check_effort_command([1.0, -2.0, 0.0])
+    assert ok.ok and ok.tau == (1.0, -2.0, 0.0) and ok.reason == "" and ok.detail == ""
+    assert check_effort_command([1, 2, 3]).tau == (1.0, 2.0, 3.0)
     for bad, reason in (([1.0, 2.0], "wrong length"), ([1.0, 2.0, 3.0, 4.0], "wrong length"),
                         ([], "wrong length"), ([float("nan"), 0.0, 0.0], "non-finite"),
-                        ([0.0, float("inf"), 0.0], "non-finite"), (None, "not a list"),
-                        (["a", 0.0, 0.0], "not a list")):
-        tau, why = check_command(bad)
-        assert tau is None and why.startswith(reason), (bad, why)
+                        ([0.0, float("inf"), 0.0], "non-finite"),
+                        (None, "not a list of numbers"), (["a", 0.0, 0.0], "not a list of numbers")):
+        check = check_effort_command(bad)
+        assert not check.ok and check.tau is None, bad
+        assert check.reason == reason and check.detail.startswith(f"{reason}: "), (bad, check)
+        assert "\n" not in check.detail
 
 
 def test_schedule_lockstep_hold_timeout_free_run_stop():

@@ -1,4 +1,4 @@
-"""Take-off detection from samples (kick_ros.core.takeoff) and the zero-order-hold stream
+"""Take-off detection from samples (kick_ros.core.takeoff_detector) and the zero-order-hold stream
 (kick_ros.core.zoh), checked against the simulator's exact events and against physics."""
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from kick_ros.core.errors import PlanError, SimulationError
 from kick_ros.core.params import RobotParams
 from kick_ros.core.plan import load_plan
 from kick_ros.core.simulate import LegStepper, simulate
-from kick_ros.core.takeoff import (TakeoffDetector, cog_velocity_from_joints, detect_takeoff,
+from kick_ros.core.takeoff_detector import (TakeoffDetector, cog_velocity_from_joints, detect_takeoff,
                                    detect_takeoff_trajectory)
 from kick_ros.core.model import precompute
 from kick_ros.core.zoh import period_mean_torques, simulate_zoh, stream_J, stream_periods

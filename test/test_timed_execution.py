@@ -1,6 +1,6 @@
 """Timed execution at the actuator side and the monitor's scheduler-free budget rule, with
 injected clocks (no rclpy): kick_ros.actuator.TimedTorqueExecutor, MonitorLogic.execute,
-and the forwarding rule of kick_ros.safety.budget."""
+and the forwarding rule of kick_ros.safety.budget_integrator."""
 from __future__ import annotations
 
 import math

@@ -20,7 +20,7 @@ from .errors import (
     TopicError,
 )
 from .info import BagInfo, TopicInfo, bag_info, format_info
-from .qos import QosProfile
+from .offered_qos import QosProfile
 from .reader import BagMessage, RawBagMessage, count_messages, read_bag, read_bag_raw
 from .recover import RecoverReport, recover_bag
 from .writer import DEFAULT_FLUSH_PERIOD_S, BagWriter

@@ -24,7 +24,7 @@ from typing import Any, Dict, List, Mapping
 import yaml
 
 from .errors import BagFormatError
-from .qos import QosProfile, dump_qos_string, parse_qos, qos_to_mapping
+from .offered_qos import QosProfile, dump_qos_string, parse_qos, qos_to_mapping
 from .yamlstyle import dump_yaml
 
 __all__ = [

@@ -35,7 +35,7 @@ from .metadata import (
     serialized_metadata,
     write_metadata_yaml,
 )
-from .qos import parse_qos
+from .offered_qos import parse_qos
 from .scan import ScanResult, scan_mcap
 from .writer import default_ros_distro, lock_file
 

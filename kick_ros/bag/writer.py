@@ -74,7 +74,7 @@ from .metadata import (
     write_metadata_yaml,
 )
 from .msgdefs import message_definition, normalize_type_name
-from .qos import QosProfile, coerce_qos, dump_qos_string
+from .offered_qos import QosProfile, coerce_qos, dump_qos_string
 
 __all__ = ["BagWriter", "DEFAULT_FLUSH_PERIOD_S", "library_string", "default_ros_distro",
            "lock_file"]

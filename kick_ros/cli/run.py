@@ -14,7 +14,7 @@ domain, executes the kick in simulation and records the bag. DIR then holds:
   ``predicted_zoh_velocity`` (the same torques held over each control period, offline),
   ``realised_velocity`` (what the run did: from the monitor's take-off report when it has
   one, else from the recorded joint states and wrenches through
-  :mod:`kick_ros.core.takeoff`), ``J_applied`` (the monitor's count of what it
+  :mod:`kick_ros.core.takeoff_detector`), ``J_applied`` (the monitor's count of what it
   forwarded), ``faults``, the bag's path and message counts.
 
 Timing: the simulator holds sim time at 0 until the first non-zero command, so sim time 0
@@ -196,8 +196,8 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         from rclpy.signals import SignalHandlerOptions
 
         from ..nodes.bringup import Stack, isolate_ros_environment
-        from ..nodes.sim_logic import SimMode
-        from ..nodes.stream_logic import StreamState
+        from ..simulator.schedule import SimMode
+        from ..streaming.torque_stream import StreamState
     except ImportError as exc:
         raise RunError(f"kick run needs the ROS 2 wheels and the bag writer ({exc}); "
                        "pip install 'kick_ros[ros,bag]'") from None
@@ -316,9 +316,9 @@ def _copy_history(out: Path, source: Any) -> None:
 
 def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dict[str, Any]]:
     """The take-off in a recorded bag (joint states + toe wrenches through
-    :class:`kick_ros.core.takeoff.TakeoffDetector`) and facts about the stamps."""
+    :class:`kick_ros.core.takeoff_detector.TakeoffDetector`) and facts about the stamps."""
     from ..bag import read_bag
-    from ..core.takeoff import TakeoffDetector
+    from ..core.takeoff_detector import TakeoffDetector
     from ..nodes.messages import STATE_JOINTS, stamp_ns
 
     det = TakeoffDetector(params)

@@ -44,7 +44,7 @@ from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from .budget import beta_schedule, budget_violation, scale_to_budget, torque_consumption
+from .plan_budget import beta_schedule, budget_violation, scale_to_budget, torque_consumption
 from .design import PRESETS, OptimizerSettings, repair_halfway, sample_population
 from .errors import EvaluatorError, OptimizerSettingsError
 from .plan import KickPlan

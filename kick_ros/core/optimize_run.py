@@ -30,7 +30,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from .. import __version__
-from .budget import torque_consumption
+from .plan_budget import torque_consumption
 from .de import GenerationInfo, OptimizeResult, kick_cost, optimize, write_history_csv
 from .design import OptimizerSettings
 from .errors import OptimizeOutputError, OptimizerSettingsError, PlanError

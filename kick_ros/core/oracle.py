@@ -83,18 +83,18 @@ I_IMPULSE, I_WORK_TAU, I_WORK_FRIC = 24, 25, 26
 N_STATE = 27
 _MAX_EVENTS = 20000
 
-FREE, SLIDE, STICK, SMOOTH = "free", "slide", "stick", "frictionless"
+KIND_FREE, KIND_SLIDE, KIND_STICK, KIND_SMOOTH = "free", "slide", "stick", "frictionless"
 
 
 @dataclass(frozen=True)
 class _Mode:
-    kind: str              # FREE, SLIDE, STICK or SMOOTH (contact with mu = 0)
-    s: float = 0.0         # slide direction of dx_1/dt, +-1 (SLIDE only)
-    x_stick: float = 0.0   # x_1 held in STICK, m
+    kind: str              # a KIND_ constant (KIND_SMOOTH: contact with mu = 0)
+    s: float = 0.0         # slide direction of dx_1/dt, +-1 (KIND_SLIDE only)
+    x_stick: float = 0.0   # x_1 held in KIND_STICK, m
 
     @property
     def contact(self) -> bool:
-        return self.kind != FREE
+        return self.kind != KIND_FREE
 
 
 @dataclass(frozen=True)
@@ -263,7 +263,7 @@ class _Leg:
 
 
 def _x_stick(mode: _Mode) -> float | None:
-    return mode.x_stick if mode.kind == STICK else None
+    return mode.x_stick if mode.kind == KIND_STICK else None
 
 
 def _solve(leg: _Leg, t: float, x: np.ndarray, mode: _Mode, torque: Callable[[float], np.ndarray],
@@ -279,7 +279,7 @@ def _solve(leg: _Leg, t: float, x: np.ndarray, mode: _Mode, torque: Callable[[fl
     f_N = f_T = 0.0
     if mode.contact:
         f_N = -leg.K * q[1]
-        if mode.kind == SLIDE:
+        if mode.kind == KIND_SLIDE:
             f_T = -leg.mu * f_N * mode.s
         rhs_q[1] += f_N          # W_N f_N
         rhs_q[0] += f_T          # W_T f_T (stick: supplied by the stick row instead)
@@ -296,7 +296,7 @@ def _solve(leg: _Leg, t: float, x: np.ndarray, mode: _Mode, torque: Callable[[fl
     b = np.concatenate([rhs_q, rhs_c])
     sol = np.linalg.solve(A, b)
     lam = sol[N_Q:]
-    if mode.kind == STICK:
+    if mode.kind == KIND_STICK:
         f_T = -lam[8]            # the stick row acts on x_1 as -lambda_s
     return sol[:N_Q], lam, f_N, f_T, tau
 
@@ -447,8 +447,8 @@ class _Run:
 
     def stick_force(self, t: float, x: np.ndarray) -> tuple[float, float]:
         """(f_T needed to hold dx_1/dt = 0, f_N) at state x."""
-        x = self.project(x, _Mode(STICK, x_stick=float(x[0])))
-        _qdd, _lam, f_N, f_T, _tau = self.solve(t, x, _Mode(STICK, x_stick=float(x[0])))
+        x = self.project(x, _Mode(KIND_STICK, x_stick=float(x[0])))
+        _qdd, _lam, f_N, f_T, _tau = self.solve(t, x, _Mode(KIND_STICK, x_stick=float(x[0])))
         return f_T, f_N
 
     def tendency(self, t: float, x: np.ndarray, mode_kind: str, index: int) -> float:
@@ -468,27 +468,27 @@ class _Run:
     def contact_mode(self, t: float, x: np.ndarray) -> _Mode:
         """Mode at the start of a contact (or after slip reaches zero)."""
         if self.leg.mu == 0.0:
-            return _Mode(SMOOTH)
+            return _Mode(KIND_SMOOTH)
         v = x[N_Q]
         if v != 0.0:
-            return _Mode(SLIDE, s=math.copysign(1.0, v))
+            return _Mode(KIND_SLIDE, s=math.copysign(1.0, v))
         # zero slip at the start of a contact: f_N = 0 here and grows from zero, so the toe
         # slides in the direction it tends to go; it sticks only if it has no tendency.
-        s = self.tendency(t, x, SMOOTH, 0)
-        return _Mode(STICK, x_stick=float(x[0])) if s == 0.0 else _Mode(SLIDE, s=s)
+        s = self.tendency(t, x, KIND_SMOOTH, 0)
+        return _Mode(KIND_STICK, x_stick=float(x[0])) if s == 0.0 else _Mode(KIND_SLIDE, s=s)
 
     def after_slip_zero(self, t: float, x: np.ndarray, old_s: float) -> _Mode:
         f_T, f_N = self.stick_force(t, x)
         if abs(f_T) <= self.leg.mu * f_N:
-            return _Mode(STICK, x_stick=float(x[0]))
-        return _Mode(SLIDE, s=-math.copysign(1.0, f_T) if f_T != 0.0 else -old_s)
+            return _Mode(KIND_STICK, x_stick=float(x[0]))
+        return _Mode(KIND_SLIDE, s=-math.copysign(1.0, f_T) if f_T != 0.0 else -old_s)
 
     # -- events: each positive while the mode holds ---------------------------------
     def event_values(self, t: float, x: np.ndarray, mode: _Mode) -> list[float]:
         vals = [x[1] if not mode.contact else -x[1]]
-        if mode.kind == SLIDE:
+        if mode.kind == KIND_SLIDE:
             vals.append(mode.s * x[N_Q])
-        elif mode.kind == STICK:
+        elif mode.kind == KIND_STICK:
             _qdd, _lam, f_N, f_T, _tau = self.solve(t, x, mode)
             vals.append(self.leg.mu * f_N - abs(f_T))
         return vals
@@ -630,7 +630,7 @@ def oracle_run(q0: np.ndarray, qd0: np.ndarray, params: RobotParams = RobotParam
     x[:N_Q] = np.asarray(q0, dtype=float)
     x[N_Q:2 * N_Q] = np.asarray(qd0, dtype=float)
     t = float(t0)
-    run.check_drift(x, _Mode(FREE))
+    run.check_drift(x, _Mode(KIND_FREE))
 
     # initial mode: sign of g_N, else of its first nonzero derivative in free motion
     g, dg = x[1], x[N_Q + 1]
@@ -641,8 +641,8 @@ def oracle_run(q0: np.ndarray, qd0: np.ndarray, params: RobotParams = RobotParam
     elif dg != 0.0:
         into_wall = dg < 0.0
     else:
-        into_wall = run.tendency(t, x, FREE, 1) < 0.0
-    mode = run.contact_mode(t, x) if into_wall else _Mode(FREE)
+        into_wall = run.tendency(t, x, KIND_FREE, 1) < 0.0
+    mode = run.contact_mode(t, x) if into_wall else _Mode(KIND_FREE)
     contact_start = t if mode.contact else None
     run.events.append((t, f"start:{mode.kind}"))
 
@@ -672,20 +672,20 @@ def oracle_run(q0: np.ndarray, qd0: np.ndarray, params: RobotParams = RobotParam
             run.events.append((t, f"contact:{mode.kind}"))
         elif e == 0:                            # the toe leaves the wall
             x[1] = 0.0
-            mode = _Mode(FREE)
+            mode = _Mode(KIND_FREE)
             run.events.append((t, "leave"))
             if takeoff_time is None:
                 takeoff_time = t
                 x_takeoff = x.copy()
                 if stop_at_takeoff:
                     break
-        elif mode.kind == SLIDE:                # slip speed reaches zero
+        elif mode.kind == KIND_SLIDE:           # slip speed reaches zero
             x[N_Q] = 0.0
             mode = run.after_slip_zero(t, x, mode.s)
             run.events.append((t, f"slip0:{mode.kind}"))
         else:                                   # stick limit reached
             f_T, _f_N = run.stick_force(t, x)
-            mode = _Mode(SLIDE, s=-math.copysign(1.0, f_T))
+            mode = _Mode(KIND_SLIDE, s=-math.copysign(1.0, f_T))
             run.events.append((t, "unstick"))
         x = run.project(x, mode)
         while seg < len(stops) - 1 and stops[seg] <= t:

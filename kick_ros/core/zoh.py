@@ -8,7 +8,7 @@ period, and by Cauchy-Schwarz its consumption ``sum_k tau_k^2 / r`` never exceed
 plan's J, so a plan within the budget gives a stream within the budget.
 
 :func:`simulate_zoh` drives :class:`~kick_ros.core.simulate.LegStepper` with that stream
-and finds the take-off with :mod:`kick_ros.core.takeoff` at the same rate: the offline
+and finds the take-off with :mod:`kick_ros.core.takeoff_detector` at the same rate: the offline
 twin of ``sim_node`` + ``optimizer`` in lockstep, for predicting what a run must realise.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 from .errors import PlanError, SimulationError
 from .params import RobotParams
 from .plan import KickPlan
-from .takeoff import TakeoffDetector, TakeoffEstimate
+from .takeoff_detector import TakeoffDetector, TakeoffEstimate
 
 __all__ = ["period_mean_torques", "stream_periods", "stream_J", "simulate_zoh", "ZohKick"]
 

@@ -22,7 +22,7 @@ own commands (frames of 8 bytes on a motor's id): counted apart, as ``echoes``.
 :class:`CommandSource` is the one thing that decides the torque of a period: today
 :class:`HeldCommand` (the latest ``/effort_controller/commands`` held, as ros2_control's
 ``JointGroupEffortController`` holds it, plus the actuator side's own command timeout,
-:class:`kick_ros.nodes.sim_logic.CommandTimeout`). Anything with ``torque(now_s)`` and
+:class:`kick_ros.actuator.command_timeout.CommandTimeout`). Anything with ``torque(now_s)`` and
 ``timed_out`` can replace it (e.g. an executor of the approved plan by the actuator's
 clock).
 """
@@ -36,7 +36,7 @@ from enum import Enum
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
 from ..core.errors import FrameError, HardwareError
-from ..nodes.sim_logic import CommandTimeout
+from ..actuator.command_timeout import CommandTimeout
 from .motors import HardwareConfig, MotorConfig
 from .protocol import (COMMAND_LENGTH, ENTER_MOTOR_MODE, EXIT_MOTOR_MODE, SET_ZERO,
                        decode_reply, encode_command)
@@ -67,7 +67,7 @@ class CommandSource(Protocol):
 
 class HeldCommand:
     """The latest valid command held until the next, dropped after ``timeout_s`` of
-    silence (:class:`~kick_ros.nodes.sim_logic.CommandTimeout`, the semantics of
+    silence (:class:`~kick_ros.actuator.command_timeout.CommandTimeout`, the semantics of
     sim_node's ``command_timeout_s``). Thread-safe: commands come from the executor, the
     torque is read by the control thread.
 

@@ -19,7 +19,7 @@ instant is t = 0 of the kick. After ``horizon_s`` the leg stands still (caught).
 CAN latency: every frame, either way, takes ``can_latency_s`` longer to arrive than the
 bus itself takes (commands act that much later, replies and sensor frames carry the
 state of that much earlier). The rig's own truth (take-off time and velocity from its
-1 kHz samples through :class:`kick_ros.core.takeoff.TakeoffDetector`, the torques it
+1 kHz samples through :class:`kick_ros.core.takeoff_detector.TakeoffDetector`, the torques it
 applied, how late it ran) is in :meth:`EmulatedRig.summary`.
 
 Run as a process: ``python -m kick_ros.hardware.rig`` (console script ``emulated_rig``),
@@ -110,7 +110,7 @@ class EmulatedRig:
                  horizon_s: float = 0.3, clock: Callable[[], float] = time.time,
                  use_frame_timestamps: bool = True) -> None:
         from ..core.simulate import LegStepper  # compiled kernels: import on use
-        from ..core.takeoff import TakeoffDetector
+        from ..core.takeoff_detector import TakeoffDetector
 
         for name, value in (("can_latency_s", can_latency_s), ("can_jitter_s", can_jitter_s)):
             if not (math.isfinite(value) and value >= 0.0):

@@ -47,7 +47,7 @@ from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, Param
                      diagnostic_array, diagnostic_status, read_parameters, run_node,
                      status_values)
 from .messages import joint_state_msg, wrench_msg
-from .sim_logic import check_command
+from ..actuator.effort_command import check_effort_command
 
 __all__ = ["PARAMS", "MotorBridgeNode", "main", "toe_force_in_wall"]
 
@@ -371,12 +371,12 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         if self.source is None:
             return
         self.commands_received += 1
-        tau, why = check_command(msg.data)
-        if tau is None:
-            self._reject(self.commands_rejected, why.split(":")[0],
-                         f"{COMMAND_TOPIC}: command rejected: {why}")
+        check = check_effort_command(msg.data)
+        if check.tau is None:
+            self._reject(self.commands_rejected, check.reason,
+                         f"{COMMAND_TOPIC}: command rejected: {check.detail}")
             return
-        self.source.on_command(tau, time.monotonic())
+        self.source.on_command(check.tau, time.monotonic())
 
     def _on_rail(self, msg: JointState) -> None:
         try:

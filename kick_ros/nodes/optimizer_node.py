@@ -54,7 +54,7 @@ from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, ParamSpec,
                      read_parameters, run_node, status_values, steady_clock)
 from .messages import command_msg, held_trajectory_msg, plan_to_trajectory_msg, stamp_ns
 from .robot_params import ROBOT_PREFIX, robot_params_for
-from .stream_logic import StreamState, TorqueStream
+from ..streaming.torque_stream import StreamState, TorqueStream
 
 __all__ = ["OptimizerNode", "PARAMS", "default_cache_dir", "main"]
 

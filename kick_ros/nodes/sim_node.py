@@ -5,7 +5,7 @@ Stands where the physical leg's ros2_control stack would: it listens like an
 what ``joint_state_broadcaster`` and a ``force_torque_sensor_broadcaster`` named
 ``toe_force`` would (shared/design/architecture.md), plus ``/clock``. The physics is
 :class:`kick_ros.core.simulate.LegStepper` (the core's model and integrator, contact events
-inside every period); :class:`kick_ros.nodes.sim_logic.SimSchedule` decides when to step.
+inside every period); :class:`kick_ros.simulator.schedule.SimSchedule` decides when to step.
 
 =================================  ==============================  ===========================
 topic                              type                            notes
@@ -66,7 +66,9 @@ from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, Param
 from .messages import (clock_msg, held_profile_from_msg, initial_phi_from_plan_msg,
                        joint_state_msg, leg_markers, time_msg, wrench_msg)
 from .robot_params import ROBOT_PREFIX, robot_params_for
-from .sim_logic import CommandTimeout, SimMode, SimSchedule, check_command
+from ..actuator.command_timeout import CommandTimeout
+from ..actuator.effort_command import check_effort_command
+from ..simulator.schedule import SimMode, SimSchedule
 
 __all__ = ["PARAMS", "SimNode", "main"]
 
@@ -526,10 +528,11 @@ class SimNode(ReleasingLifecycleNode):
         if not self._active or self.schedule is None:
             return
         self.commands_received += 1
-        tau, why = check_command(msg.data)
-        if tau is None:
-            self._reject(why.split(":")[0], why)
+        check = check_effort_command(msg.data)
+        if check.tau is None:
+            self._reject(check.reason, check.detail)
             return
+        tau = check.tau
         if self._reject_foreign and self.foreign_publishers:
             self.tau = (0.0, 0.0, 0.0)
             self.command_timeout.clear()

@@ -104,11 +104,11 @@ def _takeoff(params: RobotParams, angles: Signal | None, rates: Signal | None,
                                              tuple[float, float] | None]:
     """Take-off time, velocity and contact window of the recorded kick.
 
-    With joint states: the core's :class:`kick_ros.core.takeoff.TakeoffDetector` (the code
+    With joint states: the core's :class:`kick_ros.core.takeoff_detector.TakeoffDetector` (the code
     the monitor runs), each joint state paired with the wrench of the same stamp (within
     0.1 ms; unknown otherwise). With only wrenches: :func:`detect_takeoff` (no velocity).
     """
-    from kick_ros.core.takeoff import TakeoffDetector
+    from kick_ros.core.takeoff_detector import TakeoffDetector
 
     usable = angles is not None and rates is not None and np.isfinite(angles.y).all() \
         and np.isfinite(rates.y).all()

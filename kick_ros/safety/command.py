@@ -15,12 +15,12 @@ from typing import Sequence
 from .faults import Reason
 from .limits import JOINTS
 
-__all__ = ["CommandCheck", "check_command", "clamp_command"]
+__all__ = ["CommandCheck", "check_torque_request", "clamp_command"]
 
 
 @dataclass(frozen=True)
 class CommandCheck:
-    """Result of :func:`check_command`.
+    """Result of :func:`check_torque_request`.
 
     Attributes:
         reason: None when the request is usable, else why not.
@@ -38,8 +38,8 @@ class CommandCheck:
         return self.reason is None
 
 
-def check_command(data: Sequence[float], dims: Sequence[tuple[str, int, int]] = (),
-                  data_offset: int = 0) -> CommandCheck:
+def check_torque_request(data: Sequence[float], dims: Sequence[tuple[str, int, int]] = (),
+                         data_offset: int = 0) -> CommandCheck:
     """Validate a torque request: length 3, finite values, consistent layout if given."""
     n = len(data)
     if n != len(JOINTS):

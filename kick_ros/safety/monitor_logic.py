@@ -12,7 +12,7 @@ FAULT -> ARMED only by an arm whose checks all pass; disarm leaves a fault latch
 Clocks: the watchdog runs on ``steady_clock`` (``time.monotonic``); the budget integral on
 ``budget_clock`` (the time in which the actuators apply torque: the node passes its ROS
 clock, i.e. sim time in simulation; by default the steady clock). Integration rule and
-bound: see :mod:`kick_ros.safety.budget`.
+bound: see :mod:`kick_ros.safety.budget_integrator`.
 """
 from __future__ import annotations
 
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from ..actuator import HeldProfile, ProfileError
-from .budget import BudgetIntegrator, squared_norm
-from .command import check_command, clamp_command
+from .budget_integrator import BudgetIntegrator, squared_norm
+from .command import check_torque_request, clamp_command
 from .faults import LATCHING, FaultRecord, MonitorState, Reason
 from .limits import JOINTS, STATE_JOINTS, MonitorLimits
 from .plan_check import PlanCheck, check_plan, posture_error
@@ -210,7 +210,7 @@ class MonitorLogic:
                    data_offset: int = 0) -> Action:
         """One torque request ``[tau_ankle, tau_knee, tau_hip]`` (N m)."""
         self.commands_received += 1
-        check = check_command(data, dims, data_offset)
+        check = check_torque_request(data, dims, data_offset)
         if self.state is not MonitorState.ARMED:
             reason = check.reason if check.reason is not None else (
                 Reason.FAULT_LATCHED if self.state is MonitorState.FAULT else Reason.NOT_ARMED)
@@ -361,7 +361,7 @@ class MonitorLogic:
     def budget_check_in(self) -> float | None:
         """Seconds on the budget clock from now until the held command spends the rest of
         the budget, while armed with torque held (else None): when this is shorter than
-        the check period, the node checks again then (see :mod:`kick_ros.safety.budget`)."""
+        the check period, the node checks again then (see :mod:`kick_ros.safety.budget_integrator`)."""
         if self.state is not MonitorState.ARMED:
             return None
         t = self.budget.exhaustion_time()

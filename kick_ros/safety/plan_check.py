@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .budget import trapezoid_energy
+from .budget_integrator import trapezoid_energy
 from .faults import Reason
 from .limits import JOINTS, MonitorLimits
 

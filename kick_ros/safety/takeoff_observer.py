@@ -3,7 +3,7 @@
 The monitor node feeds every valid ``/joint_states`` and ``/toe_force/wrench`` sample to a
 :class:`TakeoffObserver` and puts :meth:`TakeoffObserver.report` on ``/diagnostics``.
 Detection of contact, take-off and the take-off COG velocity is the science core's
-:class:`kick_ros.core.takeoff.TakeoffDetector` (the same code that runs offline); this
+:class:`kick_ros.core.takeoff_detector.TakeoffDetector` (the same code that runs offline); this
 class only adapts it and holds the prediction (set by whoever knows the plan's offline
 result: :meth:`TakeoffObserver.set_prediction`).
 """
@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from ..core.takeoff import TakeoffDetector
+from ..core.takeoff_detector import TakeoffDetector
 
 __all__ = ["TakeoffObserver", "TakeoffReport"]
 
