@@ -69,7 +69,7 @@ from kick_ros.core.plan_budget import scale_to_budget  # noqa: E402
 from kick_ros.core.plan import PHI0_BOUNDS  # noqa: E402
 from reference import reference_simulate  # noqa: E402  (bench/)
 from kick_ros.core.simulate import evaluate_batch, plan_from_design, precompute  # noqa: E402
-from kick_ros.core.optimize_run import KickEvaluator  # noqa: E402
+from kick_ros.core.evaluator import KickEvaluator  # noqa: E402
 from kick_ros.core.params import RobotParams  # noqa: E402
 
 H = 10

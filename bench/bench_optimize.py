@@ -47,7 +47,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from kick_ros.core.design import find_config_file, load_preset  # noqa: E402
-from kick_ros.core.optimize_run import KickEvaluator, run_optimize  # noqa: E402
+from kick_ros.core.evaluator import KickEvaluator  # noqa: E402
+from kick_ros.core.optimize_run import run_optimize  # noqa: E402
 from kick_ros.core.plan import load_plan  # noqa: E402
 from reference import reference_simulate  # noqa: E402  (bench/)
 from kick_ros.core.simulate import evaluate_batch, plan_from_design  # noqa: E402

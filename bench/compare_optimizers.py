@@ -37,7 +37,8 @@ sys.path.insert(0, str(ROOT))
 from other_optimizers import run_method  # noqa: E402  (bench/)
 from kick_ros.core.de import optimize  # noqa: E402
 from kick_ros.core.design import find_config_file, load_preset  # noqa: E402
-from kick_ros.core.optimize_run import KickEvaluator, recheck_candidates  # noqa: E402
+from kick_ros.core.evaluator import KickEvaluator  # noqa: E402
+from kick_ros.core.recheck import recheck_candidates  # noqa: E402
 from rows_csv import write_rows  # noqa: E402  (bench/, the script's folder)
 
 ALL = ("de-paper", "de-c05", "cma", "scipy-de", "de-paper-tol")

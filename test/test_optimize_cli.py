@@ -22,8 +22,10 @@ import pytest
 from kick_ros.cli.main import main
 from kick_ros.core.de import HISTORY_COLUMNS
 from kick_ros.core.design import PRESETS, load_preset, find_config_file
-from kick_ros.core.optimize_run import (RECHECK_AGREEMENT, KickEvaluator, ResultCache, cache_key,
-                                        recheck_candidates, run_optimize)
+from kick_ros.core.evaluator import KickEvaluator
+from kick_ros.core.optimize_run import run_optimize
+from kick_ros.core.recheck import RECHECK_AGREEMENT, recheck_candidates
+from kick_ros.core.result_cache import ResultCache, cache_key
 from kick_ros.core.plan import load_plan
 from kick_ros.core.simulate import design_vector, evaluate_batch, simulate
 

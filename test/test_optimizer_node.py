@@ -37,6 +37,7 @@ from kick_ros.cli.simulate import default_plan_path  # noqa: E402
 from kick_ros.core.errors import OptimizerSettingsError, ParameterError, PlanError  # noqa: E402
 from kick_ros.core.model import joint_from_absolute  # noqa: E402
 from kick_ros.core.plan import load_plan  # noqa: E402
+from kick_ros.core.plan_source import PlanSource  # noqa: E402
 from kick_ros.core.simulate import simulate  # noqa: E402
 from kick_ros.core.zoh import period_mean_torques, stream_J  # noqa: E402
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  # noqa: E402
@@ -282,7 +283,7 @@ def _tiny_preset(cache: Path) -> dict[str, Any]:
 def test_de_run_is_cached_by_its_settings(tmp_path):
     first = Rig(**_tiny_preset(tmp_path / "cache"), output_file=str(tmp_path / "plan.yaml"))
     try:
-        assert first.opt.plan_source.startswith("DE run")
+        assert first.opt.plan_source.kind == "de"
         plan = first.opt.plan
         assert plan.h == 10 and plan.extra["settings"]["population_size"] == 8
     finally:
@@ -291,13 +292,13 @@ def test_de_run_is_cached_by_its_settings(tmp_path):
     np.testing.assert_array_equal(saved.a, plan.a)
     second = Rig(**_tiny_preset(tmp_path / "cache"))
     try:
-        assert second.opt.plan_source.startswith("cache")
+        assert second.opt.plan_source == PlanSource.de_run(first.opt.plan_source.path, cached=True)
         np.testing.assert_array_equal(second.opt.plan.a, plan.a)
     finally:
         second.close()
     third = Rig(**{**_tiny_preset(tmp_path / "cache"), "seed": 6})  # other settings: a miss
     try:
-        assert third.opt.plan_source.startswith("DE run")
+        assert third.opt.plan_source.kind == "de"
     finally:
         third.close()
 

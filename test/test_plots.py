@@ -424,7 +424,7 @@ def test_kick_run_folder_borrows_the_optimiser_history(work, capsys):
     cache = work / "cache_entry"
     write_history(cache / "history.csv", seed=7)
     summary = json.loads((run / "summary.json").read_text())
-    summary["optimizer"] = {"plan_source": f"cache {cache}"}
+    summary["optimizer"] = {"plan_source": {"kind": "cache", "path": str(cache)}}
     (run / "summary.json").write_text(json.dumps(summary))
     kick = load_source(run)
     assert len(kick.histories) == 1 and kick.histories[0].path == cache / "history.csv"

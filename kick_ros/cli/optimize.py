@@ -214,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
     # writing the files must not be cut by a second Ctrl-C
     old = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        from ..core.optimize_run import write_run
+        from ..core.run_folder import write_run
 
         paths = write_run(outcome, out)
     finally:

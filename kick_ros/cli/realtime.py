@@ -77,6 +77,16 @@ def _write_overrides(folder: Path, name: str, values: dict[str, Any]) -> Path:
     return path
 
 
+def _plan_source(optimizer_values: dict[str, Any]) -> dict[str, Any] | None:
+    """The optimiser's plan source record from its ``/diagnostics`` values."""
+    from ..core.plan_source import PlanSource
+
+    path = optimizer_values.get("plan_source_path")
+    source = PlanSource.from_json_dict({"kind": optimizer_values.get("plan_source_kind"),
+                                        "path": None if path is None else str(path)})
+    return None if source is None else source.to_json_dict()
+
+
 def _number(text: str | None) -> Any:
     if text is None or text == "":
         return None
@@ -313,7 +323,7 @@ def _parts(out: Path, watcher: _Watcher, codes: dict[str, int | None], *,
     o = diag("optimizer")
     n = max(1, int(round(horizon_s * control_rate_hz)))
     optimizer = {
-        "plan_source": o.get("plan_source"), "predicted_velocity": exact.takeoff_velocity,
+        "plan_source": _plan_source(o), "predicted_velocity": exact.takeoff_velocity,
         "predicted_takeoff_time": exact.takeoff_time, "plan_J": plan.J,
         "predicted_zoh_velocity": zoh.takeoff_velocity,
         "predicted_zoh_takeoff_time": None if zoh.takeoff is None else zoh.takeoff.takeoff_time,

@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..core.errors import RunError
+from ..core.plan_source import PlanSource
 
 __all__ = ["check_out", "read_takeoff_from_bag", "register", "run_kick", "summarise",
            "write_summary"]
@@ -292,7 +293,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     summary = summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
                          wall_total_s=time.perf_counter() - t_wall, env=env,
                          control_rate_hz=control_rate_hz, real_time_factor=real_time_factor)
-    _copy_history(out, parts["optimizer"].get("plan_source"))
+    _copy_history(out, PlanSource.from_json_dict(parts["optimizer"].get("plan_source")))
     write_summary(out / SUMMARY_FILE, summary)
     return summary
 
@@ -304,12 +305,12 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     tmp.replace(path)
 
 
-def _copy_history(out: Path, source: Any) -> None:
+def _copy_history(out: Path, source: PlanSource | None) -> None:
     """Put the optimiser's convergence history (``history.csv`` of the DE run or cache entry
     the plan came from) into the run folder, so that the folder stands on its own."""
-    from ..core.optimize_run import HISTORY_FILE, plan_source_folder
+    from ..core.run_folder import HISTORY_FILE
 
-    folder = plan_source_folder(source)
+    folder = source.result_folder() if source is not None else None
     if folder is not None and (folder / HISTORY_FILE).is_file():
         shutil.copyfile(folder / HISTORY_FILE, out / HISTORY_FILE)
 

@@ -49,6 +49,7 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.errors import KickError, ParameterError
 from ..core.params import RobotParams
 from ..core.plan import KickPlan, load_plan, save_plan
+from ..core.plan_source import PlanSource
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, ParamSpec,
                      ThrottledLog, declare_parameters, diagnostic_array, diagnostic_status,
                      read_parameters, run_node, status_values, steady_clock)
@@ -199,13 +200,13 @@ class OptimizerNode(Node):
         self.publish_diagnostics()
 
     # ------------------------------------------------------------------ the plan
-    def _obtain_plan(self, plan: KickPlan | None) -> tuple[KickPlan, str]:
+    def _obtain_plan(self, plan: KickPlan | None) -> tuple[KickPlan, PlanSource]:
         v = self.values
         if plan is not None:
-            source = "given"
+            source = PlanSource.given()
         elif v["plan_file"]:
             plan = load_plan(v["plan_file"])
-            source = f"file {v['plan_file']}"
+            source = PlanSource.file(v["plan_file"])
         else:
             plan, source = self._optimise()
         if v["output_file"]:
@@ -234,8 +235,9 @@ class OptimizerNode(Node):
                                  f"(available: {', '.join(sorted(presets))})")
         return presets[v["preset"]]
 
-    def _optimise(self) -> tuple[KickPlan, str]:
-        from ..core.optimize_run import ResultCache, cache_key, plan_source, run_optimize
+    def _optimise(self) -> tuple[KickPlan, PlanSource]:
+        from ..core.optimize_run import run_optimize
+        from ..core.result_cache import ResultCache, cache_key
 
         v = self.values
         settings = self._settings()
@@ -257,11 +259,11 @@ class OptimizerNode(Node):
             plan, hit = cache.get_or_run(v["case"], settings, seed=v["seed"], params=self.params,
                                          workers=workers, progress=progress)
             where = cache.path(key)
-            source = plan_source(where, cached=hit)
+            source = PlanSource.de_run(where, cached=hit)
         else:
             plan = run_optimize(v["case"], settings, seed=v["seed"], workers=workers,
-                                params=self.params, progress=progress, describe=False).plan
-            source = "DE run (not cached)"
+                                params=self.params, progress=progress).plan
+            source = PlanSource.de_run(None, cached=False)
         log.info(f"plan from {source} in {time.perf_counter() - t0:.2f} s: score "
                  f"{plan.extra.get('score')} m/s, J {plan.J:.6g}")
         return plan, source
@@ -403,7 +405,9 @@ class OptimizerNode(Node):
         values: dict[str, Any] = {
             "stream": self.stream.state.value,
             "execution": self.values["execution"],
-            "plan_source": self.plan_source,
+            "plan_source": str(self.plan_source),
+            "plan_source_kind": self.plan_source.kind,
+            "plan_source_path": self.plan_source.path,
             "case": self.plan.extra.get("case", self.values["case"]),
             "plan_J_n2m2s": self.plan.J,
             "stream_J_n2m2s": self.stream_J,
@@ -428,7 +432,7 @@ class OptimizerNode(Node):
     def summary(self) -> dict[str, Any]:
         """The optimiser's part of a run summary (JSON-ready)."""
         p = self.prediction
-        return {"plan_source": self.plan_source, "predicted_velocity": p.takeoff_velocity,
+        return {"plan_source": self.plan_source.to_json_dict(), "predicted_velocity": p.takeoff_velocity,
                 "predicted_takeoff_time": p.takeoff_time, "plan_J": self.plan.J,
                 "predicted_zoh_velocity": self.zoh.takeoff_velocity,
                 "predicted_zoh_takeoff_time": None if self.zoh.takeoff is None

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from kick_ros.core.optimize_run import plan_source_folder
+from kick_ros.core.plan_source import PlanSource
 from kick_ros.core.params import RobotParams
 from kick_ros.core.plan import KickPlan, load_plan
 from kick_ros.core.simulate import KickResult, Trajectory, simulate
@@ -171,9 +171,11 @@ def _histories(folder: Path) -> list[History]:
 
 def optimiser_folder(summary: dict[str, Any]) -> Path | None:
     """The optimiser's result folder a ``kick run`` summary names
-    (``optimizer.plan_source``, :func:`kick_ros.core.optimize_run.plan_source`), if it exists."""
+    (``optimizer.plan_source``, a :class:`kick_ros.core.plan_source.PlanSource` record), if
+    it exists."""
     opt = summary.get("optimizer")
-    return plan_source_folder(opt.get("plan_source") if isinstance(opt, dict) else None)
+    source = PlanSource.from_json_dict(opt.get("plan_source") if isinstance(opt, dict) else None)
+    return source.result_folder() if source is not None else None
 
 
 def _run_histories(folder: Path, summary: dict[str, Any]) -> tuple[list[History], list[str]]:

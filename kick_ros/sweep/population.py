@@ -1,6 +1,6 @@
 """One run's population on a Dask cluster: the DE's batch evaluator, in chunks.
 
-:class:`DaskKickEvaluator` is a :class:`kick_ros.core.optimize_run.KickEvaluator` whose
+:class:`DaskKickEvaluator` is a :class:`kick_ros.core.evaluator.KickEvaluator` whose
 batch goes to the cluster as a few tasks of consecutive rows. Each row is simulated by
 the same compiled kernel as in the process, and rows are independent, so a run gives the
 same result bit for bit as a local run with the same seed (tested).
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.optimize_run import KickEvaluator
+from ..core.evaluator import KickEvaluator
 from ..core.simulate import BatchResult, evaluate_batch
 
 __all__ = ["TASK_OVERHEAD_S", "KICK_S", "MAX_OVERHEAD_FRACTION", "chunk_rows",

@@ -44,7 +44,8 @@ class CellOutput:
 
 def run_cell(cell: Cell, *, threads: int = 1) -> CellOutput:
     """Run one cell (on a worker): ``kick optimize`` with the cell's settings, files as bytes."""
-    from ..core.optimize_run import run_optimize, write_run
+    from ..core.optimize_run import run_optimize
+    from ..core.run_folder import write_run
 
     t0 = time.perf_counter()
     outcome = run_optimize(cell.case, cell.settings, seed=cell.seed, workers=threads,

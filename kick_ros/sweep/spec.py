@@ -36,7 +36,8 @@ import yaml
 
 from ..core.design import OptimizerSettings, find_config_file, load_presets
 from ..core.errors import KickError, OptimizerSettingsError, ParameterError
-from ..core.optimize_run import RECHECK_TOP, cache_key
+from ..core.recheck import RECHECK_TOP
+from ..core.result_cache import cache_key
 from ..core.params import RobotParams, load_params
 
 __all__ = ["SweepSpecError", "Cell", "SweepSpec", "load_spec", "spec_from_mapping",

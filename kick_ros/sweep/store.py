@@ -27,7 +27,7 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from ..core.errors import OptimizeOutputError
-from ..core.optimize_run import RESULT_FILE
+from ..core.run_folder import RESULT_FILE
 from .spec import Cell, SweepSpec
 
 __all__ = ["CELL_FILE", "RESULTS_FILE", "SPEC_FILE", "RUNS_DIR", "TABLE_COLUMNS", "SweepStore"]
