@@ -21,7 +21,7 @@ free (only their direction matters after rescaling), ``u`` in [0, 1] maps linear
 ``t_f`` and the three initial angles within the settings' ranges. Every method is charged one
 simulation per candidate evaluated and stops at ``max_simulations``.
 
-The objective is :func:`kick_ros.core.de.kick_cost` (real kicks by -velocity; Case 2
+The objective is :func:`kick_ros.core.kick_objective.kick_cost` (real kicks by -velocity; Case 2
 penalised by the time of the first dphi1/dt > 0; failures last), the same for every method.
 """
 from __future__ import annotations
@@ -34,7 +34,8 @@ from typing import Any, Callable
 import numpy as np
 
 from kick_ros.core.plan_budget import scale_to_budget, torque_consumption
-from kick_ros.core.de import CASES, FAILURE_COST, kick_cost, optimize
+from kick_ros.core.de import optimize
+from kick_ros.core.kick_objective import CASES, FAILURE_COST, kick_cost
 from kick_ros.core.design import OptimizerSettings
 from kick_ros.core.errors import OptimizerSettingsError
 

@@ -1,4 +1,5 @@
-"""The paper's DE (kick_ros.core.de), its budget (budget.py) and design layout (design.py).
+"""The paper's DE (kick_ros.core.de, de_solver, kick_objective, de_history), its budget
+(plan_budget.py) and design layout (design.py).
 
 Synthetic evaluators only: no kick simulator. Every random draw is seeded.
 """
@@ -11,12 +12,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings as hyp_settings, strategies as st
 
+from kick_ros.core.de import optimize
+from kick_ros.core.de_history import HISTORY_COLUMNS, history_table, write_history_csv
+from kick_ros.core.de_solver import (best_index, binomial_crossover, de_minimize,
+                                     pick_difference_pairs, survivor_mask)
+from kick_ros.core.kick_objective import FAILURE_COST, PENALTY_OFFSET, Evaluation, kick_cost
 from kick_ros.core.plan_budget import (beta_schedule, budget_feasible, budget_violation,
-                                  scale_to_budget, torque_consumption)
-from kick_ros.core.de import (FAILURE_COST, HISTORY_COLUMNS, PENALTY_OFFSET, Evaluation,
-                              best_index, binomial_crossover, de_minimize, history_table,
-                              kick_cost, optimize, pick_difference_pairs, survivor_mask,
-                              write_history_csv)
+                                       scale_to_budget, torque_consumption)
 from kick_ros.core.design import (PRESETS, DesignLayout, OptimizerSettings, find_config_file,
                                   load_preset, load_presets, repair_halfway, sample_population)
 from kick_ros.core.errors import EvaluatorError, OptimizerSettingsError

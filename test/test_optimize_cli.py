@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from kick_ros.cli.main import main
-from kick_ros.core.de import HISTORY_COLUMNS
+from kick_ros.core.de_history import HISTORY_COLUMNS
 from kick_ros.core.design import PRESETS, load_preset, find_config_file
 from kick_ros.core.evaluator import KickEvaluator
 from kick_ros.core.optimize_run import run_optimize

@@ -19,7 +19,8 @@ from typing import Any, Callable
 import numpy as np
 
 from .. import __version__
-from .de import GenerationInfo, OptimizeResult, optimize
+from .de import OptimizeResult, optimize
+from .de_history import GenerationInfo
 from .design import OptimizerSettings
 from .evaluator import KickEvaluator
 from .json_values import finite_or_none
@@ -75,7 +76,7 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
         evaluator: replaces the default :class:`KickEvaluator` (same contract).
         push_early_stop: in Case 2, stop a kick's simulation at the first dphi1/dt > 0 (it
             is penalised whatever follows; the DE's ranking, hence the run, is the same bit
-            for bit as without, see :func:`kick_ros.core.de.kick_cost`).
+            for bit as without, see :func:`kick_ros.core.kick_objective.kick_cost`).
         command: the command line, recorded in the outputs.
 
     The reported ``score`` is the take-off velocity of :func:`kick_ros.core.simulate.simulate`

@@ -16,7 +16,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .de import OptimizeResult, kick_cost
+from .de import OptimizeResult
+from .kick_objective import kick_cost
 from .errors import OptimizerSettingsError
 from .json_values import finite_or_none
 from .params import RobotParams

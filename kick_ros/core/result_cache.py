@@ -11,7 +11,7 @@ from typing import Callable
 import numpy as np
 
 from .. import __version__
-from .de import GenerationInfo
+from .de_history import GenerationInfo
 from .design import OptimizerSettings
 from .errors import OptimizeOutputError, OptimizerSettingsError, PlanError
 from .optimize_run import RunOutcome, run_optimize

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .de import write_history_csv
+from .de_history import write_history_csv
 from .errors import OptimizeOutputError
 from .plan import save_plan
 

@@ -2,7 +2,7 @@
 
 The CSV has a header row; the columns ``generation``, ``best_velocity`` and
 ``feasible_fraction`` are required, ``beta`` and any others are kept when present
-(:data:`kick_ros.core.de.HISTORY_COLUMNS` is the optimiser's layout). ``nan`` marks a
+(:data:`kick_ros.core.de_history.HISTORY_COLUMNS` is the optimiser's layout). ``nan`` marks a
 generation with no feasible individual.
 """
 from __future__ import annotations
