@@ -26,11 +26,18 @@ import math
 import numpy as np
 from numba import njit
 
-from .model import (FREE, N_MECH, N_STATE, N_WORK, SINCOS, SLIDE_NEG, SLIDE_POS, STICK,
-                    cog_velocity_y, cog_y, dynamics, dynamics_ws, toe, toe_ws)
+from .model import (FREE, N_MECH, N_STATE, N_WORK, PRE_K, PRE_L, PRE_MU, SINCOS, SLIDE_NEG,
+                    SLIDE_POS, STICK, WS_JX, WS_UX, cog_velocity_y, cog_y, dynamics, dynamics_ws,
+                    toe, toe_ws)
 
-__all__ = ["integrate", "UNDECIDED", "TORQUE_FOURIER", "TORQUE_CONSTANT", "STATUS", "STAT",
-           "N_STATS"]
+__all__ = [
+    "integrate", "UNDECIDED", "TORQUE_FOURIER", "TORQUE_CONSTANT", "STATUS", "STAT",
+    "N_STATS", "ST_STATUS", "ST_TAKEOFF", "ST_TAKEOFF_TIME", "ST_TAKEOFF_VELOCITY",
+    "ST_CONTACT_START", "ST_PEAK_FN", "ST_MAX_DPHI1", "ST_MIN_DPHI1", "ST_G_Y_TAKEOFF",
+    "ST_N_ACCEPTED", "ST_N_REJECTED", "ST_N_EVENTS", "ST_T_FINAL", "ST_IMPULSE_TAKEOFF",
+    "ST_H_LAST", "ST_MODE_FINAL", "ST_N_CONTACTS", "ST_T_FIRST_EVENT",
+    "ST_T_DPHI1_POSITIVE",
+]
 
 UNDECIDED = -9
 TORQUE_FOURIER = 0
@@ -39,12 +46,38 @@ TORQUE_CONSTANT = 1
 #: Status codes of a run.
 STATUS = {0: "ok", 1: "step budget exhausted", 2: "event storm (too many mode switches at one instant)",
           3: "step size underflow", 4: "non-finite state"}
-#: Index of each entry of the statistics vector.
-STAT = {"status": 0, "takeoff": 1, "takeoff_time": 2, "takeoff_velocity": 3, "contact_start": 4,
-        "peak_fN": 5, "max_dphi1": 6, "min_dphi1": 7, "G_y_takeoff": 8, "n_accepted": 9,
-        "n_rejected": 10, "n_events": 11, "t_final": 12, "impulse_takeoff": 13, "h_last": 14,
-        "mode_final": 15, "n_contacts": 16, "t_first_event": 17, "t_dphi1_positive": 18}
+#: Layout of the statistics vector ``stats`` of :func:`integrate` (module constants: numba
+#: folds them). Times in s, velocities in m/s (dphi_1/dt in rad/s), forces in N, impulse in
+#: N s; ``status`` a :data:`STATUS` code, ``takeoff`` 0 or 1, ``mode_final`` a contact mode;
+#: ``contact_start``, ``t_first_event`` and ``t_dphi1_positive`` are -1 until they happen.
+ST_STATUS = 0
+ST_TAKEOFF = 1
+ST_TAKEOFF_TIME = 2
+ST_TAKEOFF_VELOCITY = 3
+ST_CONTACT_START = 4
+ST_PEAK_FN = 5
+ST_MAX_DPHI1 = 6
+ST_MIN_DPHI1 = 7
+ST_G_Y_TAKEOFF = 8
+ST_N_ACCEPTED = 9
+ST_N_REJECTED = 10
+ST_N_EVENTS = 11
+ST_T_FINAL = 12
+ST_IMPULSE_TAKEOFF = 13
+ST_H_LAST = 14
+ST_MODE_FINAL = 15
+ST_N_CONTACTS = 16
+ST_T_FIRST_EVENT = 17
+ST_T_DPHI1_POSITIVE = 18
 N_STATS = 19
+#: Index of each entry of the statistics vector, by name.
+STAT = {"status": ST_STATUS, "takeoff": ST_TAKEOFF, "takeoff_time": ST_TAKEOFF_TIME,
+        "takeoff_velocity": ST_TAKEOFF_VELOCITY, "contact_start": ST_CONTACT_START,
+        "peak_fN": ST_PEAK_FN, "max_dphi1": ST_MAX_DPHI1, "min_dphi1": ST_MIN_DPHI1,
+        "G_y_takeoff": ST_G_Y_TAKEOFF, "n_accepted": ST_N_ACCEPTED, "n_rejected": ST_N_REJECTED,
+        "n_events": ST_N_EVENTS, "t_final": ST_T_FINAL, "impulse_takeoff": ST_IMPULSE_TAKEOFF,
+        "h_last": ST_H_LAST, "mode_final": ST_MODE_FINAL, "n_contacts": ST_N_CONTACTS,
+        "t_first_event": ST_T_FIRST_EVENT, "t_dphi1_positive": ST_T_DPHI1_POSITIVE}
 
 # Dormand-Prince 5(4) tableau and its 4th-order continuous extension (as in scipy's RK45).
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
@@ -127,7 +160,7 @@ def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
     if mode == FREE:
         dx[9] = 0.0
     else:
-        l1 = pre[13]; l2 = pre[14]; l3 = pre[15]
+        l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
         dgT = (l1 * ws[SINCOS + 3] * x[5] + l2 * ws[SINCOS + 4] * x[6]
                + l3 * ws[SINCOS + 5] * x[7])
         dx[9] = fT * dgT
@@ -237,7 +270,7 @@ def _gap_change_bound(h, K, pre):
         b = _B_MAX[j]
         d0 += b * abs(K[j, 0]); d1 += b * abs(K[j, 1])
         d2 += b * abs(K[j, 2]); d3 += b * abs(K[j, 3])
-    return abs(h) * (d0 + pre[13] * d1 + pre[14] * d2 + pre[15] * d3)
+    return abs(h) * (d0 + pre[PRE_L] * d1 + pre[PRE_L + 1] * d2 + pre[PRE_L + 2] * d3)
 
 
 # Event functions, all evaluated on the dense output. kind:
@@ -255,7 +288,7 @@ def _event_value(kind, theta, x, h, K, t0, mode, pre, tk, tf, A, tconst, buf):
     tau0, tau1, tau2 = torque3(t0 + theta * h, tk, tf, A, tconst)
     fN, fT, fstick = dynamics_ws(buf, tau0, tau1, tau2, STICK, pre, buf[_ACC:_ACC + 4],
                                  buf[_WS:_WS + N_WORK])
-    return pre[20] * fN - abs(fstick)
+    return pre[PRE_MU] * fN - abs(fstick)
 
 
 @njit(cache=True)
@@ -371,7 +404,7 @@ def _contact_mode(x, t, pre, tk, tf, A, tconst, at_rest_rate, use_slip):
         torque_rate_at_zero(tf, A, tau)
     acc = np.empty(4)
     fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
-    if abs(fstick) <= pre[20] * fN:
+    if abs(fstick) <= pre[PRE_MU] * fN:
         return STICK
     return SLIDE_NEG if fstick > 0.0 else SLIDE_POS
 
@@ -399,7 +432,7 @@ def _initial_mode(x, t, pre, tk, tf, A, tconst):
             rate = True
         acc = np.empty(4)
         dynamics(x, tau, FREE, pre, acc)
-        l1 = pre[13]; l2 = pre[14]; l3 = pre[15]
+        l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
         ddg = (acc[0] + l1 * math.sin(x[1]) * acc[1] + l2 * math.sin(x[2]) * acc[2]
                + l3 * math.sin(x[3]) * acc[3]
                + l1 * math.cos(x[1]) * x[5] ** 2 + l2 * math.cos(x[2]) * x[6] ** 2
@@ -423,10 +456,123 @@ def _project_to_stick(x, t, pre, tk, tf, A, tconst, buf):
     ws = buf[_WS:_WS + N_WORK]
     q0, q1, q2 = torque3(t, tk, tf, A, tconst)
     dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
-    v = ws[25] * x[5] + ws[26] * x[6] + ws[27] * x[7]
-    w = ws[25] * ws[29] + ws[26] * ws[30] + ws[27] * ws[31]
+    v = ws[WS_JX + 1] * x[5] + ws[WS_JX + 2] * x[6] + ws[WS_JX + 3] * x[7]
+    w = (ws[WS_JX + 1] * ws[WS_UX + 1] + ws[WS_JX + 2] * ws[WS_UX + 2]
+         + ws[WS_JX + 3] * ws[WS_UX + 3])
     for i in range(4):
-        x[4 + i] -= ws[28 + i] * v / w
+        x[4 + i] -= ws[WS_UX + i] * v / w
+
+
+@njit(cache=True)
+def _scan_step(x, h, K, W, t, mode, pre, tk, tf, A, tconst, buf, gv, dgv, dp, ev):
+    """The accepted step at the scan points _THETAS: g_N into ``gv``, dg_N/dt into ``dgv``,
+    dphi_1/dt into ``dp`` and, in contact, the friction event's function into ``ev`` (the
+    slip speed along the sliding direction, or the stick margin mu f_N - |f_stick|)."""
+    for s in range(4):
+        _interp_w(x, h, K, W, s, buf, N_MECH)
+        if mode == STICK:
+            # the stick margin here (event kind 3, as _event_value computes it); the toe
+            # then from the same sines and cosines
+            q0, q1, q2 = torque3(t + _THETAS[s] * h, tk, tf, A, tconst)
+            fNs, _, fss = dynamics_ws(buf, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4],
+                                      buf[_WS:_WS + N_WORK])
+            ev[s] = pre[PRE_MU] * fNs - abs(fss)
+            gT, gN, dgT, dgN = toe_ws(buf, pre, buf[_WS:_WS + N_WORK])
+        else:
+            gT, gN, dgT, dgN = toe(buf, pre)
+        gv[s] = gN
+        dgv[s] = dgN
+        dp[s] = buf[5]
+        if mode == SLIDE_POS:
+            ev[s] = dgT
+        elif mode == SLIDE_NEG:
+            ev[s] = -dgT
+
+
+@njit(cache=True)
+def _gap_crossing(into_wall, gv, dgv, g0, dg0, x, h, K, t, mode, pre, tk, tf, A, tconst, buf):
+    """Earliest theta of the step where the toe crosses the wall: into it from free flight
+    (``into_wall``), out of it in contact; a crossing at a scan point or a dip (lift) between
+    two. 2.0 when there is none. ``g0``, ``dg0``: g_N and dg_N/dt at the step's start."""
+    g_start = max(g0, 0.0) if into_wall else min(g0, 0.0)
+    th = _first_crossing(0, not into_wall, gv, g_start, x, h, K, t, mode, pre, tk, tf, A,
+                         tconst, buf, 1.0)
+    th2 = _extremum_crossing(into_wall, gv, dgv, g_start, dg0, x, h, K, t, mode, pre, tk, tf,
+                             A, tconst, buf)
+    return min(th, th2)
+
+
+@njit(cache=True)
+def _friction_crossing(ev, fN0, fT0, k0_here, dgT0, limit, x, h, K, t, mode, pre, tk, tf, A,
+                       tconst, buf):
+    """Earliest theta in (0, limit] of the step where the friction mode must change: the
+    holding force leaves the cone (STICK), or the slip speed reaches zero (sliding). 2.0
+    when there is none. ``fN0``, ``fT0``: the wall forces of K[0] (valid at the step's start
+    when ``k0_here``); ``dgT0``: the slip speed there."""
+    if mode == STICK:
+        if k0_here:
+            fs0 = fT0  # K[0] = f(t, x) in STICK mode: its f_T is the holding force
+        else:
+            q0, q1, q2 = torque3(t, tk, tf, A, tconst)
+            fN0, _, fs0 = dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4],
+                                      buf[_WS:_WS + N_WORK])
+        return _first_crossing(3, False, ev, max(pre[PRE_MU] * fN0 - abs(fs0), 0.0), x, h, K,
+                               t, mode, pre, tk, tf, A, tconst, buf, limit)
+    v0 = dgT0 if mode == SLIDE_POS else -dgT0
+    return _first_crossing(2, False, ev, max(v0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
+                           tconst, buf, limit)
+
+
+@njit(cache=True)
+def _peak_normal_force(peak, lim, gv, dgv, dg0, x, h, K, t, mode, pre, tk, tf, A, tconst, buf):
+    """``peak`` (N) raised to the largest f_N = -K g_N on the step up to theta ``lim``: at
+    the scan points and at the deepest penetration, a minimum of g_N between them."""
+    prev_dg = dg0
+    prev_t = 0.0
+    for s in range(5):
+        if s < 4 and _THETAS[s] < lim:
+            th_s = _THETAS[s]
+            g_s = gv[s]
+            dg_s = dgv[s]
+        elif lim == 1.0:
+            th_s = lim
+            g_s = gv[3]
+            dg_s = dgv[3]
+        else:
+            th_s = lim
+            g_s = _event_value(0, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+            dg_s = _event_value(1, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+        if prev_dg < 0.0 < dg_s:
+            tm = _root(1, prev_t, th_s, prev_dg, dg_s, x, h, K, t, mode, pre, tk, tf, A, tconst,
+                       buf)
+            gm = _event_value(0, tm, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+            peak = max(peak, -pre[PRE_K] * gm)
+        peak = max(peak, -pre[PRE_K] * g_s)
+        if th_s >= lim:
+            break
+        prev_dg = dg_s
+        prev_t = th_s
+    return peak
+
+
+@njit(cache=True)
+def _mode_after_event(kind, x, t, pre, tk, tf, A, tconst, buf):
+    """The contact mode after an event of ``kind`` at (t, x), other than a take-off: the toe
+    hit the wall (0), the slip speed reached zero (2), the holding force left the cone (3)."""
+    if kind == 0:
+        return _contact_mode(x, t, pre, tk, tf, A, tconst, False, True)
+    if kind == 2:
+        # stick, or slide on the way the force drives it
+        mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, False)
+        if mode == STICK:
+            _project_to_stick(x, t, pre, tk, tf, A, tconst, buf)
+        return mode
+    # slide the way the holding force was pushing
+    tau = np.empty(3)
+    torque_at(t, tk, tf, A, tconst, tau)
+    acc = np.empty(4)
+    fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
+    return SLIDE_NEG if fstick > 0.0 else SLIDE_POS
 
 
 @njit(cache=True)
@@ -443,7 +589,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         stop_at_takeoff: return at the first take-off after t0.
         stop_dphi1_positive: return as soon as dphi_1/dt > 0 is seen before take-off (the
             push case's constraint (20) is then broken, whatever follows); the time is
-            stats[t_dphi1_positive] (-1 when it never happens).
+            stats[ST_T_DPHI1_POSITIVE] (-1 when it never happens).
         ts, xs, ms: sample times (sorted, s), output states (n, 12) and modes (n,).
         stats: output statistics, see :data:`STAT`.
         max_steps: accepted + rejected step budget.
@@ -453,11 +599,11 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     """
     for i in range(N_STATS):
         stats[i] = 0.0
-    stats[4] = -1.0
-    stats[6] = -np.inf
-    stats[7] = np.inf
-    stats[17] = -1.0
-    stats[18] = -1.0
+    stats[ST_CONTACT_START] = -1.0
+    stats[ST_MAX_DPHI1] = -np.inf
+    stats[ST_MIN_DPHI1] = np.inf
+    stats[ST_T_FIRST_EVENT] = -1.0
+    stats[ST_T_DPHI1_POSITIVE] = -1.0
     K = np.empty((7, N_STATE))
     xs_buf = np.empty(N_STATE)
     xnew = np.empty(N_STATE)
@@ -472,8 +618,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     if mode == UNDECIDED:
         mode = _initial_mode(x, t, pre, tk, tf, A, tconst)
         if mode != FREE:
-            stats[4] = t
-            stats[16] = 1.0
+            stats[ST_CONTACT_START] = t
+            stats[ST_N_CONTACTS] = 1.0
     fN, fT = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
     # toe kinematics and wall forces at x, from the right-hand side evaluated there (K[0])
     _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
@@ -511,14 +657,14 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             if not math.isfinite(err) and h < 1e-13:
                 status = 4
                 break
-            stats[10] += 1.0
+            stats[ST_N_REJECTED] += 1.0
             fac = 0.9 * err ** -0.2 if math.isfinite(err) else 0.1
             h *= max(0.1, min(1.0, fac))
             if h < 1e-14 * max(1.0, abs(t)):
                 status = 3
                 break
             continue
-        stats[9] += 1.0
+        stats[ST_N_ACCEPTED] += 1.0
         # ---- scan the accepted step for events -----------------------------------
         th_ev = 2.0
         kind_ev = -1
@@ -529,97 +675,31 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             for s in range(4):
                 dp[s] = _interp_one(x, h, K, W, s, 5)
         else:
-            for s in range(4):
-                _interp_w(x, h, K, W, s, buf, N_MECH)
-                if mode == STICK:
-                    # the stick margin mu f_N - |f_stick| here (event kind 3, as
-                    # _event_value computes it); the toe then from the same sines and cosines
-                    q0, q1, q2 = torque3(t + _THETAS[s] * h, tk, tf, A, tconst)
-                    fNs, _, fss = dynamics_ws(buf, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4],
-                                              buf[_WS:_WS + N_WORK])
-                    ev[s] = pre[20] * fNs - abs(fss)
-                    gT, gN, dgT, dgN = toe_ws(buf, pre, buf[_WS:_WS + N_WORK])
-                else:
-                    gT, gN, dgT, dgN = toe(buf, pre)
-                gv[s] = gN
-                dgv[s] = dgN
-                dp[s] = buf[5]
-                if mode == SLIDE_POS:
-                    ev[s] = dgT
-                elif mode == SLIDE_NEG:
-                    ev[s] = -dgT
-        if far:
-            pass
-        elif mode == FREE:
-            th = _first_crossing(0, False, gv, max(g0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
-                                 tconst, buf, 1.0)
-            th2 = _extremum_crossing(True, gv, dgv, max(g0, 0.0), dg0, x, h, K, t, mode, pre,
-                                     tk, tf, A, tconst, buf)
-            th = min(th, th2)
+            _scan_step(x, h, K, W, t, mode, pre, tk, tf, A, tconst, buf, gv, dgv, dp, ev)
+            th = _gap_crossing(mode == FREE, gv, dgv, g0, dg0, x, h, K, t, mode, pre, tk, tf,
+                               A, tconst, buf)
             if th <= 1.0:
                 th_ev = th
                 kind_ev = 0
-        else:
-            th = _first_crossing(0, True, gv, min(g0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
-                                 tconst, buf, 1.0)
-            th2 = _extremum_crossing(False, gv, dgv, min(g0, 0.0), dg0, x, h, K, t, mode, pre,
-                                     tk, tf, A, tconst, buf)
-            th = min(th, th2)
-            if th <= 1.0:
-                th_ev = th
-                kind_ev = 0
-            if mode == STICK:
-                if t_k0 == t:
-                    fs0 = fT0  # K[0] = f(t, x) in STICK mode: its f_T is the holding force
-                else:
-                    q0, q1, q2 = torque3(t, tk, tf, A, tconst)
-                    fN0, _, fs0 = dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
-                th3 = _first_crossing(3, False, ev, max(pre[20] * fN0 - abs(fs0), 0.0), x, h,
-                                      K, t, mode, pre, tk, tf, A, tconst, buf, min(th_ev, 1.0))
-            else:
-                v0 = dgT0 if mode == SLIDE_POS else -dgT0
-                th3 = _first_crossing(2, False, ev, max(v0, 0.0), x, h, K, t, mode, pre, tk,
-                                      tf, A, tconst, buf, min(th_ev, 1.0))
-            if th3 < th_ev:
-                th_ev = th3
-                kind_ev = 3 if mode == STICK else 2
-            # deepest penetration inside the step (up to an event): a minimum of g_N
-            prev_dg = dg0
-            prev_t = 0.0
-            lim = min(th_ev, 1.0)
-            for s in range(5):
-                if s < 4 and _THETAS[s] < lim:
-                    th_s = _THETAS[s]
-                    g_s = gv[s]
-                    dg_s = dgv[s]
-                elif lim == 1.0:
-                    th_s = lim
-                    g_s = gv[3]
-                    dg_s = dgv[3]
-                else:
-                    th_s = lim
-                    g_s = _event_value(0, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
-                    dg_s = _event_value(1, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
-                if prev_dg < 0.0 < dg_s:
-                    tm = _root(1, prev_t, th_s, prev_dg, dg_s, x, h, K, t, mode, pre,
-                               tk, tf, A, tconst, buf)
-                    gm = _event_value(0, tm, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
-                    stats[5] = max(stats[5], -pre[19] * gm)
-                stats[5] = max(stats[5], -pre[19] * g_s)
-                if th_s >= lim:
-                    break
-                prev_dg = dg_s
-                prev_t = th_s
+            if mode != FREE:
+                th3 = _friction_crossing(ev, fN0, fT0, t_k0 == t, dgT0, min(th_ev, 1.0), x, h, K,
+                                         t, mode, pre, tk, tf, A, tconst, buf)
+                if th3 < th_ev:
+                    th_ev = th3
+                    kind_ev = 3 if mode == STICK else 2
+                stats[ST_PEAK_FN] = _peak_normal_force(stats[ST_PEAK_FN], min(th_ev, 1.0), gv,
+                                                       dgv, dg0, x, h, K, t, mode, pre, tk, tf,
+                                                       A, tconst, buf)
         lim = min(th_ev, 1.0)
         if not takeoff_seen:
             for s in range(4):
                 if _THETAS[s] > lim:
                     break
-                stats[6] = max(stats[6], dp[s])
-                stats[7] = min(stats[7], dp[s])
-                if dp[s] > 0.0 and stats[18] < 0.0:
-                    stats[18] = t + _THETAS[s] * h
-            if stop_dphi1_positive and stats[18] >= 0.0:
+                stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], dp[s])
+                stats[ST_MIN_DPHI1] = min(stats[ST_MIN_DPHI1], dp[s])
+                if dp[s] > 0.0 and stats[ST_T_DPHI1_POSITIVE] < 0.0:
+                    stats[ST_T_DPHI1_POSITIVE] = t + _THETAS[s] * h
+            if stop_dphi1_positive and stats[ST_T_DPHI1_POSITIVE] >= 0.0:
                 break
         t_piece = t + lim * h
         if kind_ev < 0:
@@ -640,8 +720,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             fN0 = fN1; fT0 = fT1; t_k0 = t + h
             t = t_piece
             if not takeoff_seen:
-                stats[6] = max(stats[6], x[5])
-                stats[7] = min(stats[7], x[5])
+                stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], x[5])
+                stats[ST_MIN_DPHI1] = min(stats[ST_MIN_DPHI1], x[5])
             fac = 0.9 * err ** -0.2 if err > 0.0 else 5.0
             h_next = h * max(0.2, min(5.0, fac))
             if not at_stop or h_next > h:
@@ -662,41 +742,30 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         else:
             events_here = 0
             t_last_event = te
-        stats[11] += 1.0
-        if stats[17] < 0.0:
-            stats[17] = te
-        if not takeoff_seen:
-            stats[6] = max(stats[6], x[5]) if he > 0.0 else stats[6]
-            stats[7] = min(stats[7], x[5]) if he > 0.0 else stats[7]
+        stats[ST_N_EVENTS] += 1.0
+        if stats[ST_T_FIRST_EVENT] < 0.0:
+            stats[ST_T_FIRST_EVENT] = te
+        if not takeoff_seen and he > 0.0:
+            stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], x[5])
+            stats[ST_MIN_DPHI1] = min(stats[ST_MIN_DPHI1], x[5])
         t = te
-        if kind_ev == 0 and mode == FREE:
-            mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, True)
-            stats[16] += 1.0
-            if stats[4] < 0.0:
-                stats[4] = t
-        elif kind_ev == 0:
+        if kind_ev == 0 and mode != FREE:
             mode = FREE
-            if not takeoff_seen and stats[16] > 0.0:
+            if not takeoff_seen and stats[ST_N_CONTACTS] > 0.0:
                 takeoff_seen = True
-                stats[1] = 1.0
-                stats[2] = t
-                stats[3] = cog_velocity_y(x, pre)
-                stats[8] = cog_y(x, pre)
-                stats[13] = x[11]
+                stats[ST_TAKEOFF] = 1.0
+                stats[ST_TAKEOFF_TIME] = t
+                stats[ST_TAKEOFF_VELOCITY] = cog_velocity_y(x, pre)
+                stats[ST_G_Y_TAKEOFF] = cog_y(x, pre)
+                stats[ST_IMPULSE_TAKEOFF] = x[11]
                 if stop_at_takeoff:
                     break
-        elif kind_ev == 2:
-            # the slip speed reached zero: stick, or slide on the way the force drives it
-            mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, False)
-            if mode == STICK:
-                _project_to_stick(x, t, pre, tk, tf, A, tconst, buf)
         else:
-            # the holding force left the friction cone: slide the way it was pushing
-            tau = np.empty(3)
-            torque_at(t, tk, tf, A, tconst, tau)
-            acc = np.empty(4)
-            fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
-            mode = SLIDE_NEG if fstick > 0.0 else SLIDE_POS
+            if kind_ev == 0:
+                stats[ST_N_CONTACTS] += 1.0
+                if stats[ST_CONTACT_START] < 0.0:
+                    stats[ST_CONTACT_START] = t
+            mode = _mode_after_event(kind_ev, x, t, pre, tk, tf, A, tconst, buf)
         fN0, fT0 = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
         _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
         t_k0 = t
@@ -704,10 +773,10 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         for i in range(N_STATE):
             if not math.isfinite(x[i]):
                 status = 4
-    stats[0] = status
-    stats[12] = t
-    stats[14] = h
-    stats[15] = mode
+    stats[ST_STATUS] = status
+    stats[ST_T_FINAL] = t
+    stats[ST_H_LAST] = h
+    stats[ST_MODE_FINAL] = mode
     while ip < ts.shape[0] and ts[ip] <= t:
         ip += 1
     return mode

@@ -32,7 +32,9 @@ from .params import RobotParams
 drop_stale_cache()  # before any kernel function is compiled or loaded from the cache
 
 __all__ = [
-    "precompute", "initial_state", "dynamics", "dynamics_ws", "N_WORK", "SINCOS", "toe", "toe_ws", "cog_y", "cog_velocity_y",
+    "precompute", "initial_state", "dynamics", "dynamics_ws", "N_WORK", "SINCOS", "WS_JX", "WS_UX",
+    "N_PRE", "PRE_MTOT", "PRE_D", "PRE_C", "PRE_L", "PRE_I", "PRE_K", "PRE_MU", "PRE_M4S4", "PRE_CC",
+    "PRE_M", "toe", "toe_ws", "cog_y", "cog_velocity_y",
     "kinetic_energy", "joint_reactions", "body_points", "body_cogs",
     "joint_from_absolute", "absolute_from_joint", "N_STATE", "N_MECH", "QUAD",
     "FREE", "SLIDE_POS", "SLIDE_NEG", "STICK",
@@ -50,8 +52,11 @@ SLIDE_POS = 1
 SLIDE_NEG = -1
 STICK = 2
 
-# Layout of the precomputed constant vector.
-_MTOT, _D, _C, _L, _I, _K, _MU, _M4S4, _CC, _M = 0, 1, 4, 13, 16, 19, 20, 21, 22, 31
+#: Layout of the precomputed constant vector ``pre`` (:func:`precompute`): total mass,
+#: D (3), C (3x3), link lengths l_1..3 (m), inertias (3), wall stiffness K (N/m), friction
+#: coefficient mu, m_4 s_4, c (3x3), masses m_1..3 (kg). Module constants: numba folds them.
+PRE_MTOT, PRE_D, PRE_C, PRE_L, PRE_I, PRE_K, PRE_MU, PRE_M4S4, PRE_CC, PRE_M = \
+    0, 1, 4, 13, 16, 19, 20, 21, 22, 31
 N_PRE = 34
 
 
@@ -65,16 +70,16 @@ def precompute(params: RobotParams) -> np.ndarray:
     D = m[:3] @ c
     C = np.einsum("i,ij,ik->jk", m[:3], c, c)
     pre = np.zeros(N_PRE)
-    pre[_MTOT] = m.sum()
-    pre[_D:_D + 3] = D
-    pre[_C:_C + 9] = C.ravel()
-    pre[_L:_L + 3] = l[:3]
-    pre[_I:_I + 3] = inertia[:3]
-    pre[_K] = params.contact_stiffness_n_per_m
-    pre[_MU] = params.friction_coefficient
-    pre[_M4S4] = m[3] * s[3]
-    pre[_CC:_CC + 9] = c.ravel()
-    pre[_M:_M + 3] = m[:3]
+    pre[PRE_MTOT] = m.sum()
+    pre[PRE_D:PRE_D + 3] = D
+    pre[PRE_C:PRE_C + 9] = C.ravel()
+    pre[PRE_L:PRE_L + 3] = l[:3]
+    pre[PRE_I:PRE_I + 3] = inertia[:3]
+    pre[PRE_K] = params.contact_stiffness_n_per_m
+    pre[PRE_MU] = params.friction_coefficient
+    pre[PRE_M4S4] = m[3] * s[3]
+    pre[PRE_CC:PRE_CC + 9] = c.ravel()
+    pre[PRE_M:PRE_M + 3] = m[:3]
     return pre
 
 
@@ -91,6 +96,10 @@ def initial_state(params: RobotParams, phi0) -> np.ndarray:
 N_WORK = 64
 #: Where :func:`dynamics_ws` leaves sin phi_1..3, cos phi_1..3 of the state it was given.
 SINCOS = 40
+#: Where :func:`dynamics_ws` leaves, in contact, the slip speed's Jacobian J_x (4) and
+#: M^-1 J_x^T (4) of the state it was given.
+WS_JX = 24
+WS_UX = 28
 
 
 @njit(cache=True)
@@ -162,10 +171,10 @@ def dynamics_ws(x, tau0, tau1, tau2, mode, pre, acc, ws):
     ws[SINCOS] = s1; ws[SINCOS + 1] = s2; ws[SINCOS + 2] = s3
     ws[SINCOS + 3] = c1; ws[SINCOS + 4] = c2; ws[SINCOS + 5] = c3
     M, R, U = 0, 16, 20  # M (4x4), right-hand side and solution blocks of ws
-    ws[M] = pre[_MTOT]
+    ws[M] = pre[PRE_MTOT]
     b0 = 0.0
     for k in range(3):
-        Dk = pre[_D + k]
+        Dk = pre[PRE_D + k]
         ws[M + k + 1] = Dk * sn[k]
         ws[M + 4 * (k + 1)] = Dk * sn[k]
         b0 += Dk * cs[k] * w[k] * w[k]
@@ -173,13 +182,13 @@ def dynamics_ws(x, tau0, tau1, tau2, mode, pre, acc, ws):
     for j in range(3):
         bj = 0.0
         for k in range(3):
-            Cjk = pre[_C + 3 * j + k]
+            Cjk = pre[PRE_C + 3 * j + k]
             # cos/sin(phi_j - phi_k) from the products, no extra transcendental calls
             cjk = cs[j] * cs[k] + sn[j] * sn[k]
             sjk = sn[j] * cs[k] - cs[j] * sn[k]
             ws[M + 4 * (j + 1) + k + 1] = Cjk * cjk
             bj += Cjk * sjk * w[k] * w[k]
-        ws[M + 5 * (j + 1)] += pre[_I + j]
+        ws[M + 5 * (j + 1)] += pre[PRE_I + j]
         ws[R + j + 1] = -bj
     ws[R + 1] += tau0
     ws[R + 2] += tau1 - tau0
@@ -192,16 +201,16 @@ def dynamics_ws(x, tau0, tau1, tau2, mode, pre, acc, ws):
         for i in range(4):
             acc[i] = ws[U + i]
         return fN, fT, fstick
-    l1 = pre[_L]; l2 = pre[_L + 1]; l3 = pre[_L + 2]
+    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
     g = x[0] - (l1 * c1 + l2 * c2 + l3 * c3)
-    fN = -pre[_K] * g
+    fN = -pre[PRE_K] * g
     ws[R] += fN
     ws[R + 1] += l1 * s1 * fN
     ws[R + 2] += l2 * s2 * fN
     ws[R + 3] += l3 * s3 * fN
     _solve4(ws, M, R, U)
     # u = M^-1 Jx: the toe's tangential response to a unit tangential force
-    JX, UX = 24, 28
+    JX, UX = WS_JX, WS_UX
     ws[JX] = 0.0; ws[JX + 1] = l1 * c1; ws[JX + 2] = l2 * c2; ws[JX + 3] = l3 * c3
     _solve4_again(ws, M, JX, UX)
     wJ = ws[JX + 1] * ws[UX + 1] + ws[JX + 2] * ws[UX + 2] + ws[JX + 3] * ws[UX + 3]
@@ -211,9 +220,9 @@ def dynamics_ws(x, tau0, tau1, tau2, mode, pre, acc, ws):
     if mode == STICK:
         fT = fstick
     elif mode == SLIDE_POS:
-        fT = -pre[_MU] * fN
+        fT = -pre[PRE_MU] * fN
     else:
-        fT = pre[_MU] * fN
+        fT = pre[PRE_MU] * fN
     for i in range(4):
         acc[i] = ws[U + i] + ws[UX + i] * fT
     return fN, fT, fstick
@@ -222,7 +231,7 @@ def dynamics_ws(x, tau0, tau1, tau2, mode, pre, acc, ws):
 @njit(cache=True)
 def toe(x, pre):
     """Toe kinematics ``(g_T, g_N, dg_T/dt, dg_N/dt)``: position of O_1 in m and its rate in m/s."""
-    l1 = pre[_L]; l2 = pre[_L + 1]; l3 = pre[_L + 2]
+    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
     s1 = math.sin(x[1]); s2 = math.sin(x[2]); s3 = math.sin(x[3])
     c1 = math.cos(x[1]); c2 = math.cos(x[2]); c3 = math.cos(x[3])
     gT = l1 * s1 + l2 * s2 + l3 * s3
@@ -236,7 +245,7 @@ def toe(x, pre):
 def toe_ws(x, pre, ws):
     """:func:`toe` from the sines and cosines a :func:`dynamics_ws` call on ``x`` left in ``ws``
     (the same arithmetic, so the same bits, without the six trigonometric calls)."""
-    l1 = pre[_L]; l2 = pre[_L + 1]; l3 = pre[_L + 2]
+    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
     s1 = ws[SINCOS]; s2 = ws[SINCOS + 1]; s3 = ws[SINCOS + 2]
     c1 = ws[SINCOS + 3]; c2 = ws[SINCOS + 4]; c3 = ws[SINCOS + 5]
     gT = l1 * s1 + l2 * s2 + l3 * s3
@@ -249,19 +258,19 @@ def toe_ws(x, pre, ws):
 @njit(cache=True)
 def cog_y(x, pre):
     """y of the whole-leg centre of gravity G_y in m."""
-    v = pre[_MTOT] * x[0] + pre[_M4S4]
+    v = pre[PRE_MTOT] * x[0] + pre[PRE_M4S4]
     for k in range(3):
-        v -= pre[_D + k] * math.cos(x[1 + k])
-    return v / pre[_MTOT]
+        v -= pre[PRE_D + k] * math.cos(x[1 + k])
+    return v / pre[PRE_MTOT]
 
 
 @njit(cache=True)
 def cog_velocity_y(x, pre):
     """dG_y/dt of the whole-leg centre of gravity in m/s (y momentum / total mass)."""
-    v = pre[_MTOT] * x[4]
+    v = pre[PRE_MTOT] * x[4]
     for k in range(3):
-        v += pre[_D + k] * math.sin(x[1 + k]) * x[5 + k]
-    return v / pre[_MTOT]
+        v += pre[PRE_D + k] * math.sin(x[1 + k]) * x[5 + k]
+    return v / pre[PRE_MTOT]
 
 
 @njit(cache=True)
@@ -269,12 +278,12 @@ def kinetic_energy(x, pre):
     """Kinetic energy of the leg in J, ``0.5 dz^T M(z) dz``."""
     sn = (math.sin(x[1]), math.sin(x[2]), math.sin(x[3]))
     w = (x[5], x[6], x[7])
-    T = pre[_MTOT] * x[4] * x[4]
+    T = pre[PRE_MTOT] * x[4] * x[4]
     for k in range(3):
-        T += 2.0 * pre[_D + k] * sn[k] * x[4] * w[k]
-        T += pre[_I + k] * w[k] * w[k]
+        T += 2.0 * pre[PRE_D + k] * sn[k] * x[4] * w[k]
+        T += pre[PRE_I + k] * w[k] * w[k]
         for j in range(3):
-            T += pre[_C + 3 * j + k] * math.cos(x[1 + j] - x[1 + k]) * w[j] * w[k]
+            T += pre[PRE_C + 3 * j + k] * math.cos(x[1 + j] - x[1 + k]) * w[j] * w[k]
     return 0.5 * T
 
 
@@ -329,13 +338,13 @@ def joint_reactions(x, acc, tau, fN, fT, pre, out):
         ax = 0.0
         ay = acc[0]
         for k in range(i, 3):
-            cik = pre[_CC + 3 * i + k]
+            cik = pre[PRE_CC + 3 * i + k]
             phk = x[1 + k]
             wk = x[5 + k]
             ax += cik * (acc[1 + k] * math.cos(phk) - wk * wk * math.sin(phk))
             ay += cik * (acc[1 + k] * math.sin(phk) + wk * wk * math.cos(phk))
-        fx += pre[_M + i] * ax
-        fy += pre[_M + i] * ay
+        fx += pre[PRE_M + i] * ax
+        fy += pre[PRE_M + i] * ay
         out[2 * i] = fx
         out[2 * i + 1] = fy
     out[6] = fx  # the torso does not move in x: the rail carries the hip's x force

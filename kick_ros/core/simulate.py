@@ -15,7 +15,7 @@ from . import model
 from .errors import SimulationError
 from .integrator import (N_STATS, STAT, STATUS, TORQUE_CONSTANT, TORQUE_FOURIER, UNDECIDED,
                          integrate, torque_at)
-from .model import FREE, N_MECH, N_STATE, QUAD, STICK
+from .model import FREE, N_MECH, N_STATE, PRE_L, QUAD, STICK
 from .model import precompute as _precompute
 from .params import RobotParams
 from .plan import KickPlan
@@ -313,8 +313,8 @@ def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, stop_dphi1, out):
         A = np.ascontiguousarray(X[r, :3 * h].reshape((h, 3)))
         tf = X[r, 3 * h]
         x = np.zeros(N_STATE)
-        x[0] = (pre[13] * math.cos(X[r, 3 * h + 1]) + pre[14] * math.cos(X[r, 3 * h + 2])
-                + pre[15] * math.cos(X[r, 3 * h + 3]))
+        x[0] = (pre[PRE_L] * math.cos(X[r, 3 * h + 1]) + pre[PRE_L + 1] * math.cos(X[r, 3 * h + 2])
+                + pre[PRE_L + 2] * math.cos(X[r, 3 * h + 3]))
         x[1] = X[r, 3 * h + 1]; x[2] = X[r, 3 * h + 2]; x[3] = X[r, 3 * h + 3]
         stats = np.zeros(N_STATS)
         integrate(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, tf, A, np.zeros(3), rtol,
