@@ -10,15 +10,19 @@ Complete messages of a cut-off uncompressed chunk are kept as *salvaged* message
 """
 from __future__ import annotations
 
+import io
 import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO, Dict, List, Optional, Set, Tuple
+from typing import BinaryIO, Callable, Dict, List, Optional, Set, Tuple, TypeVar
 
 import yaml
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile
 from mcap.opcode import Opcode
-from mcap.records import Channel, MetadataIndex, Schema
+from mcap.records import (Channel, Chunk, Header, Message, MessageIndex, Metadata, MetadataIndex,
+                          Schema)
 
 from .errors import BagFormatError
 from .mcapfile import MAGIC, ChunkBuffer, ChunkEntry, McapState, decompress, record_bytes
@@ -26,72 +30,49 @@ from .mcapfile import MAGIC, ChunkBuffer, ChunkEntry, McapState, decompress, rec
 __all__ = ["ScanResult", "scan_mcap", "check_header"]
 
 _U8 = struct.Struct("<Q")
-_U16 = struct.Struct("<H")
-_U32 = struct.Struct("<I")
 _REC = struct.Struct("<BQ")
-_MSG = struct.Struct("<HIQQ")
+_MESSAGE_HEADER = 2 + 4 + 8 + 8  # channel id, sequence, log and publish time
+_CHUNK_HEADER = 8 + 8 + 8 + 4    # start and end time, uncompressed size and CRC
 _SKIPPABLE = {Opcode.ATTACHMENT, Opcode.ATTACHMENT_INDEX}
+_R = TypeVar("_R")
 
 
 class _Bad(Exception):
     """A record does not parse."""
 
 
-def _string(buf: bytes, pos: int) -> Tuple[str, int]:
-    if pos + 4 > len(buf):
-        raise _Bad("string length past end of record")
-    (n,) = _U32.unpack_from(buf, pos)
-    pos += 4
-    if pos + n > len(buf):
-        raise _Bad("string past end of record")
+class _RecordStream(ReadDataStream):
+    """mcap's reader over one record's body that refuses a field running past the body
+    (mcap's own returns the bytes there are)."""
+
+    def read(self, length: int) -> bytes:
+        data = super().read(length)
+        if len(data) != length:
+            raise _Bad("field past end of record")
+        return data
+
+
+def _read(body: bytes, read: Callable[[ReadDataStream], _R]) -> _R:
+    """``read`` (an mcap record class's ``read``) on ``body``; _Bad if it does not parse."""
     try:
-        return buf[pos:pos + n].decode("utf-8"), pos + n
+        return read(_RecordStream(io.BytesIO(body)))
+    except EndOfFile:
+        raise _Bad("field past end of record") from None
     except UnicodeDecodeError:
         raise _Bad("string is not UTF-8") from None
 
 
-def _bytes(buf: bytes, pos: int, width: struct.Struct) -> Tuple[bytes, int]:
-    if pos + width.size > len(buf):
-        raise _Bad("length past end of record")
-    (n,) = width.unpack_from(buf, pos)
-    pos += width.size
-    if pos + n > len(buf):
-        raise _Bad("data past end of record")
-    return buf[pos:pos + n], pos + n
-
-
-def _string_map(buf: bytes, pos: int) -> Tuple[Dict[str, str], int]:
-    raw, pos = _bytes(buf, pos, _U32)
-    out: Dict[str, str] = {}
-    p = 0
-    while p < len(raw):
-        key, p = _string(raw, p)
-        value, p = _string(raw, p)
-        out[key] = value
-    return out, pos
-
-
-def _parse_schema(buf: bytes) -> Schema:
-    if len(buf) < 2:
-        raise _Bad("short schema")
-    (sid,) = _U16.unpack_from(buf, 0)
-    name, pos = _string(buf, 2)
-    encoding, pos = _string(buf, pos)
-    data, pos = _bytes(buf, pos, _U32)
-    if sid == 0:
+def _parse_schema(body: bytes) -> Schema:
+    schema = _read(body, Schema.read)
+    if schema.id == 0:
         raise _Bad("schema id 0")
-    return Schema(id=sid, name=name, encoding=encoding, data=data)
+    return schema
 
 
-def _parse_channel(buf: bytes) -> Channel:
-    if len(buf) < 4:
-        raise _Bad("short channel")
-    cid, sid = struct.unpack_from("<HH", buf, 0)
-    topic, pos = _string(buf, 4)
-    encoding, pos = _string(buf, pos)
-    metadata, pos = _string_map(buf, pos)
-    return Channel(id=cid, schema_id=sid, topic=topic, message_encoding=encoding,
-                   metadata=metadata)
+def _parse_message(body: bytes) -> Message:
+    if len(body) < _MESSAGE_HEADER:
+        raise _Bad("short message")
+    return _read(body, lambda st: Message.read(st, len(body)))
 
 
 @dataclass
@@ -152,15 +133,13 @@ def _parse_chunk_records(records: bytes, state: McapState, *, partial: bool,
             raise _Bad("record cut inside chunk")
         body = records[pos + 9:end]
         if opcode == Opcode.MESSAGE:
-            if length < _MSG.size:
-                raise _Bad("short message")
-            cid, seq, log_time, pub_time = _MSG.unpack_from(body, 0)
-            pending.append((cid, seq, log_time, pub_time, body[_MSG.size:], pos))
+            m = _parse_message(body)
+            pending.append((m.channel_id, m.sequence, m.log_time, m.publish_time, m.data, pos))
         elif opcode == Opcode.SCHEMA:
             s = _parse_schema(body)
             new_schemas[s.id] = s
         elif opcode == Opcode.CHANNEL:
-            c = _parse_channel(body)
+            c = _read(body, Channel.read)
             new_channels[c.id] = c
         else:
             raise _Bad(f"record 0x{opcode:02x} not allowed inside a chunk")
@@ -180,15 +159,6 @@ def _parse_chunk_records(records: bytes, state: McapState, *, partial: bool,
     return index
 
 
-def _parse_chunk(body: bytes) -> Tuple[int, int, int, int, str, bytes]:
-    if len(body) < 8 + 8 + 8 + 4:
-        raise _Bad("short chunk header")
-    start, end, usize, crc = struct.unpack_from("<QQQI", body, 0)
-    compression, pos = _string(body, 28)
-    data, pos = _bytes(body, pos, _U8)
-    return start, end, usize, crc, compression, data
-
-
 def _try_salvage(fh: BinaryIO, pos: int, available: int, state: McapState,
                  result: ScanResult) -> None:
     """Keep the complete messages of a cut-off, uncompressed chunk starting at ``pos``.
@@ -201,12 +171,18 @@ def _try_salvage(fh: BinaryIO, pos: int, available: int, state: McapState,
     fh.seek(pos + 9)
     body = _read_exact(fh, available)
     try:
-        if len(body) < 32:
+        if len(body) < _CHUNK_HEADER + 4:
             return
-        compression, p = _string(body, 28)
-        if compression != "" or p + 8 > len(body):
+
+        def chunk_head(st: ReadDataStream) -> str:
+            st.read(_CHUNK_HEADER)
+            compression = st.read_prefixed_string()
+            st.read8()  # the records' length, past the end of the cut-off file
+            return compression
+
+        if _read(body, chunk_head) != "":
             return
-        records = body[p + 8:]
+        records = body[_CHUNK_HEADER + 4 + 8:]
         _parse_chunk_records(records, state, partial=True, salvage=salvage)
     except _Bad:
         salvage.reset()
@@ -251,10 +227,10 @@ def _header(fh: BinaryIO, path: Path, size: int) -> Tuple[str, int]:
         raise BagFormatError(f"{path}: MCAP header record is missing or cut off")
     body = _read_exact(fh, length)
     try:
-        profile, p = _string(body, 0)
-        library, _ = _string(body, p)
+        header = _read(body, Header.read)
     except _Bad as exc:
         raise BagFormatError(f"{path}: MCAP header is malformed ({exc})") from None
+    profile, library = header.profile, header.library
     if profile != "ros2":
         raise BagFormatError(f"{path}: MCAP profile is {profile!r}, not 'ros2' (not a "
                              "rosbag2 bag)")
@@ -337,12 +313,10 @@ def scan_mcap(path: Path) -> ScanResult:
                 if opcode == Opcode.MESSAGE_INDEX:
                     if last_chunk is None:
                         raise _Bad("message index without a chunk")
-                    if length < 6:
-                        raise _Bad("short message index")
-                    (cid,) = _U16.unpack_from(body, 0)
-                    entries, _ = _bytes(body, 2, _U32)
+                    mi = _read(body, MessageIndex.read)
+                    cid = mi.channel_id
                     if cid not in last_chunk_channels or \
-                            len(entries) // 16 != len(result.last_chunk_index.get(cid, [])):
+                            len(mi.records) != len(result.last_chunk_index.get(cid, [])):
                         raise _Bad("message index does not match its chunk")
                     last_chunk.message_index_offsets[cid] = pos
                     last_chunk.message_index_length = end - last_chunk_end
@@ -353,13 +327,13 @@ def scan_mcap(path: Path) -> ScanResult:
                         s = _parse_schema(body)
                         state.schemas.setdefault(s.id, s)
                     elif opcode == Opcode.CHANNEL:
-                        c = _parse_channel(body)
+                        c = _read(body, Channel.read)
                         if c.schema_id and c.schema_id not in state.schemas:
                             raise _Bad(f"channel {c.id} refers to unknown schema {c.schema_id}")
                         state.channels.setdefault(c.id, c)
                     elif opcode == Opcode.METADATA:
-                        name, p = _string(body, 0)
-                        meta, _ = _string_map(body, p)
+                        record = _read(body, Metadata.read)
+                        name, meta = record.name, record.metadata
                         state.metadata_indexes.append(
                             MetadataIndex(offset=pos, length=9 + length, name=name))
                         if name == "rosbag2" and "serialized_metadata" in meta:
@@ -370,7 +344,10 @@ def scan_mcap(path: Path) -> ScanResult:
                             except yaml.YAMLError:
                                 pass
                     elif opcode == Opcode.CHUNK:
-                        start, stop, usize, crc, compression, data = _parse_chunk(body)
+                        chunk = _read(body, Chunk.read)
+                        start, stop = chunk.message_start_time, chunk.message_end_time
+                        usize, crc = chunk.uncompressed_size, chunk.uncompressed_crc
+                        compression, data = chunk.compression, chunk.data
                         try:
                             records = decompress(data, compression, usize)
                         except Exception as exc:
