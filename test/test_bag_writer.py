@@ -543,3 +543,20 @@ def test_open_refuses_a_file_another_process_locked(tmp_path, monkeypatch):
     w.close()  # nothing left open: close is a no-op
     with pytest.raises(BagWriteError, match="already closed"):
         w.write("/c", b"\x00\x01\x00\x00", log_time_ns=1)
+
+
+@pytest.mark.parametrize("version", [8, 9])
+def test_offered_qos_strings_parse_back_in_rosbags(version):
+    # what rosbags reads from the channel metadata is the profile written, for every policy
+    from rosbags.rosbag2.metadata import parse_qos as rosbags_parse_qos
+
+    from kick_ros.bag.offered_qos import dump_qos_string, parse_qos
+    profiles = [QosProfile(), QosProfile(history=2, depth=0, reliability=2, durability=1,
+                                         liveliness=3, deadline_ns=1_500_000_000,
+                                         lifespan_ns=DURATION_INFINITE_NS,
+                                         liveliness_lease_duration_ns=7,
+                                         avoid_ros_namespace_conventions=True),
+                QosProfile(history=0, reliability=4, durability=4, liveliness=5)]
+    text = dump_qos_string(profiles, version=version)
+    assert rosbags_parse_qos(text) == [p.to_rosbags() for p in profiles]
+    assert parse_qos(text) == profiles

@@ -20,6 +20,9 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
+from rosbags.rosbag2.metadata import dump_qos_v9
 
 from .errors import QosError
 from .yamlstyle import dump_yaml
@@ -35,16 +38,10 @@ __all__ = [
 
 DURATION_INFINITE_NS = 9223372036 * 10**9 + 854775807
 
-# rmw enum values -> rosbag2 v9 names (rmw_qos_*_policy_to_str, "unknown" for UNKNOWN).
-_HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
-_RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown",
-                4: "best_available"}
-_DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown",
-               4: "best_available"}
-_LIVELINESS = {0: "system_default", 1: "automatic", 2: "manual_by_node", 3: "manual_by_topic",
-               4: "unknown", 5: "best_available"}
-_POLICIES = {"history": _HISTORY, "reliability": _RELIABILITY, "durability": _DURABILITY,
-             "liveliness": _LIVELINESS}
+# The policies' rmw enums as rosbags has them: value -> rosbag2 v9 name (lower case).
+_ENUMS = {"history": QosHistory, "reliability": QosReliability, "durability": QosDurability,
+          "liveliness": QosLiveliness}
+_POLICIES = {name: {m.value: m.name.lower() for m in enum} for name, enum in _ENUMS.items()}
 _DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
 _MAX_DURATION_NS = 2**63 - 1
 
@@ -91,6 +88,14 @@ class QosProfile:
             raise QosError("QoS avoid_ros_namespace_conventions: expected a bool, got "
                            f"{self.avoid_ros_namespace_conventions!r}")
 
+    def to_rosbags(self) -> Qos:
+        """The same profile as rosbags' ``Qos``."""
+        return Qos(QosHistory(self.history), self.depth, QosReliability(self.reliability),
+                   QosDurability(self.durability), QosTime(*divmod(self.deadline_ns, 10**9)),
+                   QosTime(*divmod(self.lifespan_ns, 10**9)), QosLiveliness(self.liveliness),
+                   QosTime(*divmod(self.liveliness_lease_duration_ns, 10**9)),
+                   self.avoid_ros_namespace_conventions)
+
     @classmethod
     def from_rclpy(cls, profile: Any) -> "QosProfile":
         """Convert an ``rclpy.qos.QoSProfile`` (e.g. ``TopicEndpointInfo.qos_profile``).
@@ -124,27 +129,13 @@ def coerce_qos(profile: Any) -> QosProfile:
                    f"{type(profile).__name__}")
 
 
-def _duration(ns: int) -> dict[str, int]:
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
 def qos_to_mapping(profile: QosProfile, *, version: int) -> dict[str, Any]:
-    """The rosbag2 mapping of one profile for metadata ``version`` (8: ints, 9: names)."""
-    def policy(name: str) -> Any:
-        value = getattr(profile, name)
-        return value if version < 9 else _POLICIES[name][value]
-
-    return {
-        "history": policy("history"),
-        "depth": profile.depth,
-        "reliability": policy("reliability"),
-        "durability": policy("durability"),
-        "deadline": _duration(profile.deadline_ns),
-        "lifespan": _duration(profile.lifespan_ns),
-        "liveliness": policy("liveliness"),
-        "liveliness_lease_duration": _duration(profile.liveliness_lease_duration_ns),
-        "avoid_ros_namespace_conventions": profile.avoid_ros_namespace_conventions,
-    }
+    """The rosbag2 mapping of one profile for metadata ``version`` (8: ints, 9: names):
+    rosbags' v9 mapping, with the policies' enum values in place of their names for v8."""
+    mapping: dict[str, Any] = dict(dump_qos_v9([profile.to_rosbags()])[0])
+    if version < 9:
+        mapping.update({name: getattr(profile, name) for name in _POLICIES})
+    return mapping
 
 
 def dump_qos_string(profiles: Sequence[QosProfile], *, version: int) -> str:
