@@ -9,10 +9,10 @@ Each trial reads the bag as the kill left it, before any recovery
 only the bag's own type definitions) and the mcap reader must both read every message and
 agree, the log times must never go back in the file, and ``metadata.yaml`` must list every
 topic of the file and count no more than it holds. Then every message an independent
-subscriber (this process: :class:`crash_trials.Harness`, with its unique probe messages
+subscriber (this process: :class:`crash_harness.Harness`, with its unique probe messages
 on ``/diagnostics`` every 10 ms) saw more than the writer's loss bound (1.25 x the 0.2 s
 flush period + 0.1 s of scheduling) before the kill must be in the bag, compared decoded
-by value (:func:`crash_trials.compare_bag`: CDR padding bytes are not initialised).
+by value (:func:`bag_forensics.compare_bag`: CDR padding bytes are not initialised).
 Last, ``kick bag recover`` runs and what it changed is counted; it must not change the
 messages.
 
@@ -46,18 +46,10 @@ from typing import Any, Callable, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(1, str(Path(__file__).resolve().parents[1] / "test"))  # bag_kill_trial
-from crash_trials import (  # noqa: E402
-    DEFAULT_PLAN,
-    SIM_PARAMS,
-    WRITER_BOUND_S,
-    Harness,
-    Void,
-    _probe_seqs,
-    compare_bag,
-    optimizer_params,
-    wait_kick_start,
-)
-from stress_monitor import BIN, NodeProcess, isolate, wait_for  # noqa: E402
+from bag_forensics import compare_bag, probe_seqs  # noqa: E402
+from crash_harness import (DEFAULT_PLAN, SIM_PARAMS, WRITER_BOUND_S, Harness, Void,  # noqa: E402
+                           optimizer_params, wait_kick_start)
+from live_harness import BIN, NodeProcess, isolate, wait_for  # noqa: E402
 
 KINDS = ("kick_run", "recorder")
 #: The monitor of the recorder trials: its watchdog does not matter to the bag, so it is
@@ -90,7 +82,7 @@ def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
     t_end = t_kill
     if as_is.summary:
         # the recording was closed before the kill: it ends with its newest probe
-        kept = set(_probe_seqs(msgs))
+        kept = set(probe_seqs(msgs))
         with h.lock:
             t_end = max((t for t, q in h.probes if q in kept), default=t_up)
     cmp = compare_bag(h, msgs, t_up=t_up, t_kill=t_end, t_start=t_start, matched=matched)
@@ -177,7 +169,7 @@ def _recording(bag: Path) -> bool:
     except Exception:                                    # noqa: BLE001 - not there yet
         return False
     topics = {t for t, _, _ in msgs}
-    return all(t in topics for t in SIM_TOPICS) and bool(_probe_seqs(
+    return all(t in topics for t in SIM_TOPICS) and bool(probe_seqs(
         [(t, d) for t, _, d in msgs if t == "/diagnostics"]))
 
 

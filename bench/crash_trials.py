@@ -50,7 +50,7 @@ the monitor's ``arm_timeout_s``) measures nothing about the kill: it is *void*, 
 and repeated (up to 20 times; then the trial is counted as abandoned). ``--rt-priority P``
 runs the monitor under ``chrt -f P``; ``--watchdog-ms`` sets its timeout; ``--transport udp``
 runs every process on Fast DDS's UDP transport only (no shared memory; needs the SUBNET
-discovery range: ``stress_monitor.isolate``); ``--keep DIR``
+discovery range: ``live_harness.isolate``); ``--keep DIR``
 keeps the node logs, the failed bags and what this watcher saw beside them.
 
 Prints one line per trial and the totals; writes ``results/reliability/crash_trials.json``.
@@ -63,31 +63,33 @@ import math
 import os
 import pickle
 import random
-import re
 import shutil
 import sys
 import tempfile
-import threading
 import time
 from collections import Counter
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stress_monitor import ROOT, NodeProcess, Spinner, Received, isolate, wait_for  # noqa: E402
+from bag_forensics import read_bag_both, compare_bag  # noqa: E402
+from crash_harness import (DEFAULT_PLAN, SIM_PARAMS, WRITER_BOUND_S, Harness, Void,  # noqa: E402
+                           first_zero_after, kill_at_random, optimizer_params, wait_kick_start,
+                           zero_after_kill)
+from live_harness import ROOT, NodeProcess, isolate, wait_for  # noqa: E402
 
-DEFAULT_PLAN = ROOT / "kick_ros" / "data" / "default_plan.yaml"
-WRITER_BOUND_S = 0.25 + 0.1        # BagWriter: 1.25 x flush period (0.2 s), + scheduling
 WATCHDOG_S = 0.010                 # the monitor's default watchdog_timeout_s (--watchdog-ms)
 CHECK_PERIOD_S = 0.001             # the monitor's default check_period_s
-PROBE_PERIOD_S = 0.01              # the watcher's unique probe messages on /diagnostics
 KEEP = False                       # keep failed bags (--keep)
 UDP_ONLY = False                   # Fast DDS over UDP only (--transport udp)
 RT_PRIORITY = 0                    # chrt -f for the monitor (--rt-priority); 0 = normal
 NICE = 0                           # nice -n for the monitor (--nice); 0 = normal
 SETTLE_S = 2.0                     # discovery settling before a monitor trial's window
 MAX_ATTEMPTS = 20                  # tries per trial while the monitor cuts before the kill
+
+
+
+MONITOR_PARAMS = {"use_sim_time": True, "watchdog_timeout_s": WATCHDOG_S}
 
 
 def _monitor_child(bag: Path, args: Sequence[str]) -> int:
@@ -100,203 +102,10 @@ def _monitor_child(bag: Path, args: Sequence[str]) -> int:
                     ["crash_monitor", *args])
 
 
-class Harness:
-    """Actuator-side observer and independent raw recorder (one context, one thread)."""
-
-    def __init__(self) -> None:
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.context import Context
-        from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
-        from std_srvs.srv import Trigger
-
-        from kick_ros.nodes.bag_recorder import CONTRACT_TOPICS
-        from kick_ros.nodes.common import status_values
-
-        self._status_values = status_values
-        self._Trigger = Trigger
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
-        self.node = Node("crash_watcher", context=self.ctx)
-        self.lock = threading.Lock()
-        self.commands: list[Received] = []
-        self.efforts: list[tuple[float, int, tuple[float, ...]]] = []   # t_rx, stamp ns, effort
-        self.diags: list[tuple[float, str, str, dict]] = []
-        self.raw: list[tuple[float, str, bytes]] = []
-        deep = lambda durability: QoSProfile(  # noqa: E731
-            history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-            durability=durability)
-        n = self.node
-        n.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_cmd,
-                              deep(DurabilityPolicy.VOLATILE))
-        n.create_subscription(JointState, "/joint_states", self._on_js,
-                              deep(DurabilityPolicy.VOLATILE))
-        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
-                              deep(DurabilityPolicy.VOLATILE))
-        for topic in CONTRACT_TOPICS:
-            n.create_subscription(topic.msg_class, topic.name, self._raw_cb(topic.name),
-                                  deep(topic.qos.durability), raw=True)
-        self.reset_client = n.create_client(Trigger, "/sim_node/reset")
-        # A probe of unique messages for the recorder's bound: /diagnostics status
-        # "crash_watcher/probe" with a sequence number, every PROBE_PERIOD_S (wall).
-        self.probes: list[tuple[float, int]] = []         # publish time, sequence number
-        self._probe_pub = n.create_publisher(DiagnosticArray, "/diagnostics",
-                                             deep(DurabilityPolicy.VOLATILE))
-        self._probe_seq = 0
-        self._DiagnosticArray = DiagnosticArray
-        n.create_timer(PROBE_PERIOD_S, self._probe)
-        self.spinner = Spinner(self.ctx, n)
-
-    def _probe(self) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
-        self._probe_seq += 1
-        msg = self._DiagnosticArray(status=[DiagnosticStatus(
-            name="crash_watcher/probe", message=str(self._probe_seq),
-            values=[KeyValue(key="seq", value=str(self._probe_seq))])])
-        t = time.monotonic()
-        self._probe_pub.publish(msg)
-        with self.lock:
-            self.probes.append((t, self._probe_seq))
-
-    def _on_cmd(self, msg: Any, info: dict) -> None:
-        rec = Received(time.monotonic(), (info.get("source_timestamp") or 0) * 1e-9,
-                       tuple(msg.data))
-        with self.lock:
-            self.commands.append(rec)
-
-    def _on_js(self, msg: Any) -> None:
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        with self.lock:
-            self.efforts.append((time.monotonic(), ns, tuple(msg.effort[:3])))
-
-    def _on_diag(self, msg: Any) -> None:
-        t = time.monotonic()
-        with self.lock:
-            for s in msg.status:
-                self.diags.append((t, s.name, s.message, self._status_values(s)))
-
-    def _raw_cb(self, name: str):
-        def cb(data: bytes) -> None:
-            with self.lock:
-                self.raw.append((time.monotonic(), name, bytes(data)))
-        return cb
-
-    def since(self, attr: str, t0: float) -> list:
-        with self.lock:
-            return [x for x in getattr(self, attr) if _t(x) >= t0]
-
-    def forget_before(self, t0: float) -> None:
-        """Drop the raw messages and efforts received before ``t0`` (a long run at 1 kHz
-        would otherwise hold gigabytes, and every trial would scan them all)."""
-        with self.lock:
-            self.raw = [x for x in self.raw if x[0] >= t0]
-            self.efforts = [x for x in self.efforts if x[0] >= t0]
-
-    def diag(self, name: str, t0: float, predicate=lambda v: True):
-        with self.lock:
-            return next((d for d in reversed(self.diags) if d[1] == name and d[0] >= t0
-                         and predicate(d[3])), None)
-
-    def reset_sim(self, timeout: float = 90.0) -> None:
-        """Reset the simulator, re-sending the request every 3 s: after a SIGKILL the dead
-        sim_node's service stays in the DDS graph until its lease ends, so a first
-        request may go to it (or before the new one is up) and never be answered."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if not self.reset_client.wait_for_service(timeout_sec=1.0):
-                continue
-            future = self.reset_client.call_async(self._Trigger.Request())
-            t = time.monotonic() + 3.0
-            while time.monotonic() < t and not future.done():
-                time.sleep(0.005)
-            if future.done() and future.result() is not None and future.result().success:
-                return
-        raise RuntimeError(f"timed out after {timeout:g} s waiting for /sim_node/reset")
-
-    def close(self) -> None:
-        import rclpy
-
-        self.spinner.stop()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
-
-
-def _t(x: Any) -> float:
-    """Arrival time of a record: a :class:`Received` or a tuple whose first item it is."""
-    return x.t_rx if isinstance(x, Received) else x[0]
-
-
-# ---------------------------------------------------------------------------- processes
-SIM_PARAMS = {"real_time_factor": 1.0, "hold_until_command": True}
-MONITOR_PARAMS = {"use_sim_time": True, "watchdog_timeout_s": WATCHDOG_S}
-
-
-def optimizer_params(plan: Path) -> dict:
-    return {"plan_file": str(plan), "use_sim_time": True, "stream_duration_s": 0.2,
-            "arm_retry_period_s": 0.05, "diagnostics_rate_hz": 5.0}
-
-
 def start_monitor(bag: Path, log: Path) -> NodeProcess:
     return NodeProcess(str(Path(__file__).resolve()), MONITOR_PARAMS, log=log,
                        extra_args=["_monitor", "--bag", str(bag)], python=True,
                        rt_priority=RT_PRIORITY, nice=NICE)
-
-
-def wait_kick_start(h: Harness, t0: float, timeout: float = 30.0) -> Received:
-    """The first non-zero command since ``t0``; Void if the monitor faults after arming
-    and before it (the arm reply reached the optimiser after ``arm_timeout_s``: seen on
-    this loaded machine, 1.2 s)."""
-    t_give_up = time.monotonic() + timeout
-
-    def started() -> Received | None:
-        if time.monotonic() > t_give_up:
-            # Seen once after a monitor was SIGKILLed: the next monitor got no
-            # /joint_states at all (arm refused "no joint state" for 60 s; Fast DDS shared
-            # memory after a killed peer). Counted as void, with the monitor's log kept.
-            raise Void(f"the kick did not start within {timeout:g} s")
-        first = next((r for r in h.since("commands", t0) if not r.is_zero
-                      and any(v != 0.0 for v in r.data)), None)
-        if first is not None:
-            return first
-        with h.lock:
-            states = [d[3].get("state") for d in h.diags
-                      if d[0] >= t0 and d[1] == "kick_ros/monitor"]
-        if "ARMED" in states and "FAULT" in states[states.index("ARMED"):]:
-            raise Void("the monitor faulted after arming, before the first command")
-        return None
-    return wait_for(started, "the first non-zero command (the kick starting)", timeout + 5.0)
-
-
-def first_zero_after(h: Harness, t: float) -> Received | None:
-    return next((r for r in h.since("commands", t) if r.is_zero), None)
-
-
-class Void(Exception):
-    """The monitor had already cut (its watchdog saw a stall of the live stream) before
-    the kill: the trial measures nothing about the kill and is repeated."""
-
-
-def kill_at_random(h: Harness, rng: random.Random, t_f: float, start: Received,
-                   victim: NodeProcess) -> tuple[float, float]:
-    """Sleep a random time within the plan's torque and SIGKILL ``victim``; Void if the
-    monitor sent zeros first. Returns the kill's (steady, wall) times."""
-    time.sleep(rng.uniform(0.0, t_f))
-    if first_zero_after(h, start.t_rx) is not None:
-        raise Void("the monitor cut before the kill")
-    t_kill, t_kill_wall = time.monotonic(), time.time()
-    victim.kill()
-    return t_kill, t_kill_wall
-
-
-def zero_after_kill(h: Harness, start: Received, t_kill_wall: float) -> Received:
-    zero = wait_for(lambda: first_zero_after(h, start.t_rx), "zeros after the kill", 5.0)
-    if zero.t_src < t_kill_wall:                      # published before the kill, seen after
-        raise Void("the monitor cut before the kill (zeros in flight)")
-    return zero
 
 
 # ---------------------------------------------------------------------------- the trials
@@ -392,154 +201,6 @@ def loss_of(r: dict) -> bool:
     return bad or not r["monitor_alive"]
 
 
-def _read_bag_both(bag: Path) -> list[tuple[str, bytes]]:
-    """Messages via the mcap reader and via rosbags; ValueError if they disagree."""
-    from mcap.reader import make_reader
-    from rosbags.highlevel import AnyReader
-
-    mcap_path = next(bag.glob("*.mcap"))
-    with open(mcap_path, "rb") as fh:
-        direct = [(ch.topic, bytes(m.data)) for _, ch, m in
-                  make_reader(fh).iter_messages(log_time_order=False)]
-    with AnyReader([bag]) as reader:
-        via = [(c.topic, bytes(raw)) for c, _, raw in reader.messages()]
-    if Counter(direct) != Counter(via):
-        raise ValueError("rosbags and the mcap reader disagree")
-    return direct
-
-
-_STATUS_NAME = re.compile(r"DiagnosticStatus\(level=b'[^']*', name='([^']*)'")
-
-
-def _describe(topic: str, canonical: bytes) -> str:
-    """``topic``, and for /diagnostics the status names (who sent it), from the
-    :func:`_canonical` form."""
-    if topic != "/diagnostics":
-        return topic
-    names = _STATUS_NAME.findall(canonical.decode(errors="replace"))
-    return f"{topic} {'+'.join(names)}"
-
-
-def _probe_seqs(msgs: Sequence[tuple[str, bytes]]) -> list[int]:
-    """Sequence numbers of the watcher's probe messages among ``msgs``."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.serialization import deserialize_message
-
-    out = []
-    for topic, data in msgs:
-        if topic == "/diagnostics" and b"crash_watcher/probe" in data:
-            for st in deserialize_message(data, DiagnosticArray).status:
-                if st.name == "crash_watcher/probe":
-                    out.append(int(st.message))
-    return out
-
-
-def _from_matched_publisher(topic: str, data: bytes | None) -> bool:
-    """A message of the simulator or the monitor (not of a freshly started optimiser)."""
-    if topic in ("/kick/plan", "/kick/torque_request"):
-        return False
-    if topic == "/diagnostics":
-        return data is not None and (b"kick_ros/monitor" in data or b"kick_ros/sim_node" in data)
-    return True
-
-
-def _canonical(topic: str, data: bytes) -> bytes | None:
-    """``data`` decoded as the contract type of ``topic``, as the bytes of its ``repr``
-    (None if it does not decode). Not the CDR bytes, even re-serialised: they differ by
-    path and carry uninitialised alignment padding (module docstring)."""
-    from rclpy.serialization import deserialize_message
-
-    from kick_ros.nodes.bag_recorder import CONTRACT_TOPICS
-
-    cls = next(t.msg_class for t in CONTRACT_TOPICS if t.name == topic)
-    try:
-        return repr(deserialize_message(data, cls)).encode()
-    except Exception:                                    # noqa: BLE001 - any decoder failure
-        return None
-
-
-@dataclass
-class BagComparison:
-    """What :func:`compare_bag` found (times on this process's steady clock, s).
-
-    Attributes:
-        problems: one line per kind of loss (empty: nothing lost or altered).
-        checked_probes: probes published in the window and older than the bound.
-        checked_messages: contract messages seen here in the window, older than the bound.
-        newest_ok: publish time of the newest probe found in the bag.
-        unseen: messages in the bag this watcher never saw (decoded).
-        missing: ``(t, topic, canonical)`` of the messages missing from the bag.
-    """
-
-    problems: list
-    checked_probes: int
-    checked_messages: int
-    newest_ok: float
-    unseen: int
-    missing: list
-
-
-def compare_bag(h: Harness, msgs: Sequence[tuple[str, bytes]], *, t_up: float, t_kill: float,
-                t_start: float, bound_s: float | None = None,
-                matched: Callable[[str, bytes | None], bool] | None = None) -> BagComparison:
-    """The bag's messages ``msgs`` against what this watcher saw: every probe and every
-    contract message (of a publisher for which ``matched`` holds; default
-    :func:`_from_matched_publisher`) seen between ``t_up`` and ``bound_s`` (default
-    :data:`WRITER_BOUND_S`) before ``t_kill`` must be in it, decoded by value."""
-    bound = WRITER_BOUND_S if bound_s is None else bound_s
-    matched = _from_matched_publisher if matched is None else matched
-    problems: list[str] = []
-    canon: dict[tuple[str, bytes], bytes | None] = {}
-
-    def c(topic: str, data: bytes) -> tuple[str, bytes | None]:
-        key = (topic, data)
-        if key not in canon:
-            canon[key] = _canonical(topic, data)
-        return topic, canon[key]
-
-    undecodable = [topic for topic, data in msgs if c(topic, data)[1] is None]
-    in_bag = Counter(c(topic, data) for topic, data in msgs)
-    # 1. The probe (unique messages from a publisher matched long before): every one
-    # published more than the bound before the kill must be in the bag.
-    with h.lock:
-        probes = list(h.probes)
-    in_bag_seqs = Counter(_probe_seqs(msgs))
-    checked = [(t, q) for t, q in probes if t_up <= t < t_kill - bound]
-    missing_probes = [t for t, q in checked if in_bag_seqs[q] == 0]
-    newest_ok = max((t for t, q in probes if in_bag_seqs[q] > 0), default=t_up)
-    if missing_probes:
-        problems.append(f"{len(missing_probes)} of {len(checked)} probe messages older than "
-                        f"{bound:g} s missing (oldest {t_kill - min(missing_probes):.3f}"
-                        " s before the kill)")
-    sent = {q for _, q in probes}
-    fake = [q for q in in_bag_seqs if q not in sent or in_bag_seqs[q] > 1]
-    if fake:
-        problems.append(f"{len(fake)} probe messages in the bag not sent (or twice)")
-    # 2. The contract's messages seen here more than the bound before the kill, from
-    # publishers matched before the window (the simulator's, the monitor's own): each in
-    # the bag at least as many times as seen. (The optimiser's are left out: a new
-    # participant is discovered by the monitor up to ~1 s after this watcher, measured.)
-    seen = [(t, *c(topic, data)) for t, topic, data in h.since("raw", t_up)]
-    old = [(t, topic, data) for t, topic, data in seen if t < t_kill - bound
-           and matched(topic, data)]
-    short = Counter((topic, data) for _, topic, data in old) - in_bag
-    missing = [(t, topic, data) for t, topic, data in old if short[(topic, data)] > 0]
-    if short:
-        problems.append(f"{sum(short.values())} of {len(old)} contract messages older than "
-                        f"{bound:g} s missing "
-                        f"({dict(Counter(_describe(tp, d) for tp, d in short.elements()))})")
-    if undecodable:
-        problems.append(f"{len(undecodable)} messages in the bag that do not decode "
-                        f"({dict(Counter(undecodable))})")
-    # 3. Nothing in the bag that was not published (compared decoded; the watcher misses
-    # what the new monitor sent before their match: its activation zeros, diagnostics).
-    published = Counter(c(topic, data) for _, topic, data in h.since("raw", t_start - 1.0))
-    unseen = sum((in_bag - published).values())
-    return BagComparison(problems=problems, checked_probes=len(checked),
-                         checked_messages=len(old), newest_ok=newest_ok, unseen=unseen,
-                         missing=missing)
-
-
 def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int,
                   procs: dict) -> dict:
     from kick_ros.bag import recover_bag
@@ -594,21 +255,21 @@ def trial_monitor(h: Harness, rng: random.Random, t_f: float, work: Path, i: int
         problems.append(f"the simulator kept {list(last_cmd)} N m after the monitor died")
     # The bag.
     try:
-        msgs = _read_bag_both(bag)
+        msgs = read_bag_both(bag)
         readable_as_is = True
     except Exception as exc:                             # noqa: BLE001 - any reader failure
         readable_as_is = False
         problems_before = f"not readable as is: {type(exc).__name__}: {exc}"
         try:
             recover_bag(bag)
-            msgs = _read_bag_both(bag)
+            msgs = read_bag_both(bag)
         except Exception as exc2:                        # noqa: BLE001
             problems.append(f"{problems_before}; after recover: {exc2}")
             msgs = []
     report = None
     if readable_as_is:
         report = recover_bag(bag)                        # completes the summary; no change
-        if Counter(_read_bag_both(bag)) != Counter(msgs):
+        if Counter(read_bag_both(bag)) != Counter(msgs):
             problems.append("recover changed the messages")
     cmp = compare_bag(h, msgs, t_up=t_up, t_kill=t_kill, t_start=t_start)
     problems += cmp.problems

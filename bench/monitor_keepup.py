@@ -46,7 +46,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from stress_monitor import NodeProcess, isolate, plan_message, wait_for  # noqa: E402
+from live_harness import NodeProcess, isolate, plan_message, wait_for  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 POSTURE = (0.6, -1.2, 0.6)

@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stress_monitor import ROOT, NodeProcess, Spinner, isolate, plan_message, wait_for  # noqa: E402
+from live_harness import ROOT, NodeProcess, Spinner, isolate, plan_message, wait_for  # noqa: E402
 
 JOINTS = ("ankle", "knee", "hip")
 MARKER_RATE_HZ = 50.0

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stress_monitor import ROOT, NodeProcess, Rig, isolate, plan_message, wait_for  # noqa: E402
+from live_harness import ROOT, NodeProcess, Rig, isolate, plan_message, wait_for  # noqa: E402
 
 
 def percentile(values: Sequence[float], q: float) -> float:

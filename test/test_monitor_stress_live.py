@@ -30,11 +30,12 @@ from rclpy.node import Node
 from kick_ros.nodes.common import COMMAND_QOS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
-import stress_monitor as sm  # noqa: E402
+import live_harness as lh  # noqa: E402  (bench/: the harness, not a bench script)
+import monitor_streams as streams  # noqa: E402
 
 from conftest import domain_id  # noqa: E402
 DOMAIN_ID = domain_id("monitor_stress_live")
-sm.isolate(DOMAIN_ID)
+lh.isolate(DOMAIN_ID)
 
 LIMITS = (2.0, 1.5, 1.0)
 CHECK_PERIOD = 0.005
@@ -44,7 +45,7 @@ CHECK_PERIOD = 0.005
 def rig():
     switch = sys.getswitchinterval()
     sys.setswitchinterval(0.0002)
-    r = sm.Rig(name="stress_test")
+    r = lh.Rig(name="stress_test")
     yield r
     r.close()
     sys.setswitchinterval(switch)
@@ -55,7 +56,7 @@ def monitor_factory(tmp_path):
     procs = []
 
     def start(**params):
-        proc = sm.NodeProcess("monitor", sm.monitor_params(LIMITS, extra=params),
+        proc = lh.NodeProcess("monitor", streams.monitor_params(LIMITS, extra=params),
                               log=tmp_path / f"monitor_{len(procs)}.log")
         procs.append(proc)
         return proc
@@ -71,7 +72,7 @@ def test_hostile_streams_live(rig, monitor_factory):
     lim = MonitorLimits(torque_limit_nm=LIMITS, check_period_s=CHECK_PERIOD)
     bound = lim.budget + lim.check_period_s * lim.max_power
     mon = monitor_factory(check_period_s=CHECK_PERIOD)
-    rig.plan_pub.publish(sm.plan_message(J=0.5 * lim.alpha_n2m2s))
+    rig.plan_pub.publish(lh.plan_message(J=0.5 * lim.alpha_n2m2s))
     rig.wait_for_monitor()
     rig.wait_diag(lambda d: d.get("plan") == "ok", "the plan accepted")
     activation_zero_seen = any(r.is_zero for r in rig.received())
@@ -81,14 +82,14 @@ def test_hostile_streams_live(rig, monitor_factory):
     ended: Counter[str] = Counter()
     results = []
     for _ in range(12):
-        plan = sm.make_stream(rng, LIMITS, max_len=120)
+        plan = streams.make_stream(rng, LIMITS, max_len=120)
         features.update(plan.features)
-        res = sm.play_stream(rig, plan, bound=bound, limits=LIMITS)
+        res = streams.play_stream(rig, plan, bound=bound, limits=LIMITS)
         results.append(res)
         sent.update(res.sent)
         ended[res.ended_by] += 1
-    diag = sm.final_counters(rig, sum(sent.values()))
-    figures, problems = sm.account(diag, sent, n_rx=rig.n_received(), disarms=len(results) + 1,
+    diag = streams.final_counters(rig, sum(sent.values()))
+    figures, problems = streams.account(diag, sent, n_rx=rig.n_received(), disarms=len(results) + 1,
                                    activation_zero_seen=activation_zero_seen)
     print(f"\n{len(results)} streams, {sum(sent.values())} requests {dict(sent)}; ended by "
           f"{dict(ended)}; max integral / bound "
@@ -121,13 +122,13 @@ def test_budget_cut_comes_when_the_budget_is_spent_not_at_the_next_check(rig, mo
     # not passed by more than the timer's lateness.
     monitor_factory(check_period_s=1.0, watchdog_timeout_s=2.0, alpha_n2m2s=0.02,
                     budget_tolerance=0.0, torque_limit_nm=[1.0, 1.0, 1.0], hold_time_scale=0.0)
-    rig.plan_pub.publish(sm.plan_message(J=0.01))
+    rig.plan_pub.publish(lh.plan_message(J=0.01))
     rig.wait_for_monitor()
     rig.wait_diag(lambda d: d.get("plan") == "ok", "the plan accepted")
     rig.arm()
     start = rig.n_received()
     rig.send([1.0, 0.0, 0.0])                              # 1 N^2 m^2 asked, held
-    zero = sm.wait_for(lambda: next((r for r in rig.received(start) if r.is_zero), None),
+    zero = lh.wait_for(lambda: next((r for r in rig.received(start) if r.is_zero), None),
                        "the zeros of the budget cut")
     diag = rig.wait_diag(lambda d: d.get("fault_reason") == "budget exhausted",
                          "the budget fault")
@@ -143,7 +144,7 @@ def test_budget_cut_comes_when_the_budget_is_spent_not_at_the_next_check(rig, mo
 
 # ----------------------------------------------------------------------------- who may command
 def _sim(tmp_path, policy: str):
-    return sm.NodeProcess("sim_node", {
+    return lh.NodeProcess("sim_node", {
         "foreign_command_policy": policy, "publisher_check_period_s": 0.05,
         "real_time_factor": 1.0, "hold_until_command": False, "marker_rate_hz": 0.0,
         "diagnostics_rate_hz": 20.0, "publish_rate_hz": 200.0,
@@ -168,7 +169,7 @@ def test_sim_node_reports_and_by_policy_ignores_a_foreign_commander(rig, tmp_pat
                          "the foreign publisher reported")
         assert diag["_level"] == ("1" if policy == "report" else "2")      # WARN / ERROR
         assert "foreign publisher" in diag["_message"] and "/rogue" in diag["_message"]
-        sm.wait_for(lambda: rogue.get_subscription_count() >= 1, "the sim subscribing")
+        lh.wait_for(lambda: rogue.get_subscription_count() >= 1, "the sim subscribing")
         n0 = int(diag["commands_received"])
         for _ in range(20):
             rogue.publish(rig._Float64MultiArray(data=[0.7, -0.4, 0.2]))
