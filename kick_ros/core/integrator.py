@@ -464,118 +464,6 @@ def _project_to_stick(x, t, pre, tk, tf, A, tconst, buf):
 
 
 @njit(cache=True)
-def _scan_step(x, h, K, W, t, mode, pre, tk, tf, A, tconst, buf, gv, dgv, dp, ev):
-    """The accepted step at the scan points _THETAS: g_N into ``gv``, dg_N/dt into ``dgv``,
-    dphi_1/dt into ``dp`` and, in contact, the friction event's function into ``ev`` (the
-    slip speed along the sliding direction, or the stick margin mu f_N - |f_stick|)."""
-    for s in range(4):
-        _interp_w(x, h, K, W, s, buf, N_MECH)
-        if mode == STICK:
-            # the stick margin here (event kind 3, as _event_value computes it); the toe
-            # then from the same sines and cosines
-            q0, q1, q2 = torque3(t + _THETAS[s] * h, tk, tf, A, tconst)
-            fNs, _, fss = dynamics_ws(buf, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4],
-                                      buf[_WS:_WS + N_WORK])
-            ev[s] = pre[PRE_MU] * fNs - abs(fss)
-            gT, gN, dgT, dgN = toe_ws(buf, pre, buf[_WS:_WS + N_WORK])
-        else:
-            gT, gN, dgT, dgN = toe(buf, pre)
-        gv[s] = gN
-        dgv[s] = dgN
-        dp[s] = buf[5]
-        if mode == SLIDE_POS:
-            ev[s] = dgT
-        elif mode == SLIDE_NEG:
-            ev[s] = -dgT
-
-
-@njit(cache=True)
-def _gap_crossing(into_wall, gv, dgv, g0, dg0, x, h, K, t, mode, pre, tk, tf, A, tconst, buf):
-    """Earliest theta of the step where the toe crosses the wall: into it from free flight
-    (``into_wall``), out of it in contact; a crossing at a scan point or a dip (lift) between
-    two. 2.0 when there is none. ``g0``, ``dg0``: g_N and dg_N/dt at the step's start."""
-    g_start = max(g0, 0.0) if into_wall else min(g0, 0.0)
-    th = _first_crossing(0, not into_wall, gv, g_start, x, h, K, t, mode, pre, tk, tf, A,
-                         tconst, buf, 1.0)
-    th2 = _extremum_crossing(into_wall, gv, dgv, g_start, dg0, x, h, K, t, mode, pre, tk, tf,
-                             A, tconst, buf)
-    return min(th, th2)
-
-
-@njit(cache=True)
-def _friction_crossing(ev, fN0, fT0, k0_here, dgT0, limit, x, h, K, t, mode, pre, tk, tf, A,
-                       tconst, buf):
-    """Earliest theta in (0, limit] of the step where the friction mode must change: the
-    holding force leaves the cone (STICK), or the slip speed reaches zero (sliding). 2.0
-    when there is none. ``fN0``, ``fT0``: the wall forces of K[0] (valid at the step's start
-    when ``k0_here``); ``dgT0``: the slip speed there."""
-    if mode == STICK:
-        if k0_here:
-            fs0 = fT0  # K[0] = f(t, x) in STICK mode: its f_T is the holding force
-        else:
-            q0, q1, q2 = torque3(t, tk, tf, A, tconst)
-            fN0, _, fs0 = dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4],
-                                      buf[_WS:_WS + N_WORK])
-        return _first_crossing(3, False, ev, max(pre[PRE_MU] * fN0 - abs(fs0), 0.0), x, h, K,
-                               t, mode, pre, tk, tf, A, tconst, buf, limit)
-    v0 = dgT0 if mode == SLIDE_POS else -dgT0
-    return _first_crossing(2, False, ev, max(v0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
-                           tconst, buf, limit)
-
-
-@njit(cache=True)
-def _peak_normal_force(peak, lim, gv, dgv, dg0, x, h, K, t, mode, pre, tk, tf, A, tconst, buf):
-    """``peak`` (N) raised to the largest f_N = -K g_N on the step up to theta ``lim``: at
-    the scan points and at the deepest penetration, a minimum of g_N between them."""
-    prev_dg = dg0
-    prev_t = 0.0
-    for s in range(5):
-        if s < 4 and _THETAS[s] < lim:
-            th_s = _THETAS[s]
-            g_s = gv[s]
-            dg_s = dgv[s]
-        elif lim == 1.0:
-            th_s = lim
-            g_s = gv[3]
-            dg_s = dgv[3]
-        else:
-            th_s = lim
-            g_s = _event_value(0, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
-            dg_s = _event_value(1, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
-        if prev_dg < 0.0 < dg_s:
-            tm = _root(1, prev_t, th_s, prev_dg, dg_s, x, h, K, t, mode, pre, tk, tf, A, tconst,
-                       buf)
-            gm = _event_value(0, tm, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
-            peak = max(peak, -pre[PRE_K] * gm)
-        peak = max(peak, -pre[PRE_K] * g_s)
-        if th_s >= lim:
-            break
-        prev_dg = dg_s
-        prev_t = th_s
-    return peak
-
-
-@njit(cache=True)
-def _mode_after_event(kind, x, t, pre, tk, tf, A, tconst, buf):
-    """The contact mode after an event of ``kind`` at (t, x), other than a take-off: the toe
-    hit the wall (0), the slip speed reached zero (2), the holding force left the cone (3)."""
-    if kind == 0:
-        return _contact_mode(x, t, pre, tk, tf, A, tconst, False, True)
-    if kind == 2:
-        # stick, or slide on the way the force drives it
-        mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, False)
-        if mode == STICK:
-            _project_to_stick(x, t, pre, tk, tf, A, tconst, buf)
-        return mode
-    # slide the way the holding force was pushing
-    tau = np.empty(3)
-    torque_at(t, tk, tf, A, tconst, tau)
-    acc = np.empty(4)
-    fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
-    return SLIDE_NEG if fstick > 0.0 else SLIDE_POS
-
-
-@njit(cache=True)
 def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
               stop_at_takeoff, stop_dphi1_positive, ts, xs, ms, stats, max_steps):
     """Advance the state ``x`` (12,) in place from t0 to t_end.
@@ -675,21 +563,87 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             for s in range(4):
                 dp[s] = _interp_one(x, h, K, W, s, 5)
         else:
-            _scan_step(x, h, K, W, t, mode, pre, tk, tf, A, tconst, buf, gv, dgv, dp, ev)
-            th = _gap_crossing(mode == FREE, gv, dgv, g0, dg0, x, h, K, t, mode, pre, tk, tf,
-                               A, tconst, buf)
+            for s in range(4):
+                _interp_w(x, h, K, W, s, buf, N_MECH)
+                if mode == STICK:
+                    # the stick margin mu f_N - |f_stick| here (event kind 3, as
+                    # _event_value computes it); the toe then from the same sines and cosines
+                    q0, q1, q2 = torque3(t + _THETAS[s] * h, tk, tf, A, tconst)
+                    fNs, _, fss = dynamics_ws(buf, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4],
+                                              buf[_WS:_WS + N_WORK])
+                    ev[s] = pre[PRE_MU] * fNs - abs(fss)
+                    gT, gN, dgT, dgN = toe_ws(buf, pre, buf[_WS:_WS + N_WORK])
+                else:
+                    gT, gN, dgT, dgN = toe(buf, pre)
+                gv[s] = gN
+                dgv[s] = dgN
+                dp[s] = buf[5]
+                if mode == SLIDE_POS:
+                    ev[s] = dgT
+                elif mode == SLIDE_NEG:
+                    ev[s] = -dgT
+        if far:
+            pass
+        elif mode == FREE:
+            th = _first_crossing(0, False, gv, max(g0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
+                                 tconst, buf, 1.0)
+            th2 = _extremum_crossing(True, gv, dgv, max(g0, 0.0), dg0, x, h, K, t, mode, pre,
+                                     tk, tf, A, tconst, buf)
+            th = min(th, th2)
             if th <= 1.0:
                 th_ev = th
                 kind_ev = 0
-            if mode != FREE:
-                th3 = _friction_crossing(ev, fN0, fT0, t_k0 == t, dgT0, min(th_ev, 1.0), x, h, K,
-                                         t, mode, pre, tk, tf, A, tconst, buf)
-                if th3 < th_ev:
-                    th_ev = th3
-                    kind_ev = 3 if mode == STICK else 2
-                stats[ST_PEAK_FN] = _peak_normal_force(stats[ST_PEAK_FN], min(th_ev, 1.0), gv,
-                                                       dgv, dg0, x, h, K, t, mode, pre, tk, tf,
-                                                       A, tconst, buf)
+        else:
+            th = _first_crossing(0, True, gv, min(g0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
+                                 tconst, buf, 1.0)
+            th2 = _extremum_crossing(False, gv, dgv, min(g0, 0.0), dg0, x, h, K, t, mode, pre,
+                                     tk, tf, A, tconst, buf)
+            th = min(th, th2)
+            if th <= 1.0:
+                th_ev = th
+                kind_ev = 0
+            if mode == STICK:
+                if t_k0 == t:
+                    fs0 = fT0  # K[0] = f(t, x) in STICK mode: its f_T is the holding force
+                else:
+                    q0, q1, q2 = torque3(t, tk, tf, A, tconst)
+                    fN0, _, fs0 = dynamics_ws(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
+                th3 = _first_crossing(3, False, ev, max(pre[PRE_MU] * fN0 - abs(fs0), 0.0), x, h,
+                                      K, t, mode, pre, tk, tf, A, tconst, buf, min(th_ev, 1.0))
+            else:
+                v0 = dgT0 if mode == SLIDE_POS else -dgT0
+                th3 = _first_crossing(2, False, ev, max(v0, 0.0), x, h, K, t, mode, pre, tk,
+                                      tf, A, tconst, buf, min(th_ev, 1.0))
+            if th3 < th_ev:
+                th_ev = th3
+                kind_ev = 3 if mode == STICK else 2
+            # deepest penetration inside the step (up to an event): a minimum of g_N
+            prev_dg = dg0
+            prev_t = 0.0
+            lim = min(th_ev, 1.0)
+            for s in range(5):
+                if s < 4 and _THETAS[s] < lim:
+                    th_s = _THETAS[s]
+                    g_s = gv[s]
+                    dg_s = dgv[s]
+                elif lim == 1.0:
+                    th_s = lim
+                    g_s = gv[3]
+                    dg_s = dgv[3]
+                else:
+                    th_s = lim
+                    g_s = _event_value(0, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+                    dg_s = _event_value(1, lim, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+                if prev_dg < 0.0 < dg_s:
+                    tm = _root(1, prev_t, th_s, prev_dg, dg_s, x, h, K, t, mode, pre,
+                               tk, tf, A, tconst, buf)
+                    gm = _event_value(0, tm, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
+                    stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN], -pre[PRE_K] * gm)
+                stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN], -pre[PRE_K] * g_s)
+                if th_s >= lim:
+                    break
+                prev_dg = dg_s
+                prev_t = th_s
         lim = min(th_ev, 1.0)
         if not takeoff_seen:
             for s in range(4):
@@ -749,7 +703,12 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], x[5])
             stats[ST_MIN_DPHI1] = min(stats[ST_MIN_DPHI1], x[5])
         t = te
-        if kind_ev == 0 and mode != FREE:
+        if kind_ev == 0 and mode == FREE:
+            mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, True)
+            stats[ST_N_CONTACTS] += 1.0
+            if stats[ST_CONTACT_START] < 0.0:
+                stats[ST_CONTACT_START] = t
+        elif kind_ev == 0:
             mode = FREE
             if not takeoff_seen and stats[ST_N_CONTACTS] > 0.0:
                 takeoff_seen = True
@@ -760,12 +719,18 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 stats[ST_IMPULSE_TAKEOFF] = x[11]
                 if stop_at_takeoff:
                     break
+        elif kind_ev == 2:
+            # the slip speed reached zero: stick, or slide on the way the force drives it
+            mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, False)
+            if mode == STICK:
+                _project_to_stick(x, t, pre, tk, tf, A, tconst, buf)
         else:
-            if kind_ev == 0:
-                stats[ST_N_CONTACTS] += 1.0
-                if stats[ST_CONTACT_START] < 0.0:
-                    stats[ST_CONTACT_START] = t
-            mode = _mode_after_event(kind_ev, x, t, pre, tk, tf, A, tconst, buf)
+            # the holding force left the friction cone: slide the way it was pushing
+            tau = np.empty(3)
+            torque_at(t, tk, tf, A, tconst, tau)
+            acc = np.empty(4)
+            fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
+            mode = SLIDE_NEG if fstick > 0.0 else SLIDE_POS
         fN0, fT0 = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
         _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
         t_k0 = t
