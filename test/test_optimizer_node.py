@@ -12,13 +12,14 @@ import os
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pytest
 import yaml
 
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 1
+from conftest import domain_id, waiter  # noqa: E402
+DOMAIN_ID = domain_id("optimizer_node")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import rclpy  # noqa: E402
@@ -36,6 +37,7 @@ from kick_ros.cli.simulate import default_plan_path  # noqa: E402
 from kick_ros.core.errors import OptimizerSettingsError, ParameterError, PlanError  # noqa: E402
 from kick_ros.core.model import joint_from_absolute  # noqa: E402
 from kick_ros.core.plan import load_plan  # noqa: E402
+from kick_ros.core.plan_source import PlanSource  # noqa: E402
 from kick_ros.core.simulate import simulate  # noqa: E402
 from kick_ros.core.zoh import period_mean_torques, stream_J  # noqa: E402
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  # noqa: E402
@@ -43,22 +45,14 @@ from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  #
 from kick_ros.nodes.messages import clock_msg, time_msg, trajectory_arrays  # noqa: E402
 from kick_ros.contract import OPTIMIZER_STATUS as DIAGNOSTIC_NAME  # noqa: E402
 from kick_ros.nodes.optimizer_node import PARAMS, OptimizerNode  # noqa: E402
-from kick_ros.nodes.stream_logic import StreamState, TorqueStream  # noqa: E402
+from kick_ros.streaming.torque_stream import StreamState, TorqueStream  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PLAN = load_plan(default_plan_path())
 RATE = 1000.0
 WAIT = 20.0
+wait_for = waiter(WAIT)
 
-
-def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.002)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
 # ------------------------------------------------------------------ plain logic
@@ -290,7 +284,7 @@ def _tiny_preset(cache: Path) -> dict[str, Any]:
 def test_de_run_is_cached_by_its_settings(tmp_path):
     first = Rig(**_tiny_preset(tmp_path / "cache"), output_file=str(tmp_path / "plan.yaml"))
     try:
-        assert first.opt.plan_source.startswith("DE run")
+        assert first.opt.plan_source.kind == "de"
         plan = first.opt.plan
         assert plan.h == 10 and plan.extra["settings"]["population_size"] == 8
     finally:
@@ -299,13 +293,13 @@ def test_de_run_is_cached_by_its_settings(tmp_path):
     np.testing.assert_array_equal(saved.a, plan.a)
     second = Rig(**_tiny_preset(tmp_path / "cache"))
     try:
-        assert second.opt.plan_source.startswith("cache")
+        assert second.opt.plan_source == PlanSource.de_run(first.opt.plan_source.path, cached=True)
         np.testing.assert_array_equal(second.opt.plan.a, plan.a)
     finally:
         second.close()
     third = Rig(**{**_tiny_preset(tmp_path / "cache"), "seed": 6})  # other settings: a miss
     try:
-        assert third.opt.plan_source.startswith("DE run")
+        assert third.opt.plan_source.kind == "de"
     finally:
         third.close()
 

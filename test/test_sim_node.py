@@ -3,7 +3,7 @@
 The node is checked against the core: driven in lockstep by commands, it publishes exactly
 the states a :class:`kick_ros.core.simulate.LegStepper` reaches with the same held
 torques. Each DDS test builds its own rclpy Context on this module's ROS_DOMAIN_ID
-(from the pid, away from the monitor tests' range) with localhost-only discovery, spins
+(conftest.domain_id: one per module) with localhost-only discovery, spins
 each node in its own executor thread and shuts all down. Waits are hang guards, not
 timing claims.
 """
@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 import yaml
 
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 0
+from conftest import domain_id, waiter  # noqa: E402
+DOMAIN_ID = domain_id("sim_node")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import rclpy  # noqa: E402
@@ -46,36 +47,32 @@ from kick_ros.core.simulate import LegStepper  # noqa: E402
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  # noqa: E402
                                    STATE_QOS, autostart, status_values)
 from kick_ros.nodes.messages import plan_to_trajectory_msg, stamp_ns  # noqa: E402
-from kick_ros.nodes.sim_logic import (CommandTimeout, SimMode, SimSchedule,  # noqa: E402
-                                      check_command)
+from kick_ros.actuator.command_timeout import CommandTimeout  # noqa: E402
+from kick_ros.actuator.effort_command import check_effort_command  # noqa: E402
+from kick_ros.simulator.schedule import SimMode, SimSchedule  # noqa: E402
 from kick_ros.contract import SIM_STATUS as DIAGNOSTIC_NAME  # noqa: E402
 from kick_ros.nodes.sim_node import PARAMS, SimNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PHI0 = (1.2, -0.6, 0.6)
 WAIT = 15.0
+wait_for = waiter(WAIT)
 
-
-def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.002)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
 # ------------------------------------------------------------------ plain logic
-def test_check_command():
-    assert check_command([1.0, -2.0, 0.0]) == ((1.0, -2.0, 0.0), "")
-    assert check_command([1, 2, 3])[0] == (1.0, 2.0, 3.0)
+def test_check_effort_command():
+    ok = check_effort_command([1.0, -2.0, 0.0])
+    assert ok.ok and ok.tau == (1.0, -2.0, 0.0) and ok.reason == "" and ok.detail == ""
+    assert check_effort_command([1, 2, 3]).tau == (1.0, 2.0, 3.0)
     for bad, reason in (([1.0, 2.0], "wrong length"), ([1.0, 2.0, 3.0, 4.0], "wrong length"),
                         ([], "wrong length"), ([float("nan"), 0.0, 0.0], "non-finite"),
-                        ([0.0, float("inf"), 0.0], "non-finite"), (None, "not a list"),
-                        (["a", 0.0, 0.0], "not a list")):
-        tau, why = check_command(bad)
-        assert tau is None and why.startswith(reason), (bad, why)
+                        ([0.0, float("inf"), 0.0], "non-finite"),
+                        (None, "not a list of numbers"), (["a", 0.0, 0.0], "not a list of numbers")):
+        check = check_effort_command(bad)
+        assert not check.ok and check.tau is None, bad
+        assert check.reason == reason and check.detail.startswith(f"{reason}: "), (bad, check)
+        assert "\n" not in check.detail
 
 
 def test_schedule_lockstep_hold_timeout_free_run_stop():

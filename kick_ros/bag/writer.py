@@ -33,7 +33,7 @@ leave a cut file; ``kick bag recover PATH`` (:mod:`kick_ros.bag.recover`) then r
 a valid file with a full summary from the readable prefix and rewrites
 ``metadata.yaml`` with exact counts, start and duration. At :meth:`BagWriter.close` the
 summary (statistics, chunk and metadata indexes) is written, as rosbag2 does.
-Measured (``python -m kick_ros.bag.crashtrial --trials 20``: 1 kHz x 3 topics, SIGKILL
+Measured (``python test/bag_kill_trial.py --trials 20``: 1 kHz x 3 topics, SIGKILL
 at random moments, default period): loss 8-195 ms, mean 110 ms; 20/20 bags readable
 without recovery, no message older than the loss missing or altered. ``write`` costs
 about 3 us per message (JointState, this machine).
@@ -74,7 +74,7 @@ from .metadata import (
     write_metadata_yaml,
 )
 from .msgdefs import message_definition, normalize_type_name
-from .qos import QosProfile, coerce_qos, dump_qos_string
+from .offered_qos import QosProfile, coerce_qos, dump_qos_string
 
 __all__ = ["BagWriter", "DEFAULT_FLUSH_PERIOD_S", "library_string", "default_ros_distro",
            "lock_file"]
@@ -220,9 +220,14 @@ class BagWriter:
         try:
             self.path.mkdir(parents=True, exist_ok=True)
             self._fd = os.open(self.mcap_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-            lock_file(self._fd)
         except OSError as exc:
             raise BagWriteError(f"bag {self.path}: cannot create: {exc.strerror}") from None
+        if not lock_file(self._fd):
+            # another process opened the file we just created and locked it first
+            os.close(self._fd)
+            self._fd = None
+            self._closed = True
+            raise BagWriteError(f"bag {self.mcap_path}: locked by another process")
         head = header_bytes(library=library_string())
         meta = self._state.add_metadata(name="rosbag2", metadata={
             "serialized_metadata": serialized_metadata(self._summary())}, offset=len(head))

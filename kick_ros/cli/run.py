@@ -14,7 +14,7 @@ domain, executes the kick in simulation and records the bag. DIR then holds:
   ``predicted_zoh_velocity`` (the same torques held over each control period, offline),
   ``realised_velocity`` (what the run did: from the monitor's take-off report when it has
   one, else from the recorded joint states and wrenches through
-  :mod:`kick_ros.core.takeoff`), ``J_applied`` (the monitor's count of what it
+  :mod:`kick_ros.core.takeoff_detector`), ``J_applied`` (the monitor's count of what it
   forwarded), ``faults``, the bag's path and message counts.
 
 Timing: the simulator holds sim time at 0 until the first non-zero command, so sim time 0
@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..core.errors import RunError
+from ..core.plan_source import PlanSource
 
 __all__ = ["check_out", "read_takeoff_from_bag", "register", "run_kick", "summarise",
            "write_summary"]
@@ -217,8 +218,8 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
 
         from ..nodes.bringup import Stack, isolate_ros_environment
         from ..nodes.process import start_ros
-        from ..nodes.sim_logic import SimMode
-        from ..nodes.stream_logic import StreamState
+        from ..simulator.schedule import SimMode
+        from ..streaming.torque_stream import StreamState
     except ImportError as exc:
         raise RunError(f"kick run needs the ROS 2 wheels and the bag writer ({exc}); "
                        "pip install 'kick_ros[ros,bag]'") from None
@@ -315,7 +316,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
     summary = summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
                          wall_total_s=time.perf_counter() - t_wall, env=env,
                          control_rate_hz=control_rate_hz, real_time_factor=real_time_factor)
-    _copy_history(out, parts["optimizer"].get("plan_source"))
+    _copy_history(out, PlanSource.from_json_dict(parts["optimizer"].get("plan_source")))
     write_summary(out / SUMMARY_FILE, summary)
     return summary
 
@@ -327,22 +328,22 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     tmp.replace(path)
 
 
-def _copy_history(out: Path, source: Any) -> None:
+def _copy_history(out: Path, source: PlanSource | None) -> None:
     """Put the optimiser's convergence history (``history.csv`` of the DE run or cache entry
     the plan came from) into the run folder, so that the folder stands on its own."""
-    from ..core.optimize_run import HISTORY_FILE, plan_source_folder
+    from ..core.run_folder import HISTORY_FILE
 
-    folder = plan_source_folder(source)
+    folder = source.result_folder() if source is not None else None
     if folder is not None and (folder / HISTORY_FILE).is_file():
         shutil.copyfile(folder / HISTORY_FILE, out / HISTORY_FILE)
 
 
 def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dict[str, Any]]:
     """The take-off in a recorded bag (joint states + toe wrenches through
-    :class:`kick_ros.core.takeoff.TakeoffDetector`) and facts about the stamps."""
+    :class:`kick_ros.core.takeoff_detector.TakeoffDetector`) and facts about the stamps."""
     from ..bag import read_bag
     from ..contract import JOINT_STATES, STATE_JOINTS, TOE_WRENCH
-    from ..core.takeoff import TakeoffDetector
+    from ..core.takeoff_detector import TakeoffDetector
     from ..nodes.messages import stamp_ns
 
     det = TakeoffDetector(params)

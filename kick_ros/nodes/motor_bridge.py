@@ -58,8 +58,8 @@ from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, Param
                      ReleasingLifecycleNode, ThrottledLog, declare_parameters,
                      diagnostic_array, diagnostic_status, read_parameters, run_node,
                      status_values)
+from ..actuator.effort_command import check_effort_command
 from .messages import held_profile_from_msg, joint_state_msg, wrench_msg
-from .sim_logic import check_command
 
 __all__ = ["PARAMS", "MotorBridgeNode", "main", "toe_force_in_wall"]
 
@@ -399,12 +399,12 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         if self.source is None:
             return
         self.commands_received += 1
-        tau, why = check_command(msg.data)
-        if tau is None:
-            self._reject(self.commands_rejected, why.split(":")[0],
-                         f"{EFFORT_COMMANDS.name}: command rejected: {why}")
+        check = check_effort_command(msg.data)
+        if check.tau is None:
+            self._reject(self.commands_rejected, check.reason,
+                         f"{EFFORT_COMMANDS.name}: command rejected: {check.detail}")
             return
-        self.source.on_command(tau, time.monotonic())
+        self.source.on_command(check.tau, time.monotonic())
 
     def _on_timed(self, msg: JointTrajectory) -> None:
         """The monitor's approved plan: execute it by the node clock from its stamp (no

@@ -51,12 +51,13 @@ from ..contract import (CLOCK, DIAGNOSTICS, MONITOR_ARM, MONITOR_DISARM, MONITOR
 from ..core.errors import KickError, ParameterError
 from ..core.params import RobotParams
 from ..core.plan import KickPlan, load_plan, save_plan
+from ..core.plan_source import PlanSource
 from .common import (ParamSpec, ThrottledLog, declare_parameters, diagnostic_array,
                      diagnostic_status, qos_profile, read_parameters, run_node, status_values,
                      steady_clock)
 from .messages import command_msg, held_trajectory_msg, plan_to_trajectory_msg, stamp_ns
 from .robot_params import ROBOT_PREFIX, robot_params_for
-from .stream_logic import StreamState, TorqueStream
+from ..streaming.torque_stream import StreamState, TorqueStream
 
 __all__ = ["OptimizerNode", "PARAMS", "default_cache_dir", "main"]
 
@@ -193,16 +194,16 @@ class OptimizerNode(Node):
         self.publish_diagnostics()
 
     # ------------------------------------------------------------------ the plan
-    def _obtain_plan(self, plan: KickPlan | None) -> tuple[KickPlan, str]:
+    def _obtain_plan(self, plan: KickPlan | None) -> tuple[KickPlan, PlanSource]:
         v = self.values
         if plan is not None:
-            source = "given"
+            source = PlanSource.given()
         elif v["plan_file"]:
             try:
                 plan = load_plan(v["plan_file"])
             except KickError as exc:  # the same kind of error, naming the parameter
                 raise type(exc)(f"parameter plan_file: {exc}") from None
-            source = f"file {v['plan_file']}"
+            source = PlanSource.file(v["plan_file"])
         else:
             plan, source = self._optimise()
         if v["output_file"]:
@@ -242,8 +243,9 @@ class OptimizerNode(Node):
                                  f"(available: {', '.join(sorted(presets))})")
         return presets[v["preset"]]
 
-    def _optimise(self) -> tuple[KickPlan, str]:
-        from ..core.optimize_run import ResultCache, cache_key, plan_source, run_optimize
+    def _optimise(self) -> tuple[KickPlan, PlanSource]:
+        from ..core.optimize_run import run_optimize
+        from ..core.result_cache import ResultCache, cache_key
 
         v = self.values
         settings = self._settings()
@@ -265,11 +267,11 @@ class OptimizerNode(Node):
             plan, hit = cache.get_or_run(v["case"], settings, seed=v["seed"], params=self.params,
                                          workers=workers, progress=progress)
             where = cache.path(key)
-            source = plan_source(where, cached=hit)
+            source = PlanSource.de_run(where, cached=hit)
         else:
             plan = run_optimize(v["case"], settings, seed=v["seed"], workers=workers,
-                                params=self.params, progress=progress, describe=False).plan
-            source = "DE run (not cached)"
+                                params=self.params, progress=progress).plan
+            source = PlanSource.de_run(None, cached=False)
         log.info(f"plan from {source} in {time.perf_counter() - t0:.2f} s: score "
                  f"{plan.extra.get('score')} m/s, J {plan.J:.6g}")
         return plan, source
@@ -411,7 +413,9 @@ class OptimizerNode(Node):
         values: dict[str, Any] = {
             "stream": self.stream.state.value,
             "execution": self.values["execution"],
-            "plan_source": self.plan_source,
+            "plan_source": str(self.plan_source),
+            "plan_source_kind": self.plan_source.kind,
+            "plan_source_path": self.plan_source.path,
             "case": self.plan.extra.get("case", self.values["case"]),
             "plan_J_n2m2s": self.plan.J,
             "stream_J_n2m2s": self.stream_J,
@@ -436,7 +440,7 @@ class OptimizerNode(Node):
     def summary(self) -> dict[str, Any]:
         """The optimiser's part of a run summary (JSON-ready)."""
         p = self.prediction
-        return {"plan_source": self.plan_source, "predicted_velocity": p.takeoff_velocity,
+        return {"plan_source": self.plan_source.to_json_dict(), "predicted_velocity": p.takeoff_velocity,
                 "predicted_takeoff_time": p.takeoff_time, "plan_J": self.plan.J,
                 "predicted_zoh_velocity": self.zoh.takeoff_velocity,
                 "predicted_zoh_takeoff_time": None if self.zoh.takeoff is None

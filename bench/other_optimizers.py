@@ -1,7 +1,7 @@
 """Other optimisers on the kick problem, for comparisons at equal J and equal simulations.
 
 Every method here meets the torque budget exactly: a candidate's sine coefficients are
-rescaled so that ``J == alpha`` (J is analytic, :func:`kick_ros.core.budget.scale_to_budget`),
+rescaled so that ``J == alpha`` (J is analytic, :func:`kick_ros.core.plan_budget.scale_to_budget`),
 so no method profits from the paper's tolerance. ``alpha`` is a parameter: the paper's
 effective budget at the end of a run is ``alpha + eps`` (its tolerance lets J reach that).
 
@@ -21,7 +21,7 @@ free (only their direction matters after rescaling), ``u`` in [0, 1] maps linear
 ``t_f`` and the three initial angles within the settings' ranges. Every method is charged one
 simulation per candidate evaluated and stops at ``max_simulations``.
 
-The objective is :func:`kick_ros.core.de.kick_cost` (real kicks by -velocity; Case 2
+The objective is :func:`kick_ros.core.kick_objective.kick_cost` (real kicks by -velocity; Case 2
 penalised by the time of the first dphi1/dt > 0; failures last), the same for every method.
 """
 from __future__ import annotations
@@ -33,10 +33,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .budget import scale_to_budget, torque_consumption
-from .de import CASES, FAILURE_COST, kick_cost, optimize
-from .design import OptimizerSettings
-from .errors import OptimizerSettingsError
+from kick_ros.core.plan_budget import scale_to_budget, torque_consumption
+from kick_ros.core.de import optimize
+from kick_ros.core.kick_objective import CASES, FAILURE_COST, kick_cost
+from kick_ros.core.design import OptimizerSettings
+from kick_ros.core.errors import OptimizerSettingsError
 
 __all__ = ["METHODS", "MethodResult", "BudgetExhausted", "BudgetedKickObjective", "run_method"]
 
