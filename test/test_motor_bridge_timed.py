@@ -212,7 +212,7 @@ def test_a_timed_plan_is_applied_period_by_period_at_its_time(stand):
     assert ks[0] < -100 and periods[0][1] == (0.0, 0.0, 0.0)
     ks, periods = ks[1:], periods[1:]
     assert max(abs(x - round(x)) for x in ks) < 1e-6
-    assert ks[-1] >= round(TIMES[-1] / PERIOD_S)
+    assert round(ks[-1]) >= round(TIMES[-1] / PERIOD_S)
     for x, (_, tau) in zip(ks, periods):
         assert tau == pytest.approx(planned(round(x)), abs=1e-9), f"period {round(x)}"
     # a loaded machine may skip periods (overruns), but each level was applied

@@ -116,7 +116,11 @@ def _play(ctx: Context, bag: str, wanted: list[str], **params: Any) -> PlaybackN
     pb = PlaybackNode(context=ctx, parameter_overrides=[
         Parameter("bag", value=bag), Parameter("start_delay_s", value=60.0),
         *[Parameter(k, value=v) for k, v in params.items()]])
-    wait_for(lambda: pb.subscriptions_matched(wanted), "subscribers of the playback")
+    # every subscriber in the graph matched by the playback's writers (a volatile writer
+    # sends nothing to a reader it has not matched: the monitor then missed the first states)
+    wait_for(lambda: pb.subscriptions_matched(wanted) and all(
+        pb._pubs[t].get_subscription_count() >= pb.count_subscribers(t) for t in wanted),
+        "every subscriber of the playback matched")
     time.sleep(0.3)  # the other direction of discovery
     return pb
 
