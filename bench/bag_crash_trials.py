@@ -136,7 +136,14 @@ def trial_kick_run(h: Harness, rng: random.Random, work: Path, i: int,
     proc = _kick_run(out, work / f"run_{i}.log")
     try:
         start = wait_kick_start(h, t_start, timeout=120.0)
-        time.sleep(rng.uniform(0.0, kick_s))
+        # the probes count from the instant the probe writer has matched the run's readers
+        # (discovery can take longer than the kick's start; seen: 0.55 s in the suite)
+        kill_at = time.monotonic() + rng.uniform(0.0, kick_s)
+        t_matched = time.monotonic() if h.probes_reach_everyone() else None
+        while time.monotonic() < kill_at:
+            if t_matched is None and h.probes_reach_everyone():
+                t_matched = time.monotonic()
+            time.sleep(0.001)
         t_kill = time.monotonic()
         exited = proc.poll() is not None
         proc.send_signal(signal.SIGKILL)
@@ -146,10 +153,13 @@ def trial_kick_run(h: Harness, rng: random.Random, work: Path, i: int,
     finally:
         proc.wait()
     r = {"kind": "kick_run", "kill_after_start_ms": 1e3 * (t_kill - start.t_rx),
-         "kill_after_kick_ended": exited or _first_zero_after(h, start.t_rx) is not None}
-    # every message of the run's own publishers (all matched before the recorder started)
-    r.update(_check(h, out / out.name, t_up=start.t_rx, t_kill=t_kill, t_start=t_start,
-                    matched=lambda topic, data: True))
+         "kill_after_kick_ended": exited or _first_zero_after(h, start.t_rx) is not None,
+         "probes_matched_after_start_ms": None if t_matched is None
+         else 1e3 * max(0.0, t_matched - start.t_rx)}
+    # every message of the run's own publishers (all matched before the recorder started),
+    # and the probes sent after their writer matched the run's readers
+    r.update(_check(h, out / out.name, t_up=max(start.t_rx, t_matched or t_kill),
+                    t_kill=t_kill, t_start=t_start, matched=lambda topic, data: True))
     return r
 
 

@@ -66,9 +66,16 @@ class Harness:
         self._probe_pub = n.create_publisher(DiagnosticArray, "/diagnostics",
                                              deep(DurabilityPolicy.VOLATILE))
         self._probe_seq = 0
+        self._probe_node = n
         self._DiagnosticArray = DiagnosticArray
         n.create_timer(PROBE_PERIOD_S, self._probe)
         self.spinner = Spinner(self.ctx, n)
+
+    def probes_reach_everyone(self) -> bool:
+        """Whether the probe writer has matched every /diagnostics reader in the graph (a
+        volatile writer sends nothing to a reader it has not matched yet)."""
+        return self._probe_pub.get_subscription_count() >= \
+            self._probe_node.count_subscribers("/diagnostics")
 
     def _probe(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
