@@ -46,9 +46,10 @@ from typing import Any, Callable, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(1, str(Path(__file__).resolve().parents[1] / "test"))  # bag_kill_trial
-from bag_forensics import compare_bag, probe_seqs  # noqa: E402
-from crash_harness import (DEFAULT_PLAN, SIM_PARAMS, WRITER_BOUND_S, Harness, Void,  # noqa: E402
-                           optimizer_params, wait_kick_start)
+from bag_forensics import compare_bag, is_probe, probe_seqs  # noqa: E402
+from crash_harness import (DEFAULT_PLAN, SIM_PARAMS, WRITER_BOUND_S,  # noqa: E402
+                           Harness, Void, optimizer_params,
+                           wait_kick_start)
 from live_harness import BIN, NodeProcess, isolate, wait_for  # noqa: E402
 
 KINDS = ("kick_run", "recorder")
@@ -71,7 +72,8 @@ def _first_zero_after(h: Harness, t: float) -> float | None:
 
 
 def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
-           matched: Callable[[str, bytes | None], bool] | None) -> dict[str, Any]:
+           matched: Callable[[str, bytes | None], bool] | None,
+           probes_up: float | None = None) -> dict[str, Any]:
     """Read ``bag`` as it is, compare it with the watcher, recover it; the trial's record."""
     from kick_ros.bag import recover_bag
     from bag_kill_trial import read_as_is  # test/
@@ -85,7 +87,8 @@ def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
         kept = set(probe_seqs(msgs))
         with h.lock:
             t_end = max((t for t, q in h.probes if q in kept), default=t_up)
-    cmp = compare_bag(h, msgs, t_up=t_up, t_kill=t_end, t_start=t_start, matched=matched)
+    cmp = compare_bag(h, msgs, t_up=t_up, t_kill=t_end, t_start=t_start, matched=matched,
+                      probes_up=probes_up)
     problems += cmp.problems
     report = recover_bag(bag)
     after = read_as_is(bag)
@@ -132,16 +135,21 @@ def kick_duration(h: Harness, work: Path) -> float:
 def trial_kick_run(h: Harness, rng: random.Random, work: Path, i: int,
                    kick_s: float) -> dict[str, Any]:
     out = work / f"run_{i}"
+    for log in (out, work / f"run_{i}.log"):   # a void attempt's, kept beside
+        if log.exists():
+            log.rename(next(p for k in range(1, 100)
+                            if not (p := log.with_name(f"{log.name}.void{k}")).exists()))
+    before = h.diagnostics_readers()
     t_start = time.monotonic()
     proc = _kick_run(out, work / f"run_{i}.log")
     try:
         start = wait_kick_start(h, t_start, timeout=120.0)
-        # the probes count from the instant the probe writer has matched the run's readers
+        # the probes count from the instant the probe writer has matched the run's recorder
         # (discovery can take longer than the kick's start; seen: 0.55 s in the suite)
         kill_at = time.monotonic() + rng.uniform(0.0, kick_s)
-        t_matched = time.monotonic() if h.probes_reach_everyone() else None
+        t_matched = time.monotonic() if h.probes_reach_new_reader(before) else None
         while time.monotonic() < kill_at:
-            if t_matched is None and h.probes_reach_everyone():
+            if t_matched is None and h.probes_reach_new_reader(before):
                 t_matched = time.monotonic()
             time.sleep(0.001)
         t_kill = time.monotonic()
@@ -156,11 +164,34 @@ def trial_kick_run(h: Harness, rng: random.Random, work: Path, i: int,
          "kill_after_kick_ended": exited or _first_zero_after(h, start.t_rx) is not None,
          "probes_matched_after_start_ms": None if t_matched is None
          else 1e3 * max(0.0, t_matched - start.t_rx)}
-    # every message of the run's own publishers (all matched before the recorder started),
-    # and the probes sent after their writer matched the run's readers
-    r.update(_check(h, out / out.name, t_up=max(start.t_rx, t_matched or t_kill),
-                    t_kill=t_kill, t_start=t_start, matched=lambda topic, data: True))
+    # The run's own messages count from the kick's start (its recorder matched its
+    # publishers, all in its process, before). The probes count from the oldest one the bag
+    # holds: a reader matches a remote writer when its own process has discovered it, which
+    # this watcher does not see (its writer's side matched 2-12 ms into the kick, and a
+    # lost discovery packet delays the reader's side until it is sent again: seen, more
+    # than 0.5 s in the suite); a crash loses the newest messages, never the oldest. No
+    # probe in the bag: none is checked (counted in "probes_unmatched").
+    first = _first_probe_in(h, out / out.name)
+    r["probe_reader_lag_ms"] = None if first is None or t_matched is None \
+        else 1e3 * (first - t_matched)
+    r["probes_unmatched"] = first is None
+    r.update(_check(h, out / out.name, t_up=start.t_rx, t_kill=t_kill, t_start=t_start,
+                    probes_up=t_kill if first is None else first,
+                    matched=lambda topic, data: not is_probe(topic, data)))
     return r
+
+
+def _first_probe_in(h: Harness, bag: Path) -> float | None:
+    """When the oldest probe the bag holds was sent (monotonic s), or None."""
+    from bag_kill_trial import read_as_is  # test/
+
+    try:
+        msgs = read_as_is(bag).messages
+    except Exception:                                    # noqa: BLE001 - judged by _check
+        return None
+    kept = set(probe_seqs([(t, d) for t, _, d in msgs if t == "/diagnostics"]))
+    with h.lock:
+        return min((t for t, q in h.probes if q in kept), default=None)
 
 
 # ---------------------------------------------------------------------------- recorder
@@ -243,6 +274,11 @@ def summarize(results: Sequence[dict[str, Any]], kind: str) -> dict[str, Any]:
     if windows:
         out["loss_window_ms"] = {"min": windows[0], "median": windows[len(windows) // 2],
                                  "max": windows[-1]}
+    lags = sorted(r["probe_reader_lag_ms"] for r in rs if r.get("probe_reader_lag_ms") is not None)
+    if kind == "kick_run":
+        out["probes_unmatched"] = sum(r.get("probes_unmatched", False) for r in rs)
+        out["probe_reader_lag_ms"] = None if not lags else {
+            "min": lags[0], "median": lags[len(lags) // 2], "max": lags[-1]}
     oldest = [r["oldest_missing_s"] for r in rs if r.get("oldest_missing_s") is not None]
     out["oldest_missing_s"] = max(oldest, default=None)
     out["missing_messages"] = sum(r.get("missing_messages", 0) for r in rs)

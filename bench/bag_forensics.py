@@ -102,14 +102,23 @@ class BagComparison:
     missing: list
 
 
+def is_probe(topic: str, canonical: bytes | None) -> bool:
+    """Whether a message (its :func:`_canonical` form) is one of the watcher's probes."""
+    return topic == "/diagnostics" and canonical is not None and \
+        b"crash_watcher/probe" in canonical
+
+
 def compare_bag(h: Harness, msgs: Sequence[tuple[str, bytes]], *, t_up: float, t_kill: float,
                 t_start: float, bound_s: float | None = None,
-                matched: Callable[[str, bytes | None], bool] | None = None) -> BagComparison:
-    """The bag's messages ``msgs`` against what this watcher saw: every probe and every
-    contract message (of a publisher for which ``matched`` holds; default
-    :func:`_from_matched_publisher`) seen between ``t_up`` and ``bound_s`` (default
-    :data:`WRITER_BOUND_S`) before ``t_kill`` must be in it, decoded by value."""
+                matched: Callable[[str, bytes | None], bool] | None = None,
+                probes_up: float | None = None) -> BagComparison:
+    """The bag's messages ``msgs`` against what this watcher saw: every probe sent between
+    ``probes_up`` (default ``t_up``) and ``bound_s`` (default :data:`WRITER_BOUND_S`)
+    before ``t_kill``, and every contract message (of a publisher for which ``matched``
+    holds; default :func:`_from_matched_publisher`) seen between ``t_up`` and the bound,
+    must be in it, decoded by value."""
     bound = WRITER_BOUND_S if bound_s is None else bound_s
+    probes_up = t_up if probes_up is None else probes_up
     matched = _from_matched_publisher if matched is None else matched
     problems: list[str] = []
     canon: dict[tuple[str, bytes], bytes | None] = {}
@@ -127,9 +136,9 @@ def compare_bag(h: Harness, msgs: Sequence[tuple[str, bytes]], *, t_up: float, t
     with h.lock:
         probes = list(h.probes)
     in_bag_seqs = Counter(probe_seqs(msgs))
-    checked = [(t, q) for t, q in probes if t_up <= t < t_kill - bound]
+    checked = [(t, q) for t, q in probes if probes_up <= t < t_kill - bound]
     missing_probes = [t for t, q in checked if in_bag_seqs[q] == 0]
-    newest_ok = max((t for t, q in probes if in_bag_seqs[q] > 0), default=t_up)
+    newest_ok = max((t for t, q in probes if in_bag_seqs[q] > 0), default=probes_up)
     if missing_probes:
         problems.append(f"{len(missing_probes)} of {len(checked)} probe messages older than "
                         f"{bound:g} s missing (oldest {t_kill - min(missing_probes):.3f}"

@@ -71,11 +71,18 @@ class Harness:
         n.create_timer(PROBE_PERIOD_S, self._probe)
         self.spinner = Spinner(self.ctx, n)
 
-    def probes_reach_everyone(self) -> bool:
-        """Whether the probe writer has matched every /diagnostics reader in the graph (a
-        volatile writer sends nothing to a reader it has not matched yet)."""
-        return self._probe_pub.get_subscription_count() >= \
-            self._probe_node.count_subscribers("/diagnostics")
+    def diagnostics_readers(self) -> set[bytes]:
+        """The endpoint GIDs of every /diagnostics reader in this watcher's graph."""
+        return {bytes(info.endpoint_gid)
+                for info in self._probe_node.get_subscriptions_info_by_topic("/diagnostics")}
+
+    def probes_reach_new_reader(self, before: set[bytes]) -> bool:
+        """Whether the graph holds a /diagnostics reader not in ``before`` (the GIDs seen
+        before a new process started) and the probe writer has matched every reader in it.
+        A volatile writer sends nothing to a reader it has not matched; and before the new
+        process's reader is discovered at all, "matched every reader" holds vacuously."""
+        now = self.diagnostics_readers()
+        return bool(now - before) and self._probe_pub.get_subscription_count() >= len(now)
 
     def _probe(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue

@@ -35,10 +35,16 @@ def test_killed_bags_open_as_they_are_and_keep_what_is_older_than_the_bound(tria
         s = out[kind]
         assert s["trials"] == 2
         assert s["opened_as_is"] == s["in_log_order"] == s["yaml_consistent"] == 2, s
-        assert s["losses"] == 0, s["problems"]
+        assert s["losses"] == 0, (kind, s["problems"], [
+            {k: v for k, v in r.items() if k not in ("recover_changes", "in_bag_not_seen_by_watcher")}
+            for r in out["trials"] if r["kind"] == kind])
     # the comparison had something to compare, and recovery only completed the summaries
+    # (and metadata.yaml's counts, which may lag the file by the last flush: consistent
+    # means it counts no more than the file holds)
     assert out["recorder"]["checked_probes"] > 0 and out["recorder"]["checked_messages"] > 0
+    assert out["kick_run"]["checked_messages"] > 0
     for r in out["trials"]:
         assert r["recover_status"] == "complete" or all(
-            c.split(":")[0] in ("summary", "cut", "salvaged", "message indexes")
-            for c in r["recover_changes"]), r["recover_changes"]
+            c.split(":")[0] in ("summary", "cut", "salvaged", "message indexes",
+                                "metadata.yaml") for c in r["recover_changes"]), \
+            r["recover_changes"]
