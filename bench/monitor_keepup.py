@@ -27,7 +27,11 @@ Printed (and written to ``--out``):
 scheduler hiccup of this client does not end the measurement: the monitor's largest gap
 (``watchdog_max_gap_ms``) says whether the 10 ms of config/monitor.yaml would have held.
 ``--gc automatic`` starts the monitor without its garbage-collection policy (the
-comparison baseline). ``--rt-priority P`` runs the monitor under ``chrt -f P`` (a core of
+comparison baseline). ``--thread-priority P`` is the monitor's ``thread_priority`` (its
+request intake thread under SCHED_FIFO P, default 50 as the node's; 0: normal scheduling,
+the baseline); ``--sender-priority P`` gives this client's sender thread SCHED_FIFO P so
+that the stream stays a steady 1 kHz on a loaded machine (0: normal).
+``--rt-priority P`` runs the whole monitor under ``chrt -f P`` (a core of
 its own, as on the leg); run the bench itself under ``chrt -f`` too to keep the client's
 sender punctual on a loaded machine (the busy loop stays at normal priority).
 """
@@ -182,9 +186,12 @@ class Client:
                 raise RuntimeError(f"arm refused: {response.message}")
         raise RuntimeError("arm refused: no plan or joint state reached the monitor")
 
-    def stream(self, n: int, rate_hz: float, progress: bool) -> dict[str, float]:
-        """Publish requests 1..n at ``rate_hz`` on absolute deadlines (this thread); the
-        sender's own lateness, s."""
+    def stream(self, n: int, rate_hz: float, progress: bool,
+               priority: int = 0) -> dict[str, float]:
+        """Publish requests 1..n at ``rate_hz`` on absolute deadlines (this thread, under
+        SCHED_FIFO ``priority`` if > 0); the sender's own lateness, s."""
+        if priority > 0:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         period = 1.0 / rate_hz
         late_max = 0.0
         t0 = time.monotonic() + 0.01
@@ -219,7 +226,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     isolate(args.domain)
     load_before = uptime()
     params = {"budget_clock": "steady", "watchdog_timeout_s": args.watchdog_s,
-              "arm_timeout_s": 10.0}
+              "arm_timeout_s": 10.0, "thread_priority": args.thread_priority}
     if args.check_period_s is not None:
         params["check_period_s"] = args.check_period_s
     log = Path(tempfile.gettempdir()) / f"monitor_keepup_{os.getpid()}.log"
@@ -254,7 +261,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(f"monitor armed; sending {args.requests} requests at {args.rate_hz:g} Hz"
               f"{' beside a busy loop' if busy else ''}", flush=True)
         cpu0 = cpu_seconds(monitor.pid)
-        sender = client.stream(args.requests, args.rate_hz, progress=not args.quiet)
+        result: dict[str, Any] = {}
+        # a thread of its own: a SCHED_FIFO sender must not leave this main thread RT
+        t = threading.Thread(target=lambda: result.update(client.stream(
+            args.requests, args.rate_hz, progress=not args.quiet,
+            priority=args.sender_priority)), name="sender")
+        t.start()
+        t.join()
+        if not result:
+            raise RuntimeError("the sender thread failed")
+        sender = result
         monitor_cpu = cpu_seconds(monitor.pid) - cpu0
         after = client.fresh_diag(0.5)
         client.call("disarm")
@@ -280,6 +296,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "forwarded_seen_here": len(delays),
         "requests_seen_here": len(client.request_src),
         "forward_delay_ms": percentiles(delays),
+        # per second of requests (1,000 at 1 kHz): where a backlog forms and whether it drains
+        "forward_delay_ms_per_window": _per_window(client, int(args.rate_hz)),
         "monitor_stages_p99_ms": {s: num(f"request_{s}_p99_ms")
                                   for s in ("transport", "wake", "handle")},
         "monitor_stages_max_ms": {s: num(f"request_{s}_max_ms")
@@ -290,10 +308,24 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                "pause_max_ms": num("gc_pause_max_ms"), "pause_total_ms": num("gc_pause_total_ms")},
         "monitor_state": after.get("state"), "fault": after.get("fault_reason", ""),
         "busy_loop": bool(args.busy), "rate_hz": args.rate_hz, "rt_priority": args.rt_priority,
+        "thread_priority": args.thread_priority, "sender_priority": args.sender_priority,
         "watchdog_timeout_s": args.watchdog_s, "check_period_s": args.check_period_s,
         **sender,
         "load_before": load_before, "load_after": uptime(),
     }
+
+
+def _per_window(client: Client, size: int) -> list[dict[str, Any]]:
+    """Forward delay p50 / max (ms) and requests not forwarded, per ``size`` requests."""
+    out = []
+    n = max(client.request_src, default=0)
+    for start in range(1, n + 1, max(1, size)):
+        ks = range(start, min(n + 1, start + size))
+        d = sorted((client.command_src[k] - client.request_src[k]) * 1e-6 for k in ks
+                   if k in client.request_src and k in client.command_src)
+        out.append({"first": start, "p50": d[len(d) // 2] if d else None,
+                    "max": d[-1] if d else None, "missing": len(ks) - len(d)})
+    return out
 
 
 def print_summary(r: dict[str, Any]) -> None:
@@ -306,11 +338,16 @@ def print_summary(r: dict[str, Any]) -> None:
           f"{r['forwarded_seen_here']}")
     print(f"forward delay p50 {f(d['p50'])} ms, p99 {f(d['p99'])} ms, max {f(d['max'])} ms"
           f"{' (busy loop beside it)' if r['busy_loop'] else ''}")
+    w = r["forward_delay_ms_per_window"]
+    print("forward delay per second of requests, p50/max ms (missing): " + " ".join(
+        f"{f(x['p50'])}/{f(x['max'])}" + (f"({x['missing']})" if x["missing"] else "")
+        for x in w[:40]) + (" ..." if len(w) > 40 else ""))
     st, mx = r["monitor_stages_p99_ms"], r["monitor_stages_max_ms"]
     print("monitor stages p99 / max (ms): " + ", ".join(
         f"{s} {f(st[s])} / {f(mx[s])}" for s in st))
     g = r["gc"]
-    print(f"monitor CPU: {100 * r['monitor_cpu_share']:.0f} % of one core while streaming")
+    print(f"monitor CPU: {100 * r['monitor_cpu_share']:.0f} % of one core while streaming; intake "
+          f"thread SCHED_FIFO {r['thread_priority']}, sender {r['sender_priority'] or 'normal'}")
     print(f"monitor largest gap between valid requests {f(r['monitor_max_gap_ms'])} ms; "
           f"sender late by up to {r['sender_late_max_ms']:.3f} ms")
     print(f"gc ({g['policy']}): {g['collections']} collections during the run, longest "
@@ -332,6 +369,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--check-period-s", type=float, default=None,
                     help="the monitor's check_period_s (default: its own, 1 ms): how much of "
                          "the delay is its 1 kHz check timer's")
+    ap.add_argument("--thread-priority", type=int, default=50,
+                    help="the monitor's thread_priority (SCHED_FIFO of its intake; 0: normal)")
+    ap.add_argument("--sender-priority", type=int, default=0,
+                    help="SCHED_FIFO priority of this client's sender thread (0: normal)")
     ap.add_argument("--rt-priority", type=int, default=0,
                     help="run the monitor under chrt -f at this priority (0: normal)")
     ap.add_argument("--domain", type=int, default=5, help="ROS_DOMAIN_ID")

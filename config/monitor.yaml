@@ -17,4 +17,5 @@ monitor:
     hold_time_scale: 1.0                 # budget-clock s per steady s at most (the sim's real-time factor); 0 = lockstep
     feedback_timeout_s: 0.5              # timed plan: longest gap between joint states (steady clock)
     heartbeat_period_s: 0.005            # /kick/monitor_heartbeat while armed (steady clock)
+    thread_priority: 50                  # SCHED_FIFO priority of the request intake thread; 0 = normal
     use_sim_time: false                  # true in simulation (sim_node publishes /clock)

@@ -39,8 +39,10 @@ class Qos:
 QOS_LATCHED = Qos(depth=1, transient_local=True)
 #: Torque requests and commands, the timed plan, the heartbeat: reliable, volatile, depth 10.
 QOS_COMMAND = Qos(depth=10)
-#: Joint states, wrenches, ``/clock``, markers at 1 kHz: reliable, volatile, depth 100.
-QOS_STATE = Qos(depth=100)
+#: Joint states, wrenches, ``/clock``, markers at 1 kHz: reliable, volatile, depth 1000 (a
+#: reliable writer keeps the last 1000 for readers that have not acknowledged them: a
+#: subscriber stalled for up to 1 s at 1 kHz, or a UDP datagram lost, is repaired from it).
+QOS_STATE = Qos(depth=1000)
 #: ``/diagnostics``: reliable, volatile, depth 10.
 QOS_DIAGNOSTICS = Qos(depth=10)
 

@@ -50,3 +50,31 @@ def test_foxglove_layout_plots_only_recorded_topics():
     leg = panels["3D!leg"]
     assert "/sim_node/markers" in leg["topics"]
     assert leg["layers"]["urdf"]["topic"] == "/robot_description"
+
+
+def test_budget_publisher_writes_at_most_every_period_and_at_each_state_change():
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from kick_ros.nodes.budget_topic import BudgetPublisher
+
+    sent: list[bytes] = []
+
+    class Node:
+        def create_publisher(self, *args):
+            return type("Pub", (), {"publish": staticmethod(sent.append)})()
+
+    now = [100.0]
+    pub = BudgetPublisher(Node(), period_s=0.0095, clock=lambda: now[0])
+    logic = MonitorLogic(MonitorLimits(), steady_clock=lambda: 0.0)
+    published = []
+    for k in range(30):                       # 1 kHz for 30 ms in one state: every 10th
+        now[0] = 100.0 + k * 1e-3
+        published.append(pub.publish(logic))
+    assert [k for k, p in enumerate(published) if p] == [0, 10, 20]
+    logic.estop()                             # a state change goes out at once
+    assert pub.publish(logic)
+    msg = deserialize_message(sent[-1], Float64MultiArray)
+    assert msg.layout.dim[0].label.split(",") == list(FIELDS)
+    assert list(msg.data) == list(budget_msg(logic).data) and msg.data[3] == 2.0
+    assert not pub.publish(logic)

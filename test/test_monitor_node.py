@@ -37,6 +37,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from kick_ros.nodes import f64_cdr  # noqa: E402
 from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS,  # noqa: E402
                                    autostart, status_values)
 from kick_ros.contract import MONITOR_STATUS as DIAGNOSTIC_NAME  # noqa: E402
@@ -315,7 +316,7 @@ def test_stale_commands_cut_never_before_the_watchdog_timeout(rig_factory):
         return readings[0]
 
     def noting_publish(msg):
-        published.append((readings[0], tuple(msg.data)))
+        published.append((readings[0], f64_cdr.decode(msg)[2]))   # the monitor writes bytes
         real_publish(msg)
 
     logic._steady = noting_steady

@@ -254,3 +254,52 @@ def test_intake_takes_the_clock_first_so_a_request_sees_the_sim_time_before_it()
         for node in (sim, owner):
             node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize("refused", [False, True])
+def test_intake_thread_takes_its_fifo_priority_or_says_why_not(monkeypatch, refused):
+    import os
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from kick_ros.nodes.common import COMMAND_QOS
+    from kick_ros.nodes.request_intake import Intake, with_depth
+
+    calls = []
+
+    def setscheduler(pid, policy, param):
+        calls.append((pid, policy, param.sched_priority, threading.current_thread().name))
+        if refused:
+            raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", setscheduler)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    owner = Node("prio_owner", context=ctx)
+    try:
+        intake = Intake(owner, Float64MultiArray, "/kick/torque_request",
+                        with_depth(COMMAND_QOS), lambda msg, info: None,
+                        lock=threading.Lock(), priority=42)
+        try:
+            # asked for by the intake thread itself (pid 0: the calling thread), before it
+            # takes anything
+            assert calls == [(0, os.SCHED_FIFO, 42, "intake/kick/torque_request")]
+            if refused:
+                assert "SCHED_FIFO priority 42 refused (Operation not permitted)" in \
+                    intake.priority_error
+                assert intake.values()["intake_priority"] == 0
+            else:
+                assert intake.priority_error is None
+                assert intake.values()["intake_priority"] == 42
+        finally:
+            intake.close()
+        calls.clear()
+        Intake(owner, Float64MultiArray, "/kick/torque_request", with_depth(COMMAND_QOS),
+               lambda msg, info: None, lock=threading.Lock()).close()
+        assert calls == []                        # priority 0: normal scheduling, no call
+    finally:
+        owner.destroy_node()
+        rclpy.try_shutdown(context=ctx)

@@ -61,7 +61,7 @@ def qos_profile(qos: contract.Qos | contract.Topic, *, depth: int | None = None)
 LATCHED_QOS = qos_profile(contract.QOS_LATCHED)
 #: ``/kick/torque_request``, ``/effort_controller/commands``: reliable, volatile, depth 10.
 COMMAND_QOS = qos_profile(contract.QOS_COMMAND)
-#: ``/joint_states``, ``/toe_force/wrench``, ``/clock`` at 1 kHz: reliable, volatile, depth 100.
+#: ``/joint_states``, ``/toe_force/wrench``, ``/clock`` at 1 kHz: reliable, volatile, depth 1000.
 STATE_QOS = qos_profile(contract.QOS_STATE)
 #: ``/diagnostics``: reliable, volatile, depth 10.
 DIAGNOSTICS_QOS = qos_profile(contract.QOS_DIAGNOSTICS)

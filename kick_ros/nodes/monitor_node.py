@@ -33,6 +33,7 @@ Parameters: :data:`PARAMS` (config/monitor.yaml).
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from dataclasses import fields
@@ -57,6 +58,8 @@ from . import gc_policy
 from .common import (ParamSpec, ReleasingLifecycleNode, ThrottledLog, declare_parameters,
                      diagnostic_array, diagnostic_status, qos_profile, read_parameters,
                      run_node, steady_clock)
+from . import f64_cdr
+from .budget_topic import BudgetPublisher
 from .messages import duration_s, held_trajectory_msg
 from .request_intake import Intake, serialized, with_depth
 
@@ -64,6 +67,8 @@ __all__ = ["MonitorNode", "PARAMS", "Recorder", "main"]
 
 #: Period of the steady-clock check during a timed plan, s (feedback and applied budget).
 TIMED_CHECK_PERIOD_S = 0.01
+#: The monitor process's GIL switch interval, s (``sys.setswitchinterval``).
+GIL_SWITCH_INTERVAL_S = 0.0005
 
 #: The monitor's parameters (all read-only: a safety limit changes only with a restart).
 PARAMS: tuple[ParamSpec, ...] = (
@@ -106,6 +111,11 @@ PARAMS: tuple[ParamSpec, ...] = (
               "stale feedback)", "s", (1e-3, 60.0)),
     ParamSpec("heartbeat_period_s", 0.005, "steady-clock period of /kick/monitor_heartbeat "
               "while a timed plan is armed (keep it well below the actuators' timeout)", "s", (1e-4, 1.0)),
+    ParamSpec("thread_priority", 50, "SCHED_FIFO priority (1-99) of the thread that takes "
+              f"{TORQUE_REQUEST.name} and runs the 1 kHz check, as ros2_control's "
+              "controller_manager gives its update loop; 0 = normal scheduling. Needs "
+              "CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf); refused: one "
+              "warning, normal scheduling", "", (0, 99)),
     ParamSpec("execute_lead_s", 0.0, "a timed plan approved by ~/execute starts this long "
               "after the call on the node clock, so that it reaches actuators on the wall "
               "clock before its start (they skip what has passed when it arrives); 0 = at the "
@@ -150,6 +160,7 @@ class MonitorNode(ReleasingLifecycleNode):
         self._entities: list[Any] = []
         self._timers: list[Any] = []
         self._cmd_pub: Any = None
+        self._budget_pub: BudgetPublisher | None = None
         self._diag_pub: Any = None
         self._check_timer: Any = None
         self._budget_timer: Any = None
@@ -185,6 +196,7 @@ class MonitorNode(ReleasingLifecycleNode):
                                                         qos_profile(EFFORT_COMMANDS))
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name,
                                                qos_profile(DIAGNOSTICS))
+        self._budget_pub = BudgetPublisher(self)
         self._timed_pub = self.create_lifecycle_publisher(JointTrajectory, TIMED_TRAJECTORY.name,
                                                           qos_profile(TIMED_TRAJECTORY))
         self._beat_pub = self.create_lifecycle_publisher(Header, MONITOR_HEARTBEAT.name,
@@ -212,7 +224,11 @@ class MonitorNode(ReleasingLifecycleNode):
         self._intake = Intake(self, Float64MultiArray, TORQUE_REQUEST.name,
                               with_depth(qos_profile(TORQUE_REQUEST)),
                               self._take_request, lock=self._intake_lock,
-                              clock_topic=CLOCK.name if sim_time else None)
+                              clock_topic=CLOCK.name if sim_time else None, raw=True,
+                              priority=int(values["thread_priority"]))
+        if self._intake.priority_error:
+            self.get_logger().warning(f"{TORQUE_REQUEST.name} intake: "
+                                      f"{self._intake.priority_error}")
         self.get_logger().info(
             f"configured: budget {limits.budget:.6g} N^2 m^2 s (alpha {limits.alpha_n2m2s:g}, "
             f"tolerance {limits.budget_tolerance:g}), limits {list(limits.torque_limit_nm)} N m, "
@@ -317,7 +333,10 @@ class MonitorNode(ReleasingLifecycleNode):
         for pub in (self._timed_pub, self._beat_pub):
             if pub is not None:
                 self.destroy_lifecycle_publisher(pub)
+        if self._budget_pub is not None:
+            self.destroy_publisher(self._budget_pub.pub)
         self._cmd_pub = self._diag_pub = self._timed_pub = self._beat_pub = None
+        self._budget_pub = None
         self.logic = None
 
     @serialized
@@ -391,14 +410,14 @@ class MonitorNode(ReleasingLifecycleNode):
             self._report(action, PLAN.name, "arm will be refused")
         self.publish_diagnostics()
 
-    def _on_request(self, msg: Float64MultiArray) -> None:
+    def _on_request(self, data: Sequence[float], dims: Sequence[tuple[str, int, int]],
+                    data_offset: int, malformed: str | None = None) -> None:
         assert self.logic is not None
         if not self._active:
             self._report(self.logic.reject(Reason.INACTIVE, "activate the node first",
                                            command=True), TORQUE_REQUEST.name)
             return
-        dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
-        action = self.logic.on_command(msg.data, dims, msg.layout.data_offset)
+        action = self.logic.on_command(data, dims, data_offset, malformed=malformed)
         if action.ok and self._check_timer is not None:
             # Restart the check from this command: a check then falls on the watchdog
             # deadline (tick_period_s divides the timeout), and checks stay one period apart.
@@ -419,10 +438,15 @@ class MonitorNode(ReleasingLifecycleNode):
             self._report(action, TRAJECTORY_REQUEST.name, "execute will be refused")
         self.publish_diagnostics()
 
-    def _take_request(self, msg: Float64MultiArray, info: dict) -> None:
-        """A request, on the intake's thread (under the lock). The executor sees a timer
-        moved earlier from here (the budget check) only when it next waits: wake it."""
-        self._on_request(msg)
+    def _take_request(self, data: bytes, info: dict) -> None:
+        """A request's CDR bytes, on the intake's thread (under the lock). The executor sees
+        a timer moved earlier from here (the budget check) only when it next waits: wake it."""
+        try:
+            dims, data_offset, values = f64_cdr.decode(data)
+        except f64_cdr.CdrError as exc:
+            self._on_request((), (), 0, malformed=str(exc))
+        else:
+            self._on_request(values, dims, data_offset)
         if self._budget_timer is not None and not _parked(self._budget_timer):
             self._wake_executor()
 
@@ -585,11 +609,9 @@ class MonitorNode(ReleasingLifecycleNode):
 
     def _publish_command(self, tau: Sequence[float]) -> None:
         if self._cmd_pub is not None and self._active and self.context.ok():
-            self._cmd_pub.publish(Float64MultiArray(data=[float(v) for v in tau]))
-            # /monitor/budget: budget and state as plottable numbers, with every command
-            from .budget_topic import BudgetPublisher
-            self._budget_pub = getattr(self, "_budget_pub", None) or BudgetPublisher(self)
-            self._budget_pub.publish(self.logic)
+            self._cmd_pub.publish(f64_cdr.encode([float(v) for v in tau]))
+            if self._budget_pub is not None:
+                self._budget_pub.publish(self.logic)
 
     @serialized
     def publish_diagnostics(self) -> None:
@@ -665,6 +687,9 @@ def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run kick_ros monitor [--ros-args ...]``: see :func:`common.run_node`; garbage
     collection runs only between requests (:mod:`kick_ros.nodes.gc_policy`)."""
     gc_policy.take_over()
+    # the intake thread waits for the GIL while the executor runs Python: at most 0.5 ms,
+    # not Python's default 5 ms
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     return run_node(MonitorNode, args, warn_shared_memory=True)
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import threading
 import time
 from typing import Any, Callable, TypeVar
@@ -125,11 +126,18 @@ class Intake:
         lock: shared with the owner's executor callbacks.
         clock_topic: also take this ``rosgraph_msgs/Clock`` topic, before each message
             (:attr:`clock_ns`); None: no clock.
+        raw: hand ``handler`` the message's CDR bytes instead of a message object (a
+            generated message costs tens of microseconds to fill from the wire here).
+        priority: SCHED_FIFO priority (1-99) the thread asks for itself, as ros2_control's
+            controller_manager does for its update loop; 0: normal scheduling. Refused
+            (no CAP_SYS_NICE or rtprio limit): :attr:`priority_error` says why, and the
+            thread runs at normal priority.
     """
 
     def __init__(self, owner: Node, msg_type: type, topic: str, qos: QoSProfile,
                  handler: Callable[[Any, dict], None], *, lock: Any,
-                 clock_topic: str | None = None) -> None:
+                 clock_topic: str | None = None, raw: bool = False,
+                 priority: int = 0) -> None:
         self.topic = topic
         self.gaps = SequenceGaps()
         self.taken = 0
@@ -143,15 +151,22 @@ class Intake:
         self._lock = lock
         self._stop = threading.Event()
         self._node = private_node(owner, "intake")
-        self._sub = self._node.create_subscription(msg_type, topic, never_called, qos)
+        self._raw = bool(raw)
+        self._sub = self._node.create_subscription(msg_type, topic, never_called, qos,
+                                                   raw=self._raw)
         self._wake = self._node.create_guard_condition(never_called)
         #: Sim time of the latest ``clock_topic`` message taken, ns (None: none yet).
         self.clock_ns: int | None = None
         self._clock_sub = None if clock_topic is None else self._node.create_subscription(
             Clock, clock_topic, never_called, _CLOCK_QOS, raw=True)
         self._timers: list[IntakeTimer] = []
+        self.priority = int(priority)
+        #: Why the thread could not take SCHED_FIFO ``priority`` (None: it did, or none asked).
+        self.priority_error: str | None = None
+        self._started = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"intake{topic}", daemon=True)
         self._thread.start()
+        self._started.wait(5.0)
 
     def timer(self, period_s: float, callback: Callable[[], None]) -> IntakeTimer:
         """A periodic ``callback`` on this thread, under ``lock`` (cancelled until reset)."""
@@ -174,6 +189,7 @@ class Intake:
     def values(self) -> dict[str, Any]:
         """Diagnostic values (``requests_taken``, ``requests_lost``, ...)."""
         out: dict[str, Any] = {"requests_taken": self.taken,
+                               "intake_priority": 0 if self.priority_error else self.priority,
                                "requests_lost": self.gaps.lost,
                                "requests_lost_gaps": self.gaps.gaps,
                                "request_publishers": self.gaps.streams}
@@ -184,7 +200,18 @@ class Intake:
             out[f"request_{stage}_max_ms"] = hist.max_s * 1e3
         return out
 
+    def _take_priority(self) -> None:
+        if self.priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+            except (OSError, AttributeError) as exc:
+                self.priority_error = (f"SCHED_FIFO priority {self.priority} refused "
+                                       f"({getattr(exc, 'strerror', None) or exc}); normal "
+                                       "scheduling")
+        self._started.set()
+
     def _run(self) -> None:
+        self._take_priority()
         context = self._node.context
         subs = [self._sub] + ([] if self._clock_sub is None else [self._clock_sub])
         wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context.handle)
@@ -233,7 +260,7 @@ class Intake:
     def _drain(self) -> None:
         while True:
             self._drain_clock()
-            got = take(self._sub, raw=False)
+            got = take(self._sub, raw=self._raw)
             if got is None:
                 break
             taken_ns = time.time_ns()

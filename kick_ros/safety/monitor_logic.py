@@ -25,7 +25,7 @@ from typing import Callable, Sequence
 from ..actuator import HeldProfile, ProfileError
 from ..contract import STATE_JOINTS
 from .budget_integrator import BudgetIntegrator, squared_norm
-from .command import check_torque_request, clamp_command
+from .command import CommandCheck, check_torque_request, clamp_command
 from .faults import LATCHING, FaultRecord, MonitorState, Reason
 from .limits import JOINTS, MonitorLimits
 from .plan_check import PlanCheck, check_plan, posture_error
@@ -208,10 +208,12 @@ class MonitorLogic:
         return Action()
 
     def on_command(self, data: Sequence[float], dims: Sequence[tuple[str, int, int]] = (),
-                   data_offset: int = 0) -> Action:
-        """One torque request ``[tau_ankle, tau_knee, tau_hip]`` (N m)."""
+                   data_offset: int = 0, *, malformed: str | None = None) -> Action:
+        """One torque request ``[tau_ankle, tau_knee, tau_hip]`` (N m); ``malformed``: the
+        request's bytes did not decode, and why (treated as a bad layout)."""
         self.commands_received += 1
-        check = check_torque_request(data, dims, data_offset)
+        check = (check_torque_request(data, dims, data_offset) if malformed is None
+                 else CommandCheck(Reason.BAD_LAYOUT, f"malformed: {malformed}"))
         if self.state is not MonitorState.ARMED:
             reason = check.reason if check.reason is not None else (
                 Reason.FAULT_LATCHED if self.state is MonitorState.FAULT else Reason.NOT_ARMED)
