@@ -303,3 +303,42 @@ def test_intake_thread_takes_its_fifo_priority_or_says_why_not(monkeypatch, refu
     finally:
         owner.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_fast_dds_threads_of_this_process_are_found_and_set(monkeypatch):
+    import os
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    from kick_ros.nodes.fifo_priority import DDS_THREAD_PREFIXES, take_fifo_for_dds_threads
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    node = Node("dds_threads", context=ctx)         # a participant: its threads exist now
+    try:
+        names = {}
+        for tid in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{tid}/comm") as fh:
+                names[int(tid)] = fh.read().strip()
+        dds = {tid for tid, name in names.items() if name.startswith(DDS_THREAD_PREFIXES)}
+        assert dds, names
+        calls = []
+        monkeypatch.setattr(os, "sched_setscheduler",
+                            lambda tid, policy, param: calls.append((tid, policy,
+                                                                     param.sched_priority)))
+        n, refused = take_fifo_for_dds_threads(7)
+        assert refused is None and n == len(calls) >= len(dds)
+        assert {tid for tid, _, _ in calls} >= dds
+        assert all(policy == os.SCHED_FIFO and prio == 7 for _, policy, prio in calls)
+        assert take_fifo_for_dds_threads(0) == (0, None)
+
+        def refuse(*_):
+            raise PermissionError(1, "Operation not permitted")
+        monkeypatch.setattr(os, "sched_setscheduler", refuse)
+        n, refused = take_fifo_for_dds_threads(7)
+        assert n == 0 and "refused (Operation not permitted)" in refused
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

@@ -60,6 +60,7 @@ from .common import (ParamSpec, ReleasingLifecycleNode, ThrottledLog, declare_pa
                      run_node, steady_clock)
 from . import f64_cdr
 from .budget_topic import BudgetPublisher
+from .fifo_priority import take_fifo, take_fifo_for_dds_threads
 from .messages import duration_s, held_trajectory_msg
 from .request_intake import Intake, serialized, with_depth
 
@@ -113,7 +114,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               "while a timed plan is armed (keep it well below the actuators' timeout)", "s", (1e-4, 1.0)),
     ParamSpec("thread_priority", 50, "SCHED_FIFO priority (1-99) of the thread that takes "
               f"{TORQUE_REQUEST.name} and runs the 1 kHz check, as ros2_control's "
-              "controller_manager gives its update loop; 0 = normal scheduling. Needs "
+              "controller_manager gives its update loop (under the monitor executable, the "
+              "executor's and the heartbeat's threads one below: they hold the GIL it needs; "
+              "Fast DDS's reception threads two below); 0 = normal scheduling. Needs "
               "CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf); refused: one "
               "warning, normal scheduling", "", (0, 99)),
     ParamSpec("execute_lead_s", 0.0, "a timed plan approved by ~/execute starts this long "
@@ -308,6 +311,30 @@ class MonitorNode(ReleasingLifecycleNode):
         self._gc.close()
         super().destroy_node()
 
+    def take_thread_priority(self, *, offset: int = 0) -> None:
+        """Put the calling thread under SCHED_FIFO ``thread_priority + offset`` (at least 1;
+        nothing when thread_priority is 0); a refusal is one warning."""
+        if not self.has_parameter("thread_priority"):
+            return                                    # a bad value: configure reports it
+        base = int(self.get_parameter("thread_priority").value)
+        refused = take_fifo(max(1, base + offset)) if base > 0 else None
+        if refused:
+            self.get_logger().warning(f"{threading.current_thread().name}: {refused}")
+
+    def take_dds_thread_priority(self, *, offset: int = 0) -> None:
+        """This process's Fast DDS reception and event threads under SCHED_FIFO
+        ``thread_priority + offset`` (at least 1; nothing when thread_priority is 0)."""
+        if not self.has_parameter("thread_priority"):
+            return
+        base = int(self.get_parameter("thread_priority").value)
+        if base > 0:
+            n, refused = take_fifo_for_dds_threads(max(1, base + offset))
+            if refused:
+                self.get_logger().warning(refused)
+            else:
+                self.get_logger().info(f"{n} Fast DDS threads under SCHED_FIFO "
+                                       f"{max(1, base + offset)}")
+
     def _close_intake(self) -> None:
         if self._intake is not None:
             intake, self._intake = self._intake, None
@@ -351,6 +378,7 @@ class MonitorNode(ReleasingLifecycleNode):
         A streamed kick has its commands for that (and the actuators' command timeout); a
         200 Hz publisher beside it only takes the GIL from the stream (lockstep kick run:
         2.2 s against 2.7 s)."""
+        self.take_thread_priority(offset=-1)
         while not self._beat_stop.wait(self._heartbeat_period):
             logic, pub = self.logic, self._beat_pub
             if logic is None or pub is None or not self.context.ok():
@@ -690,7 +718,16 @@ def main(args: Sequence[str] | None = None) -> int:
     # the intake thread waits for the GIL while the executor runs Python: at most 0.5 ms,
     # not Python's default 5 ms
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-    return run_node(MonitorNode, args, warn_shared_memory=True)
+
+    def build() -> MonitorNode:
+        node = MonitorNode()
+        # The executor's thread (this one) under SCHED_FIFO too, one below the intake: it
+        # holds the GIL the intake needs, and at normal priority a busy machine preempts it
+        # while it does (measured: the intake then waited up to 10 ms for the GIL).
+        node.take_thread_priority(offset=-1)
+        node.take_dds_thread_priority(offset=-2)
+        return node
+    return run_node(build, args, warn_shared_memory=True)
 
 
 if __name__ == "__main__":

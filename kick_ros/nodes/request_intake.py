@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import os
 import threading
 import time
 from typing import Any, Callable, TypeVar
@@ -33,6 +32,7 @@ from rosgraph_msgs.msg import Clock
 
 from ..contract import CLOCK
 from . import gc_policy
+from .fifo_priority import take_fifo
 from .common import qos_profile
 from .latency_histogram import LatencyHistogram
 from .sequence_gaps import SequenceGaps
@@ -201,13 +201,7 @@ class Intake:
         return out
 
     def _take_priority(self) -> None:
-        if self.priority > 0:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
-            except (OSError, AttributeError) as exc:
-                self.priority_error = (f"SCHED_FIFO priority {self.priority} refused "
-                                       f"({getattr(exc, 'strerror', None) or exc}); normal "
-                                       "scheduling")
+        self.priority_error = take_fifo(self.priority)
         self._started.set()
 
     def _run(self) -> None:
