@@ -45,8 +45,11 @@ for topic in ("/effort_controller/commands", "/monitor/budget"):
     n.create_subscription(Float64MultiArray, topic, lambda m: None, COMMAND_QOS)
 ex = SingleThreadedExecutor(context=ctx)
 ex.add_node(n)
-while ctx.ok() and not ros.interrupted:
-    ex.spin_once(timeout_sec=0.1)
+try:
+    while ctx.ok() and not ros.interrupted:
+        ex.spin_once(timeout_sec=0.1)
+except KeyboardInterrupt:
+    pass
 """
 
 
