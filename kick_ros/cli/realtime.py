@@ -55,6 +55,11 @@ NODES = ("monitor", "sim_node", "optimizer")
 #: With ``--hardware emulated``, in start order (the rig once the plan is written, the
 #: bridge once the rig serves).
 HARDWARE_NODES = ("monitor", "optimizer", "emulated_rig", "motor_bridge")
+#: The same with a plan given (``--plan``): the rig starts from that file, and the
+#: optimiser, which arms the monitor at once, only once the recorder has the bridge's
+#: topics (seen: the recorder matched the bridge's writers 1.06 s after the plan started,
+#: and the bag held none of the kick).
+HARDWARE_NODES_PLAN_GIVEN = ("monitor", "emulated_rig", "motor_bridge", "optimizer")
 #: The values of ``--hardware``.
 HARDWARE = ("emulated",)
 #: With hardware, how long after ``/monitor/execute`` the plan starts on the node clock, s:
@@ -76,6 +81,8 @@ STOP_GRACE_S = 2.0
 #: matched with a writer may not yet be matched by it, and a volatile writer sends nothing
 #: to a reader it has not matched (one bag in 20 lacked the kick's first 5 to 101 periods).
 RECEIVE_FIRST = (JOINT_STATES.name, TOE_WRENCH.name, CLOCK.name)
+#: The motor bridge's state topics (no /clock on the wall clock), the same way.
+RECEIVE_FIRST_HARDWARE = (JOINT_STATES.name, TOE_WRENCH.name)
 #: The monitor's output, which it publishes only on change: matched is what can be waited for.
 MATCH_FIRST = (EFFORT_COMMANDS.name,)
 #: Wall time the simulator and the monitor get to come up and match the recorder, s.
@@ -94,11 +101,14 @@ def _executable(name: str) -> str:
     return str(path)
 
 
-def _await_recorder(recorder: Any, executor: Any, children: "_Children") -> None:
-    """Wait until the recorder has the simulator's topics and is matched with the monitor's."""
+def _await_recorder(recorder: Any, executor: Any, children: "_Children", *,
+                    receive_first: tuple[str, ...] = RECEIVE_FIRST,
+                    actuator: str = "sim_node") -> None:
+    """Wait until the recorder has the actuator side's topics (``receive_first``) and is
+    matched with the monitor's."""
     deadline = time.perf_counter() + MATCH_TIMEOUT_S
     while True:
-        missing = [t for t in RECEIVE_FIRST if recorder.counts.get(t, 0) < 1]
+        missing = [t for t in receive_first if recorder.counts.get(t, 0) < 1]
         missing += recorder.unmatched(MATCH_FIRST)
         if not missing:
             return
@@ -109,7 +119,7 @@ def _await_recorder(recorder: Any, executor: Any, children: "_Children") -> None
                            f"({children.log_tail(name)})")
         if time.perf_counter() > deadline:
             raise RunError(f"the recorder received nothing from {', '.join(missing)} within "
-                           f"{MATCH_TIMEOUT_S:g} s of starting sim_node and monitor")
+                           f"{MATCH_TIMEOUT_S:g} s of starting {actuator} and monitor")
         executor.spin_once(timeout_sec=0.02)
 
 
@@ -302,7 +312,9 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
                      "stop_time_s": float(horizon_s), "hold_until_command": True},
         "optimizer": optimizer,
     }
-    nodes = NODES if hardware is None else HARDWARE_NODES
+    nodes = (NODES if hardware is None else
+             HARDWARE_NODES_PLAN_GIVEN if plan_file is not None else HARDWARE_NODES)
+    rig_plan = out / PLAN_FILE if plan_file is None else Path(plan_file).resolve()
     port = 0
     if hardware is not None:
         from ..hardware.canbus import DEFAULT_MULTICAST_GROUP
@@ -331,7 +343,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         from ..hardware.canbus import DEFAULT_MULTICAST_GROUP
 
         commands["emulated_rig"] = [
-            _executable("emulated_rig"), "--plan", str(out / PLAN_FILE), "--port", str(port),
+            _executable("emulated_rig"), "--plan", str(rig_plan), "--port", str(port),
             "--channel", DEFAULT_MULTICAST_GROUP, "--can-latency-ms", f"{can_latency_ms!r}",
             "--summary", str(out / RIG_SUMMARY_FILE), "--horizon", f"{horizon_s + 0.1!r}",
             "--sensor-rate-hz", f"{float(control_rate_hz)!r}"]
@@ -354,7 +366,10 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         for name in nodes:
             if name == "optimizer" and hardware is None:  # the simulator's state recorded
                 _await_recorder(recorder, executor, children)
-            if name == "emulated_rig":  # its posture is the plan's
+            elif name == "optimizer" and plan_file is not None:   # the bridge's, the same
+                _await_recorder(recorder, executor, children,
+                                receive_first=RECEIVE_FIRST_HARDWARE, actuator="motor_bridge")
+            if name == "emulated_rig" and plan_file is None:  # its posture is the plan's
                 children.wait_for_log("optimizer", "plan written to", timeout_s,
                                       "the plan")
             if name == "motor_bridge":  # its activation needs every motor to answer
