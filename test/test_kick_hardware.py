@@ -51,9 +51,6 @@ def _quantisation_bound() -> float:
     return bound
 
 
-@pytest.mark.xfail(strict=False, reason="intermittent on this 2-core machine (1 run in ~10): "
-                   "the take-off seen through the bridge is missing or off; open, see the "
-                   "closing note of stop 18")
 def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):
     out = tmp_path / "hw"
     # 100 Hz: the emulated rig and the bridge are Python processes exchanging 8 frames a
