@@ -26,9 +26,6 @@ ROOT = Path(__file__).resolve().parents[1]
 PLAN = ROOT / "results" / "best" / "push_J0.12" / "seed1" / "plan.yaml"
 
 
-@pytest.mark.xfail(strict=False, reason="intermittent on this 2-core machine (1 run in ~10): "
-                   "the take-off seen through the bridge is missing or off; open, see the "
-                   "closing note of stop 18")
 def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -70,6 +67,14 @@ def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
             ("optimizer", "kick_ros.nodes.optimizer_node",
              {"plan_file": str(PLAN), "use_sim_time": False, "use_cache": False}),
         ):
+            if name == "optimizer":
+                # it arms and streams at once: the bridge's reader must have matched the
+                # monitor's command writer first (its own side of the discovery; seen: a
+                # whole streamed kick sent before it had, the rig never saw a torque)
+                until = time.monotonic() + 60.0
+                while time.monotonic() < until and seen.get("kick_ros/motor_bridge", {}).get(
+                        "command_publishers", "0") in ("0", ""):
+                    time.sleep(0.05)
             fh = open(tmp_path / f"{name}.log", "w")
             logs.append(fh)
             procs.append(subprocess.Popen([sys.executable, "-m", module, *_ros_args(params)],

@@ -518,6 +518,10 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             "command_timeout_s": self.source.timeout_s if self.source else None,
             "command_timeouts": self.source.timeouts if self.source else 0,
             "commands_received": self.commands_received,
+            # writers of the monitor's output this bridge's reader has matched (0: a command
+            # sent now reaches nobody here)
+            "command_publishers": self._entities[0].get_publisher_count() if self._entities
+            else 0,
             "commands_rejected": sum(self.commands_rejected.values()),
             "timed_received": self.timed_received,
             "timed_rejected": sum(self.timed_rejected.values()),
