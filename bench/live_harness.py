@@ -1,8 +1,9 @@
-"""The live harness of the bench scripts and of test/test_monitor_stress_live.py: the
-real executables in processes of their own on an isolated ``ROS_DOMAIN_ID``
-(:class:`NodeProcess`, :func:`isolate`), a rig that plays the optimiser and the actuators
-around a monitor (:class:`Rig`), executors spun in threads (:class:`Spinner`) and the
-``/kick/plan`` they publish (:func:`plan_message`). A library, not a benchmark.
+"""The live harness of the bench scripts and of the live tests (test/conftest.py,
+test/test_monitor_stress_live.py): the real executables in processes of their own on an
+isolated ``ROS_DOMAIN_ID`` (:class:`NodeProcess`, :func:`isolate`), a rig that plays the
+optimiser and the actuators around a monitor (:class:`Rig`), executors spun in threads
+(:class:`Spinner`) and the ``/kick/plan`` they publish (:func:`plan_message`). A library,
+not a benchmark.
 """
 from __future__ import annotations
 
@@ -17,10 +18,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from kick_ros.contract import PLAN_JOINTS
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 POSTURE = (0.6, -1.2, 0.6)
-JOINTS = ("ankle", "knee", "hip")
 WAIT_S = 15.0            # hang guard for anything that should happen
 
 
@@ -121,12 +123,14 @@ class NodeProcess:
         return None
 
 
-def plan_message(*, J: float = 0.06, t_f: float = 0.1, n: int = 101, posture=POSTURE):
-    """A ``/kick/plan``: a sine half-wave on the ankle with int tau^2 dt = J."""
+def plan_message(*, posture: Sequence[float] = POSTURE, J: float = 0.06, t_f: float = 0.1,
+                 n: int = 101) -> Any:
+    """A ``/kick/plan`` JointTrajectory: a sine half-wave on the ankle with int tau^2 dt = J
+    (N^2 m^2 s) over ``t_f`` s in ``n`` points, every point at ``posture`` (rad)."""
     from builtin_interfaces.msg import Duration
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    msg = JointTrajectory(joint_names=list(JOINTS))
+    msg = JointTrajectory(joint_names=list(PLAN_JOINTS))
     amp = math.sqrt(2.0 * J / t_f)
     for k in range(n):
         t = t_f * k / (n - 1)

@@ -1,16 +1,24 @@
 """Shared fixtures and rigs: a few kicks of each kind, built from the plan format; the
-live tests' ROS_DOMAIN_IDs, their hang-guard wait and the ``/kick/plan`` they publish."""
+live tests' ROS_DOMAIN_IDs, their hang-guard wait and the ``/kick/plan`` they publish (the
+bench harness's :func:`live_harness.plan_message`: one sine plan for benches and tests)."""
 from __future__ import annotations
 
-import math
 import os
+import sys
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 import pytest
 
 from kick_ros.core.plan import KickPlan
+
+#: bench/: the live harness the bench scripts share (a library; no bench script runs here).
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+if str(BENCH) not in sys.path:
+    sys.path.insert(0, str(BENCH))
+from live_harness import plan_message  # noqa: E402,F401  (re-exported to the live tests)
 
 ALPHA = 0.12
 
@@ -76,7 +84,7 @@ DOMAIN_SLOTS: tuple[str, ...] = (
     "sim_node", "optimizer_node", "kick_run", "kick_run_cli", "playback", "bag_crash_live",
     "emulated_kick_live", "motor_bridge_node", "bag_recorder", "kick_realtime", "launch_plan",
     "monitor_node", "monitor_stress_live", "node_release", "plot_live", "request_intake",
-    "transport", "bad_config",
+    "transport", "bad_config", "motor_bridge_timed",
 )
 _DOMAIN_BLOCK = 20      # ids per pytest process: room for a few more modules
 _DOMAIN_BLOCKS = 11     # 1 + 11 * 20 = 221 <= 232, Fast DDS's highest domain id
@@ -106,22 +114,3 @@ def waiter(default_timeout_s: float, *, poll_s: float = 0.002) -> Callable[..., 
             time.sleep(poll_s)
         pytest.fail(f"timed out after {timeout} s waiting for {what}")
     return wait_for
-
-
-def plan_message(*, posture: tuple[float, float, float], J: float = 0.06, t_f: float = 0.1,
-                 n: int = 101) -> Any:
-    """A ``/kick/plan`` JointTrajectory: a sine half-wave on the ankle with int tau^2 dt = J
-    (N^2 m^2 s) over ``t_f`` s in ``n`` points, every point at ``posture`` (rad)."""
-    from builtin_interfaces.msg import Duration
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
-    msg = JointTrajectory(joint_names=["ankle", "knee", "hip"])
-    amp = math.sqrt(2.0 * J / t_f)
-    for k in range(n):
-        t = t_f * k / (n - 1)
-        ns = int(round(t * 1e9))
-        msg.points.append(JointTrajectoryPoint(
-            positions=list(posture), velocities=[0.0, 0.0, 0.0],
-            effort=[amp * math.sin(math.pi * t / t_f), 0.0, 0.0],
-            time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
-    return msg
