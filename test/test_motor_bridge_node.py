@@ -6,7 +6,6 @@ ROS_DOMAIN_ID and its own CAN channel; waits are hang guards, not timing claims 
 bridge's reply timeout is relaxed so that a loaded machine cannot fake a silent motor)."""
 from __future__ import annotations
 
-import itertools
 import os
 import threading
 import time
@@ -18,76 +17,44 @@ from conftest import domain_id, waiter  # noqa: E402
 DOMAIN_ID = domain_id("motor_bridge_node")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
-import can  # noqa: E402
-import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from kick_ros.hardware.motors import BusConfig, load_motors  # noqa: E402
-from kick_ros.hardware.rig import EmulatedRig  # noqa: E402
-from kick_ros.nodes.common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,  # noqa: E402
-                                   STATE_QOS, status_values)
+from kick_ros.contract import DIAGNOSTICS, JOINT_STATES, MOTOR_BRIDGE_ESTOP  # noqa: E402
 from kick_ros.contract import MOTOR_BRIDGE_STATUS as DIAGNOSTIC_NAME  # noqa: E402
-from kick_ros.nodes.motor_bridge import MotorBridgeNode, toe_force_in_wall  # noqa: E402
+from kick_ros.contract import ROBOT_DESCRIPTION  # noqa: E402
+from kick_ros.nodes.common import (DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS,  # noqa: E402
+                                   status_values)
+from kick_ros.nodes.motor_bridge import toe_force_in_wall  # noqa: E402
+from motor_bridge_stand import BridgeStand  # noqa: E402
 
 WAIT = 20.0
 wait_for = waiter(WAIT, poll_s=0.005)
-_channels = itertools.count()
 
 
-
-class Stand:
-    """The bridge node, optionally the rig in a thread, and a test node."""
+class Stand(BridgeStand):
+    """The bridge node, optionally the rig in a thread, and a test node taking the joint
+    states, the URDF and the bridge's diagnostics, with a client of the bridge's e-stop."""
 
     def __init__(self, *, with_rig: bool = True, **overrides: Any) -> None:
-        self.channel = f"test_motor_bridge_{os.getpid()}_{next(_channels)}"
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
-        params = {"can_interface": "virtual", "can_channel": self.channel,
-                  "reply_timeout_s": 2.0, "activate_timeout_s": 2.0,
-                  "command_timeout_s": 0.2, "diagnostics_rate_hz": 20.0, "autostart": False}
-        params.update(overrides)
-        self.bridge = MotorBridgeNode(context=self.ctx, parameter_overrides=[
-            Parameter(k, value=v) for k, v in params.items()])
-        self.node = Node("monitor", context=self.ctx)
+        super().__init__(domain_id=DOMAIN_ID, with_rig=with_rig,
+                         params={"command_timeout_s": 0.2, **overrides})
+
+    def wire(self) -> None:
         self.lock = threading.Lock()
         self.states: list[JointState] = []
         self.urdf: list[str] = []
         self.diags: list[tuple[int, str, dict[str, str]]] = []
-        self.cmd = self.node.create_publisher(Float64MultiArray, "/effort_controller/commands",
-                                              COMMAND_QOS)
-        self.node.create_subscription(JointState, "/joint_states", self._add(self.states),
+        self.node.create_subscription(JointState, JOINT_STATES.name, self._add(self.states),
                                       STATE_QOS)
-        self.node.create_subscription(String, "/robot_description",
+        self.node.create_subscription(String, ROBOT_DESCRIPTION.name,
                                       lambda m: self._add(self.urdf)(m.data), LATCHED_QOS)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
+        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self._on_diag,
                                       DIAGNOSTICS_QOS)
-        self.estop = self.node.create_client(Trigger, "/motor_bridge/estop")
-        self.rig = self.rig_bus = None
-        self.stop = threading.Event()
-        self.threads: list[threading.Thread] = []
-        if with_rig:
-            cfg = load_motors("config/motors.yaml").with_bus(BusConfig("virtual", self.channel))
-            self.rig_bus = can.Bus(interface="virtual", channel=self.channel)
-            self.rig = EmulatedRig(cfg, self.rig_bus, phi0=[1.2, -0.6, 0.6],
-                                   motor_timeout_s=0.0)
-            self.threads.append(threading.Thread(target=self.rig.run, args=(self.stop,),
-                                                 daemon=True))
-        self.executors = []
-        for n in (self.bridge, self.node):
-            ex = SingleThreadedExecutor(context=self.ctx)
-            ex.add_node(n)
-            self.executors.append(ex)
-            self.threads.append(threading.Thread(target=ex.spin, daemon=True))
-        for th in self.threads:
-            th.start()
+        self.estop = self.node.create_client(Trigger, MOTOR_BRIDGE_ESTOP.name)
 
     def _add(self, target: list) -> Callable[[Any], None]:
         def add(value: Any) -> None:
@@ -104,18 +71,6 @@ class Stand:
     def last_diag(self) -> tuple[int, str, dict[str, str]] | None:
         with self.lock:
             return self.diags[-1] if self.diags else None
-
-    def close(self) -> None:
-        for ex in self.executors:
-            ex.shutdown(timeout_sec=2.0)
-        self.stop.set()
-        for th in self.threads:
-            th.join(timeout=5.0)
-        self.bridge.destroy_node()
-        self.node.destroy_node()
-        if self.rig_bus is not None:
-            self.rig_bus.shutdown()
-        rclpy.shutdown(context=self.ctx)
 
 
 def test_activation_is_refused_when_no_motor_answers():

@@ -7,51 +7,35 @@ applied. Each test has its own rclpy Context on this module's ROS_DOMAIN_ID and 
 channel; waits are hang guards, not timing claims."""
 from __future__ import annotations
 
-import itertools
 import os
 import threading
 import time
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pytest
 
-DOMAIN_ID = 100 + (os.getpid() % 25) * 5 + 4
+from conftest import domain_id, waiter  # noqa: E402
+DOMAIN_ID = domain_id("motor_bridge_timed")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import can  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Header  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from kick_ros.hardware.motors import BusConfig, load_motors  # noqa: E402
+from kick_ros.contract import MONITOR_HEARTBEAT, TIMED_TRAJECTORY  # noqa: E402
 from kick_ros.hardware.protocol import (EXIT_MOTOR_MODE, decode_command,  # noqa: E402
                                        encode_command, special_frame)
-from kick_ros.hardware.rig import EmulatedRig  # noqa: E402
 from kick_ros.hardware.timed_command import TimedCommand  # noqa: E402
 from kick_ros.nodes.common import COMMAND_QOS  # noqa: E402
 from kick_ros.nodes.messages import held_trajectory_msg  # noqa: E402
 from kick_ros.nodes.motor_bridge import MotorBridgeNode  # noqa: E402
+from motor_bridge_stand import CFG, BridgeStand  # noqa: E402
 
 WAIT = 20.0
+wait_for = waiter(WAIT)
 PERIOD_S = 0.001
-_channels = itertools.count()
-CFG = load_motors("config/motors.yaml")
-
-
-def wait_for(predicate: Callable[[], Any], what: str, timeout: float = WAIT) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.002)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
 class RecordingBridge(MotorBridgeNode):
@@ -72,46 +56,31 @@ class RecordingBridge(MotorBridgeNode):
         return source
 
 
-class Stand:
-    """The bridge node, the rig in a thread, and a monitor stand-in publishing plans."""
+class Stand(BridgeStand):
+    """The bridge node, the rig in a thread, and a monitor stand-in publishing plans and
+    (while ``beating`` is set) its heartbeat every 5 ms; a spy on the bus."""
+
+    bridge_class = RecordingBridge
 
     def __init__(self, **overrides: Any) -> None:
-        self.channel = f"test_bridge_timed_{os.getpid()}_{next(_channels)}"
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=DOMAIN_ID)
-        params = {"can_interface": "virtual", "can_channel": self.channel,
-                  "reply_timeout_s": 2.0, "activate_timeout_s": 2.0,
-                  "command_timeout_s": 0.5, "heartbeat_timeout_s": 0.3,
-                  "diagnostics_rate_hz": 20.0, "autostart": False}
-        params.update(overrides)
-        self.bridge = RecordingBridge(context=self.ctx, parameter_overrides=[
-            Parameter(k, value=v) for k, v in params.items()])
-        self.node = Node("monitor", context=self.ctx)
-        self.timed = self.node.create_publisher(JointTrajectory, "/kick/timed_trajectory",
-                                                COMMAND_QOS)
-        self.beat = self.node.create_publisher(Header, "/kick/monitor_heartbeat", COMMAND_QOS)
-        self.cmd = self.node.create_publisher(Float64MultiArray, "/effort_controller/commands",
-                                              COMMAND_QOS)
-        self.rig_bus = can.Bus(interface="virtual", channel=self.channel)
-        self.spy = can.Bus(interface="virtual", channel=self.channel)
-        self.rig = EmulatedRig(CFG.with_bus(BusConfig("virtual", self.channel)), self.rig_bus,
-                               phi0=[1.2, -0.6, 0.6], motor_timeout_s=0.0, horizon_s=5.0)
-        self.stop = threading.Event()
-        self.beating = threading.Event()
-        self.threads = [threading.Thread(target=self.rig.run, args=(self.stop,), daemon=True),
-                        threading.Thread(target=self._beat_loop, daemon=True)]
-        self.executors = []
-        for n in (self.bridge, self.node):
-            ex = SingleThreadedExecutor(context=self.ctx)
-            ex.add_node(n)
-            self.executors.append(ex)
-            self.threads.append(threading.Thread(target=ex.spin, daemon=True))
-        for th in self.threads:
-            th.start()
+        super().__init__(domain_id=DOMAIN_ID, rig_options={"horizon_s": 5.0},
+                         params={"command_timeout_s": 0.5, "heartbeat_timeout_s": 0.3,
+                                 **overrides})
         assert self.bridge.trigger_configure() == TransitionCallbackReturn.SUCCESS
         assert self.bridge.trigger_activate() == TransitionCallbackReturn.SUCCESS
         for pub in (self.timed, self.beat, self.cmd):
             wait_for(lambda: pub.get_subscription_count() >= 1, "discovery of the bridge")
+
+    def wire(self) -> None:
+        self.timed = self.node.create_publisher(JointTrajectory, TIMED_TRAJECTORY.name,
+                                                COMMAND_QOS)
+        self.beat = self.node.create_publisher(Header, MONITOR_HEARTBEAT.name, COMMAND_QOS)
+        self.spy = can.Bus(interface="virtual", channel=self.channel)
+        self.beating = threading.Event()
+        self.threads.append(threading.Thread(target=self._beat_loop, daemon=True))
+
+    def unwire(self) -> None:
+        self.spy.shutdown()
 
     def _beat_loop(self) -> None:
         while not self.stop.is_set():
@@ -151,18 +120,6 @@ class Stand:
                 if i == 2:
                     out.append((t, tuple(cur)))
         return out
-
-    def close(self) -> None:
-        self.stop.set()
-        for ex in self.executors:
-            ex.shutdown(timeout_sec=2.0)
-        for th in self.threads:
-            th.join(timeout=5.0)
-        self.bridge.destroy_node()
-        self.node.destroy_node()
-        self.rig_bus.shutdown()
-        self.spy.shutdown()
-        rclpy.shutdown(context=self.ctx)
 
 
 def quantised(tau: tuple[float, float, float]) -> tuple[float, ...]:
