@@ -84,10 +84,11 @@ DOMAIN_SLOTS: tuple[str, ...] = (
     "sim_node", "optimizer_node", "kick_run", "kick_run_cli", "playback", "bag_crash_live",
     "emulated_kick_live", "motor_bridge_node", "bag_recorder", "kick_realtime", "launch_plan",
     "monitor_node", "monitor_stress_live", "node_release", "plot_live", "request_intake",
-    "transport", "bad_config", "motor_bridge_timed",
+    "transport", "bad_config", "motor_bridge_timed", "contract", "kick_hardware",
+    "kick_hardware_bad_input", "kick_realtime_bad_input", "process", "robot_parameters",
 )
-_DOMAIN_BLOCK = 20      # ids per pytest process: room for a few more modules
-_DOMAIN_BLOCKS = 11     # 1 + 11 * 20 = 221 <= 232, Fast DDS's highest domain id
+_DOMAIN_BLOCK = 28      # ids per pytest process: room for a few more modules
+_DOMAIN_BLOCKS = 8      # highest id 1 + 7 * 28 + 27 = 224 <= 232, Fast DDS's highest
 
 
 def domain_id(module: str) -> int:

@@ -33,7 +33,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-DOMAIN_ID = 100 + os.getpid() % 50
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("bad_config")
 os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 

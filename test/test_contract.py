@@ -338,9 +338,11 @@ def ros_context():
 
     import rclpy
 
+    from conftest import domain_id
+
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=60 + (os.getpid() + 11) % 20)
+    rclpy.init(context=context, domain_id=domain_id("contract"))
     yield context
     rclpy.try_shutdown(context=context)
 

@@ -27,7 +27,8 @@ pytest.importorskip("can")
 
 ROOT = Path(__file__).resolve().parents[1]
 PLAN = ROOT / "results" / "best" / "push_J0.12" / "seed2" / "plan.yaml"
-DOMAIN_ID = 60 + (os.getpid() + 11) % 30
+from conftest import domain_id  # noqa: E402
+DOMAIN_ID = domain_id("kick_hardware")
 
 
 def _kick(*args: str, domain: int) -> subprocess.CompletedProcess:
@@ -101,7 +102,7 @@ def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):
     (("--hardware", "emulated", "--watchdog", "0.5"), "not with --realtime or --hardware"),
 ])
 def test_bad_hardware_options_are_one_line(tmp_path, args, text):
-    proc = _kick("--out", str(tmp_path / "x"), *args, domain=DOMAIN_ID + 1)
+    proc = _kick("--out", str(tmp_path / "x"), *args, domain=domain_id("kick_hardware_bad_input"))
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and text in lines[0], proc.stderr

@@ -67,7 +67,7 @@ def test_a_realtime_kick_through_separate_processes(tmp_path):
     (("--plan", "/nonexistent/plan.yaml"), "no such file"),
 ])
 def test_bad_realtime_options_are_one_line(tmp_path, args, text):
-    proc = _kick("--realtime", "--out", str(tmp_path / "x"), *args, domain=DOMAIN_ID + 1)
+    proc = _kick("--realtime", "--out", str(tmp_path / "x"), *args, domain=domain_id("kick_realtime_bad_input"))
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and text in lines[0], proc.stderr

@@ -24,10 +24,12 @@ from kick_ros.nodes import process  # noqa: E402
 from kick_ros.nodes.process import RosArgumentsError, start_ros  # noqa: E402
 from kick_ros.nodes.transport import UDP_ONLY  # noqa: E402
 
+from conftest import domain_id  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "kick_ros"
 BIN = Path(sys.executable).parent
-DOMAIN_ID = 60 + os.getpid() % 20
+DOMAIN_ID = domain_id("process")
 #: Processes without ROS that keep their own SIGTERM handling.
 NO_ROS = {"kick_ros/hardware/rig.py"}
 

@@ -19,9 +19,11 @@ from kick_ros.core.errors import ParameterError  # noqa: E402
 from kick_ros.core.params import RobotParams, load_params  # noqa: E402
 from kick_ros.nodes.robot_params import ROBOT_PARAMETERS, robot_params_for  # noqa: E402
 
+from conftest import domain_id  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT_YAML = ROOT / "config" / "robot.yaml"
-DOMAIN_ID = 60 + (os.getpid() + 7) % 20
+DOMAIN_ID = domain_id("robot_parameters")
 
 
 @pytest.fixture
