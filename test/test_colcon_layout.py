@@ -19,7 +19,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).with_name("colcon")
-#: The executables of the architecture (architecture.md, issue 4).
+#: The executables of the architecture (shared/design/architecture.md).
 NODE_EXECUTABLES = {"sim_node", "optimizer", "monitor", "playback", "bringup", "recorder"}
 
 

@@ -1,5 +1,5 @@
 """Step-size convergence: the take-off velocity and time at the default tolerances against
-a run 1000x tighter. Requirement (issue 2): converged to 1e-6 relative."""
+a run 1000x tighter. Requirement: converged to 1e-6 relative."""
 from __future__ import annotations
 
 import numpy as np

@@ -540,7 +540,7 @@ def _ignore_sigint() -> None:
     (signal.SIGTERM, None),
     # Started with SIGINT ignored (a background job of a non-interactive shell, nohup):
     # Python would keep ignoring it and the monitor could only be SIGKILLed, sending no
-    # zeros (found by bench/recorder_load.py). run_node installs its own handler.
+    # zeros (bench/recorder_load.py starts it so). run_node installs its own handler.
     (signal.SIGINT, _ignore_sigint)], ids=["sigterm", "sigint-ignored-at-start"])
 def test_executable_sends_zeros_on_sigterm_and_sigint(sig, preexec):
     ctx = Context()

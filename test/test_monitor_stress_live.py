@@ -7,7 +7,7 @@
   forwarded integral stays within the budget plus one check period at the limit, every
   request is accounted for by the monitor's counters.
 * The budget cut comes when the held command spends the budget, not at the next periodic
-  check (found by the stress run).
+  check.
 * Who may command: sim_node reports a foreign publisher on ``/effort_controller/commands``
   on ``/diagnostics`` and, with ``foreign_command_policy: reject``, ignores commands.
 

@@ -1,4 +1,4 @@
-"""The core without ROS (issue 2): with rclpy, the ROS message packages, the bag readers and
+"""The core without ROS: with rclpy, the ROS message packages, the bag readers and
 matplotlib made unimportable, ``kick`` still simulates and optimises, and the verbs that need
 the missing parts say so in one line (exit 2) before writing anything."""
 from __future__ import annotations

@@ -81,7 +81,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("command_timeout_s", 0.05, "steady-clock time without a command after which a "
               "held non-zero torque is dropped: zero torque, exit motor mode, latched fault "
               "(JointGroupEffortController alone would hold it forever)", "s", (0.001, 10.0)),
-    ParamSpec("heartbeat_timeout_s", 0.2, "during a timed plan (/kick/timed_trajectory), "
+    ParamSpec("heartbeat_timeout_s", 0.2, f"during a timed plan ({TIMED_TRAJECTORY.name}), "
               "steady-clock time without a heartbeat from the monitor after which the plan is "
               "cancelled: zero torque, exit motor mode, latched fault (as the command "
               "timeout); 0 = never", "s", (0.0, 10.0)),
@@ -114,11 +114,11 @@ PARAMS: tuple[ParamSpec, ...] = (
               "frame's (toe_force_frame foot)", "rad", (-2 * math.pi, 2 * math.pi)),
     ParamSpec("sensor_max_age_s", 0.05, "a rail or toe force reading older than this is stale: "
               "no joint state is published until a fresh one comes", "s", (0.0001, 10.0)),
-    ParamSpec("watch_monitor_estop", True, "an e-stop fault of the monitor on /diagnostics "
+    ParamSpec("watch_monitor_estop", True, f"an e-stop fault of the monitor on {DIAGNOSTICS.name} "
               "also stops the motors here"),
-    ParamSpec("diagnostics_rate_hz", 10.0, "wall rate of /diagnostics (also sent on every "
+    ParamSpec("diagnostics_rate_hz", 10.0, f"wall rate of {DIAGNOSTICS.name} (also sent on every "
               "fault)", "Hz", (0.1, 100.0)),
-    ParamSpec("publish_robot_description", True, "publish the URDF on /robot_description "
+    ParamSpec("publish_robot_description", True, f"publish the URDF on {ROBOT_DESCRIPTION.name} "
               "(transient local) for Foxglove's and RViz's robot panels"),
     ParamSpec("robot_description_file", "", "URDF to publish; empty = the package's "
               "urdf/kick_leg.urdf"),

@@ -79,14 +79,14 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("output_file", "", "also write the plan here (YAML or .json); empty = cache only"),
     ParamSpec("control_rate_hz", 1000.0, "torque commands per second on the node clock",
               "Hz", (1.0, 100000.0)),
-    ParamSpec("plan_rate_hz", 1000.0, "points per second of /kick/plan", "Hz",
+    ParamSpec("plan_rate_hz", 1000.0, f"points per second of {PLAN.name}", "Hz",
               (1.0, 100000.0)),
-    ParamSpec("execution", "stream", "stream = one /kick/torque_request per control period "
+    ParamSpec("execution", "stream", f"stream = one {TORQUE_REQUEST.name} per control period "
               "(the ros2_control drop-in, lockstep); timed = the whole plan in advance on "
-              "/kick/trajectory_request and /monitor/execute: the actuators apply it by their "
-              "own clock (real time)", choices=("stream", "timed")),
-    ParamSpec("arm_monitor", True, "call /monitor/arm and stream on success; false = stream "
-              "when the monitor's diagnostics report ARMED"),
+              f"{TRAJECTORY_REQUEST.name} and {MONITOR_EXECUTE.name}: the actuators apply it "
+              "by their own clock (real time)", choices=("stream", "timed")),
+    ParamSpec("arm_monitor", True, f"call {MONITOR_ARM.name} and stream on success; false = "
+              "stream when the monitor's diagnostics report ARMED"),
     ParamSpec("arm_retry_period_s", 0.2, "wall time between arm attempts while the monitor "
               "refuses", "s", (0.01, 60.0)),
     ParamSpec("arm_timeout_s", 60.0, "give up arming after this wall time", "s",
@@ -97,8 +97,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               "the plan's torque); 0 = the plan's t_f + stream_tail_s. kick run streams over "
               "its whole horizon so that a lockstep simulator gets one command per period "
               "throughout", "s", (0.0, 3600.0)),
-    ParamSpec("disarm_when_done", True, "call /monitor/disarm when the stream has ended"),
-    ParamSpec("diagnostics_rate_hz", 1.0, "wall rate of /diagnostics (also sent on every "
+    ParamSpec("disarm_when_done", True, f"call {MONITOR_DISARM.name} when the stream has ended"),
+    ParamSpec("diagnostics_rate_hz", 1.0, f"wall rate of {DIAGNOSTICS.name} (also sent on every "
               "state change)", "Hz", (0.1, 100.0)),
     ParamSpec("robot_file", "", "robot parameter YAML (config/robot.yaml format); empty = the "
               "paper's leg"),

@@ -44,8 +44,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("topics", "", "comma-separated topics to play; empty = all"),
     ParamSpec("start_delay_s", 0.5, "wall time between start-up and the first message (lets "
               "subscribers connect)", "s", (0.0, 60.0)),
-    ParamSpec("clock_rate_hz", 100.0, "rate of the generated /clock (bags without one), per "
-              "second of bag time", "Hz", (1.0, 100000.0)),
+    ParamSpec("clock_rate_hz", 100.0, f"rate of the generated {CLOCK.name} (bags without one), "
+              "per second of bag time", "Hz", (1.0, 100000.0)),
     ParamSpec("exit_when_done", True, "shut the process down when the bag has been played"),
 )
 

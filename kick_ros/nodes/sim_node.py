@@ -86,9 +86,9 @@ LOOP_POLL_S = 0.01
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("autostart", True, "configure and activate on start; false waits for lifecycle "
               "transitions"),
-    ParamSpec("publish_rate_hz", 1000.0, "integration period and publishing rate of /clock, "
-              "/joint_states and /toe_force/wrench, per second of sim time", "Hz",
-              (1.0, 100000.0)),
+    ParamSpec("publish_rate_hz", 1000.0, "integration period and publishing rate of "
+              f"{CLOCK.name}, {JOINT_STATES.name} and {TOE_WRENCH.name}, per second of sim "
+              "time", "Hz", (1.0, 100000.0)),
     ParamSpec("real_time_factor", 1.0, "sim seconds per wall second; 0 = lockstep: each "
               "period waits for the next command (at most lockstep_timeout_s), as fast as "
               "possible", "", (0.0, 1000.0)),
@@ -99,7 +99,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               "non-zero torque drops to zero, as a motor driver's own command timeout does "
               "(the monitor's watchdog cuts first; this covers a dead or silent monitor); "
               "0 = hold forever", "s", (0.0, 10.0)),
-    ParamSpec("heartbeat_timeout_s", 0.2, "during a timed plan (/kick/timed_trajectory), wall "
+    ParamSpec("heartbeat_timeout_s", 0.2, f"during a timed plan ({TIMED_TRAJECTORY.name}), wall "
               "time without a heartbeat from the monitor after which the plan is cancelled "
               "and zero torque held; 0 = never (the plan's consumption was approved as a "
               "whole, so this stops a kick whose monitor died, it does not bound the budget)",
@@ -107,24 +107,24 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("hold_until_command", True, "after activation and reset, keep sim time at 0 "
               "(leg at rest, in equilibrium) until the first non-zero command"),
     ParamSpec("initial_phi_rad", [1.2, -0.6, 0.6], "absolute initial body angles phi_1..phi_3 "
-              "used until a plan arrives on /kick/plan (its point 0 then wins)", "rad",
+              f"used until a plan arrives on {PLAN.name} (its point 0 then wins)", "rad",
               (-2 * math.pi, 2 * math.pi), length=3),
     ParamSpec("stop_time_s", 0.0, "sim time at which the sim stops (time stands still until "
               "a reset); 0 = never", "s", (0.0, 1e6)),
-    ParamSpec("idle_publish_rate_hz", 20.0, "wall rate at which the state (and /clock) is "
+    ParamSpec("idle_publish_rate_hz", 20.0, f"wall rate at which the state (and {CLOCK.name}) is "
               "republished while held, paused or stopped", "Hz", (0.1, 1000.0)),
-    ParamSpec("marker_rate_hz", 50.0, "rate of /sim_node/markers per second of sim time; 0 = "
+    ParamSpec("marker_rate_hz", 50.0, f"rate of {SIM_MARKERS.name} per second of sim time; 0 = "
               "off", "Hz", (0.0, 1000.0)),
-    ParamSpec("diagnostics_rate_hz", 2.0, "wall rate of /diagnostics (also sent on every "
+    ParamSpec("diagnostics_rate_hz", 2.0, f"wall rate of {DIAGNOSTICS.name} (also sent on every "
               "mode change)", "Hz", (0.1, 100.0)),
     ParamSpec("allowed_commanders", [MONITOR_NODE], "node names allowed to publish on "
-              "/effort_controller/commands (the monitor is the only path to the actuators)"),
+              f"{EFFORT_COMMANDS.name} (the monitor is the only path to the actuators)"),
     ParamSpec("foreign_command_policy", "report", "what to do while another node publishes on "
-              "/effort_controller/commands: report (diagnostics WARN, commands applied) or "
+              f"{EFFORT_COMMANDS.name}: report (diagnostics WARN, commands applied) or "
               "reject (diagnostics ERROR, every command ignored and zero torque held: rclpy "
               "cannot tell which publisher sent a message)", choices=("report", "reject")),
     ParamSpec("publisher_check_period_s", 0.5, "wall period of the check for foreign "
-              "publishers on /effort_controller/commands", "s", (0.01, 60.0)),
+              f"publishers on {EFFORT_COMMANDS.name}", "s", (0.01, 60.0)),
     ParamSpec("robot_file", "", "robot parameter YAML (config/robot.yaml format); empty = the "
               "paper's leg"),
 )
