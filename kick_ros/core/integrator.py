@@ -463,6 +463,57 @@ def _project_to_stick(x, t, pre, tk, tf, A, tconst, buf):
         x[4 + i] -= ws[WS_UX + i] * v / w
 
 
+# ------------------------------------------------------------------ pieces of integrate()
+# What runs once per call or once per event is a function of its own; what runs on every
+# step stays in integrate()'s loop: measured side by side (bench/kernel_vs_rev.py), the peak
+# penetration as a function called per contact step costs 4 % of a kick, and the per-step
+# pieces inlined by numba (inline="always") 11 %.
+
+@njit(cache=True)
+def _reset_stats(stats):
+    """The statistics before the first step: zeros, extrema at -inf/+inf, times at -1."""
+    for i in range(N_STATS):
+        stats[i] = 0.0
+    stats[ST_CONTACT_START] = -1.0
+    stats[ST_MAX_DPHI1] = -np.inf
+    stats[ST_MIN_DPHI1] = np.inf
+    stats[ST_T_FIRST_EVENT] = -1.0
+    stats[ST_T_DPHI1_POSITIVE] = -1.0
+
+
+@njit(cache=True)
+def _mode_after_event(kind_ev, mode, x, t, pre, tk, tf, A, tconst, buf, stats, takeoff_seen):
+    """The contact mode after an event of ``kind_ev`` at (t, x), the contact and take-off
+    statistics updated; returns (mode, True if this event is the first take-off)."""
+    if kind_ev == 0 and mode == FREE:
+        mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, True)
+        stats[ST_N_CONTACTS] += 1.0
+        if stats[ST_CONTACT_START] < 0.0:
+            stats[ST_CONTACT_START] = t
+        return mode, False
+    if kind_ev == 0:
+        if not takeoff_seen and stats[ST_N_CONTACTS] > 0.0:
+            stats[ST_TAKEOFF] = 1.0
+            stats[ST_TAKEOFF_TIME] = t
+            stats[ST_TAKEOFF_VELOCITY] = cog_velocity_y(x, pre)
+            stats[ST_G_Y_TAKEOFF] = cog_y(x, pre)
+            stats[ST_IMPULSE_TAKEOFF] = x[11]
+            return FREE, True
+        return FREE, False
+    if kind_ev == 2:
+        # the slip speed reached zero: stick, or slide on the way the force drives it
+        mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, False)
+        if mode == STICK:
+            _project_to_stick(x, t, pre, tk, tf, A, tconst, buf)
+        return mode, False
+    # the holding force left the friction cone: slide the way it was pushing
+    tau = np.empty(3)
+    torque_at(t, tk, tf, A, tconst, tau)
+    acc = np.empty(4)
+    fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
+    return (SLIDE_NEG if fstick > 0.0 else SLIDE_POS), False
+
+
 @njit(cache=True)
 def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
               stop_at_takeoff, stop_dphi1_positive, ts, xs, ms, stats, max_steps):
@@ -485,13 +536,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     Returns:
         The contact mode at the end.
     """
-    for i in range(N_STATS):
-        stats[i] = 0.0
-    stats[ST_CONTACT_START] = -1.0
-    stats[ST_MAX_DPHI1] = -np.inf
-    stats[ST_MIN_DPHI1] = np.inf
-    stats[ST_T_FIRST_EVENT] = -1.0
-    stats[ST_T_DPHI1_POSITIVE] = -1.0
+    _reset_stats(stats)
     K = np.empty((7, N_STATE))
     xs_buf = np.empty(N_STATE)
     xnew = np.empty(N_STATE)
@@ -553,7 +598,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 break
             continue
         stats[ST_N_ACCEPTED] += 1.0
-        # ---- scan the accepted step for events -----------------------------------
+        # ---- the accepted step's first event (theta th_ev of kind kind_ev), if any ----
         th_ev = 2.0
         kind_ev = -1
         far = mode == FREE and g0 > _gap_change_bound(h, K, pre) + _GAP_MARGIN
@@ -582,26 +627,20 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                     ev[s] = dgT
                 elif mode == SLIDE_NEG:
                     ev[s] = -dgT
-        if far:
-            pass
-        elif mode == FREE:
-            th = _first_crossing(0, False, gv, max(g0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
-                                 tconst, buf, 1.0)
-            th2 = _extremum_crossing(True, gv, dgv, max(g0, 0.0), dg0, x, h, K, t, mode, pre,
+            # g_N crossing 0 into the wall (free) or off it (contact), at a scan point or at
+            # an extremum between two; g0 clamped to the side the step starts on
+            into_wall = mode == FREE
+            g_start = max(g0, 0.0) if into_wall else min(g0, 0.0)
+            th = _first_crossing(0, not into_wall, gv, g_start, x, h, K, t, mode, pre, tk, tf,
+                                 A, tconst, buf, 1.0)
+            th2 = _extremum_crossing(into_wall, gv, dgv, g_start, dg0, x, h, K, t, mode, pre,
                                      tk, tf, A, tconst, buf)
             th = min(th, th2)
             if th <= 1.0:
                 th_ev = th
                 kind_ev = 0
-        else:
-            th = _first_crossing(0, True, gv, min(g0, 0.0), x, h, K, t, mode, pre, tk, tf, A,
-                                 tconst, buf, 1.0)
-            th2 = _extremum_crossing(False, gv, dgv, min(g0, 0.0), dg0, x, h, K, t, mode, pre,
-                                     tk, tf, A, tconst, buf)
-            th = min(th, th2)
-            if th <= 1.0:
-                th_ev = th
-                kind_ev = 0
+        if not far and mode != FREE:
+            # the friction event: the stick margin or the slip speed reaching 0
             if mode == STICK:
                 if t_k0 == t:
                     fs0 = fT0  # K[0] = f(t, x) in STICK mode: its f_T is the holding force
@@ -703,34 +742,12 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], x[5])
             stats[ST_MIN_DPHI1] = min(stats[ST_MIN_DPHI1], x[5])
         t = te
-        if kind_ev == 0 and mode == FREE:
-            mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, True)
-            stats[ST_N_CONTACTS] += 1.0
-            if stats[ST_CONTACT_START] < 0.0:
-                stats[ST_CONTACT_START] = t
-        elif kind_ev == 0:
-            mode = FREE
-            if not takeoff_seen and stats[ST_N_CONTACTS] > 0.0:
-                takeoff_seen = True
-                stats[ST_TAKEOFF] = 1.0
-                stats[ST_TAKEOFF_TIME] = t
-                stats[ST_TAKEOFF_VELOCITY] = cog_velocity_y(x, pre)
-                stats[ST_G_Y_TAKEOFF] = cog_y(x, pre)
-                stats[ST_IMPULSE_TAKEOFF] = x[11]
-                if stop_at_takeoff:
-                    break
-        elif kind_ev == 2:
-            # the slip speed reached zero: stick, or slide on the way the force drives it
-            mode = _contact_mode(x, t, pre, tk, tf, A, tconst, False, False)
-            if mode == STICK:
-                _project_to_stick(x, t, pre, tk, tf, A, tconst, buf)
-        else:
-            # the holding force left the friction cone: slide the way it was pushing
-            tau = np.empty(3)
-            torque_at(t, tk, tf, A, tconst, tau)
-            acc = np.empty(4)
-            fN, fT, fstick = dynamics(x, tau, STICK, pre, acc)
-            mode = SLIDE_NEG if fstick > 0.0 else SLIDE_POS
+        mode, took_off = _mode_after_event(kind_ev, mode, x, t, pre, tk, tf, A, tconst, buf,
+                                           stats, takeoff_seen)
+        if took_off:
+            takeoff_seen = True
+            if stop_at_takeoff:
+                break
         fN0, fT0 = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
         _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
         t_k0 = t
