@@ -50,7 +50,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from live_harness import NodeProcess, isolate, plan_message, wait_for  # noqa: E402
+from live_harness import NodeProcess, Spinner, isolate, plan_message, wait_for  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 POSTURE = (0.6, -1.2, 0.6)
@@ -89,7 +89,6 @@ class Client:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
@@ -125,15 +124,7 @@ class Client:
         self.commands_in = Intake(n, Float64MultiArray, "/effort_controller/commands",
                                   with_depth(COMMAND_QOS, 10_000), self._on_command,
                                   lock=take_lock)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(n)
-        self._stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set() and self.ctx.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+        self.spinner = Spinner(self.ctx, n)
 
     def _on_diag(self, msg: Any) -> None:
         for status in msg.status:
@@ -215,9 +206,7 @@ class Client:
 
         self.requests_in.close()
         self.commands_in.close()
-        self._stop.set()
-        self.thread.join(timeout=2.0)
-        self.executor.shutdown(timeout_sec=2.0)
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
 

@@ -92,7 +92,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               "angle for arming (wrapped to (-pi, pi])", "rad", (0.0, math.pi)),
     ParamSpec("joint_state_max_age_s", 1.0, "the posture check needs a joint state at most "
               "this old (steady clock)", "s", (1e-3, 1e6)),
-    ParamSpec("diagnostics_rate_hz", 10.0, "rate of /diagnostics (also sent on every state "
+    ParamSpec("diagnostics_rate_hz", 10.0, f"rate of {DIAGNOSTICS.name} (also sent on every state "
               "change)", "Hz", (0.1, 1000.0)),
     ParamSpec("budget_clock", "ros", "time base of the budget integral: ros = node clock "
               "(sim time under use_sim_time, the actuators' time), steady = steady clock",
@@ -108,9 +108,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               "actuator_timeout_s + check_period_s), would spend more than the budget left: "
               "it is scaled down", "", (0.0, 1000.0)),
     ParamSpec("feedback_timeout_s", 0.5, "during a timed plan, longest steady-clock gap "
-              "between valid /joint_states before the monitor stops (sends zeros, latches "
+              f"between valid {JOINT_STATES.name} before the monitor stops (sends zeros, latches "
               "stale feedback)", "s", (1e-3, 60.0)),
-    ParamSpec("heartbeat_period_s", 0.005, "steady-clock period of /kick/monitor_heartbeat "
+    ParamSpec("heartbeat_period_s", 0.005, f"steady-clock period of {MONITOR_HEARTBEAT.name} "
               "while a timed plan is armed (keep it well below the actuators' timeout)", "s", (1e-4, 1.0)),
     ParamSpec("thread_priority", 50, "SCHED_FIFO priority (1-99) of the thread that takes "
               f"{TORQUE_REQUEST.name} and runs the 1 kHz check, as ros2_control's "
