@@ -13,6 +13,9 @@ Sub-commands (each prints a summary; ``--out FILE.json`` keeps the numbers):
 * ``population``: one run (default: paper preset, Case 1, seed 1) in this process with
   numba threads against the same run with its population on a LocalCluster of worker
   processes; checks the two give the same velocity and prints the per-generation overhead.
+* ``cli``: the same run as two ``kick optimize`` processes, ``--workers N`` against
+  ``--scheduler local --workers N``: each process's wall clock and whether the two wrote
+  byte-identical plan.yaml and history.csv.
 * ``model``: from the JSON files of the three above, T(N) = serial + work / N +
   overhead x tasks, and the projection to 64 workers.
 
@@ -175,7 +178,11 @@ def cmd_population(args) -> dict:
     s = PRESETS[args.preset]
     if args.exact_budget:
         s = s.replace(exact_budget=True)
-    out: dict = {"preset": s.name, "case": args.case, "seed": args.seed, "load_before": _uptime()}
+    if args.generations is not None:
+        s = s.replace(generations=args.generations)
+    out: dict = {"preset": s.name, "case": args.case, "seed": args.seed,
+                 "workers": args.workers, "generations": s.generations, "exact_budget": s.exact_budget,
+                 "load_before": _uptime()}
     t0 = time.perf_counter()
     local = run_optimize(args.case, s, seed=args.seed, workers=args.workers)
     out["threads_wall_s"] = time.perf_counter() - t0
@@ -211,52 +218,141 @@ def cmd_population(args) -> dict:
     return out
 
 
+def cmd_cli(args) -> dict:
+    """``kick optimize`` as a user runs it: one process with ``--workers N`` threads against
+    one with ``--scheduler local --workers N``, wall clock of each process (import, cluster
+    start and shut-down included), and whether the two wrote the same plan and history."""
+    import subprocess
+
+    kick = Path(sys.executable).with_name("kick")
+    tmp = Path(tempfile.mkdtemp(prefix="sweep_scaling_cli_"))
+    base = [str(kick), "optimize", "--case", args.case, "--preset", args.preset,
+            "--seed", str(args.seed), "--workers", str(args.workers), "--progress", "none"]
+    if args.exact_budget:
+        base.append("--exact-budget")
+    warm = base + ["--set", "generations=1"]
+    if args.generations is not None:
+        base += ["--set", f"generations={args.generations}"]
+    runs = {"threads": [], "scheduler": ["--scheduler", "local"]}
+    out: dict = {"preset": args.preset, "case": args.case, "seed": args.seed,
+                 "workers": args.workers, "exact_budget": args.exact_budget,
+                 "generations": args.generations, "load_before": _uptime(), "runs": {}}
+    try:
+        if args.warmup:  # both paths once (imports, compiled-kernel caches, worker spawn)
+            for name, extra in runs.items():
+                subprocess.run(warm + ["--out", str(tmp / f"warm_{name}")] + extra,
+                               capture_output=True, check=False)
+        for name, extra in runs.items():
+            cmd = base + ["--out", str(tmp / name)] + extra
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            if proc.returncode != 0:
+                raise SystemExit(f"sweep_scaling cli: {' '.join(cmd)} exited {proc.returncode}: "
+                                 f"{proc.stderr.strip().splitlines()[-1:]}")
+            res = json.loads((tmp / name / "result.json").read_text())
+            out["runs"][name] = {"command": " ".join(["kick"] + cmd[1:]), "wall_s": wall,
+                                 "de_s": res.get("de_time_s"), "velocity": res.get("velocity")}
+            print(f"{name:9s}: process wall {wall:.2f} s, DE {res.get('de_time_s'):.2f} s, "
+                  f"velocity {res.get('velocity')}", flush=True)
+        same = all((tmp / "threads" / f).read_bytes() == (tmp / "scheduler" / f).read_bytes()
+                   for f in ("plan.yaml", "history.csv"))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    a, b = out["runs"]["threads"], out["runs"]["scheduler"]
+    out["same_plan_and_history"] = same
+    out["ratio_wall"] = b["wall_s"] / a["wall_s"]
+    out["ratio_de"] = b["de_s"] / a["de_s"]
+    out["load_after"] = _uptime()
+    print(f"scheduler / threads: process wall {out['ratio_wall']:.2f}, DE {out['ratio_de']:.2f}; "
+          f"plan.yaml and history.csv byte-identical: {same}")
+    print(f"load before {out['load_before']}, after {out['load_after']}")
+    return out
+
+
 def cmd_model(args) -> dict:
-    """T(N) in units of one kick's time (the load slows kicks and overheads alike), then in
-    seconds with the idle kick time :data:`kick_ros.sweep.population.KICK_S`."""
-    from kick_ros.sweep.population import KICK_S
+    """T(N) for a sweep and for one run's population, from the measured overheads.
+
+    The overheads are taken in units of one kick's time as measured beside them (a load slows
+    kicks and overheads alike) and turned into seconds with ``--kick-s`` (default: the
+    overhead file's own kick time). With ``--sweep`` / ``--population`` (JSON of those
+    sub-commands) the cell time, cluster start and per-cell overhead are the measured ones,
+    and the model's T(1), T(2) are printed beside the measured times."""
+    from kick_ros.sweep.population import chunk_rows
 
     ov = json.loads(Path(args.overhead).read_text())
-    k = ov["kick_s"]
-    o_task = ov["chunk_overhead_s"] / k      # extra cost of one task on a worker, kicks
-    c_sched = ov["burst_per_task_s"] / k     # tasks go through one scheduler: serial, kicks
-    latency = ov["roundtrip_median_s"] / k   # a generation waits for its last result, kicks
-    out: dict = {"task_overhead_kicks": o_task, "scheduler_per_task_kicks": c_sched,
-                 "latency_kicks": latency, "kick_s_idle": KICK_S}
+    kick_s = args.kick_s if args.kick_s is not None else ov["kick_s"]
+    scale = kick_s / ov["kick_s"]
+    o_task = ov["chunk_overhead_s"] * scale       # extra cost of one task on a worker, s
+    c_sched = ov["burst_per_task_s"] * scale      # every task passes the one scheduler, s
+    latency = ov["roundtrip_median_s"] * scale    # a generation waits for its last result, s
+    out: dict = {"kick_s": kick_s, "task_overhead_s": o_task, "scheduler_per_task_s": c_sched,
+                 "latency_s": latency, "overhead_load": ov.get("load")}
 
-    # a sweep: C cells of W kicks each (quick preset: 4,040 kicks + re-check and motion)
-    cells, cell_kicks = args.cells, args.cell_kicks
-    serial_s = args.serial_s
+    # a sweep: C cells of cell_s each, on N one-thread workers
+    cells, cell_s, start_s, o_cell = args.cells, args.cell_kicks * kick_s, args.serial_s, o_task
+    measured_sweep = None
+    if args.sweep is not None:
+        sw = json.loads(Path(args.sweep).read_text())
+        runs = {int(k): v for k, v in sw["runs"].items()}
+        one = runs[min(runs)]
+        cells = sw["cells"]
+        cell_s = one["cell_work_s"] / cells
+        start_s = statistics.mean(r["wall_s"] - r["sweep_s"] for r in runs.values())  # start + close
+        o_cell = max(0.0, one["overhead_per_cell_s"])
+        measured_sweep = {n: r["wall_s"] for n, r in runs.items()}
+        out["sweep_load"] = [sw.get("load_before"), sw.get("load_after")]
 
     def t_sweep(n: int) -> float:
-        rounds = math.ceil(cells / n)
-        return serial_s + KICK_S * max(cells * c_sched, rounds * (cell_kicks + o_task))
+        return start_s + max(cells * c_sched, math.ceil(cells / n) * (cell_s + o_cell))
 
-    # one run's population: G generations of R rows, cut by chunk_rows' rule (or 1 row/task)
+    # one run's population: G generations of R rows, cut by chunk_rows' rule (or finer)
     gens, rows = args.generations, args.rows
+    measured_pop = None
+    if args.population is not None:
+        po = json.loads(Path(args.population).read_text())
+        gens = po["batches"]
+        rows = po["kicks"] / po["batches"]
+        o_task = max(0.0, po["overhead_per_task_s"])  # measured in the run itself, s
+        measured_pop = {"threads_de_s": po["threads_de_s"], "dask_de_s": po["dask_de_s"],
+                        "workers": po.get("workers", 2), "kicks": po["kicks"]}
+        kick_pop = po["threads_de_s"] * po.get("workers", 2) / po["kicks"]
+        out["population_load"] = [po.get("load_before"), po.get("load_after")]
+    else:
+        kick_pop = kick_s
 
-    def t_pop(n: int, least: int | None) -> tuple[float, int]:
-        from kick_ros.sweep.population import chunk_rows
-
-        if least is None:
-            size = chunk_rows(rows, n, task_overhead_s=o_task * KICK_S, kick_s=KICK_S)
-        else:
-            size = least
-        m = math.ceil(rows / size)
-        per_gen = latency + max(m * c_sched, math.ceil(m / n) * (size + o_task))
-        return gens * per_gen * KICK_S, m
+    def t_pop(n: int, size: int | None) -> tuple[float, int]:
+        r = max(1, round(rows))
+        if size is None:
+            size = chunk_rows(r, n, task_overhead_s=o_task, kick_s=kick_pop)
+        m = math.ceil(r / size)
+        per_gen = latency + max(m * c_sched, math.ceil(m / n) * (size * kick_pop + o_task))
+        return gens * per_gen, m
 
     table = []
     for n in (1, 2, 4, 8, 16, 32, 64):
         ta, ma = t_pop(n, None)
-        tb, mb = t_pop(n, max(1, math.ceil(rows / (2 * n))))
+        tb, mb = t_pop(n, max(1, math.ceil(round(rows) / (2 * n))))
         table.append({"N": n, "sweep_s": t_sweep(n), "pop_rule_s": ta, "pop_rule_tasks": ma,
                       "pop_2perworker_s": tb, "pop_2perworker_tasks": mb})
-    out["table"] = table
-    print(f"from {args.overhead}: task overhead {o_task:.1f} kicks, scheduler {c_sched:.1f} kicks "
-          f"per task, round trip {latency:.1f} kicks; idle kick {KICK_S * 1e3:.2f} ms")
-    print(f"sweep: {cells} cells of {cell_kicks} kicks, serial {serial_s:.1f} s; population: "
-          f"{gens} generations of {rows} rows")
+    out.update({"cells": cells, "cell_s": cell_s, "cluster_start_s": start_s,
+                "overhead_per_cell_s": o_cell, "generations": gens, "rows": rows,
+                "kick_pop_s": kick_pop, "table": table})
+    print(f"from {args.overhead} (load {ov.get('load')}): task overhead {o_task * 1e3:.1f} ms, "
+          f"scheduler {c_sched * 1e3:.2f} ms per task, round trip {latency * 1e3:.1f} ms; "
+          f"kick {kick_s * 1e3:.3f} ms")
+    print(f"sweep: {cells} cells of {cell_s:.2f} s, cluster start and close {start_s:.1f} s, overhead "
+          f"{o_cell:.2f} s per cell; population: {gens} generations of {rows:.0f} rows, "
+          f"kick {kick_pop * 1e3:.3f} ms a core")
+    if measured_sweep:
+        print("sweep measured vs model: " + ", ".join(
+            f"N={n}: {w:.1f} s vs {t_sweep(n):.1f} s" for n, w in sorted(measured_sweep.items())))
+        out["sweep_measured_s"] = measured_sweep
+    if measured_pop:
+        n = measured_pop["workers"]
+        print(f"population measured vs model (N={n}, DE): {measured_pop['dask_de_s']:.2f} s vs "
+              f"{t_pop(n, None)[0]:.2f} s (threads: {measured_pop['threads_de_s']:.2f} s)")
+        out["population_measured"] = measured_pop
     print("| N | sweep (s) | population, chunk rule (s, tasks/gen) | population, 2 tasks a worker (s, tasks/gen) |")
     print("|---:|---:|---:|---:|")
     for r in table:
@@ -287,6 +383,16 @@ def main(argv=None) -> int:
     q.add_argument("--workers", type=int, default=2)
     q.add_argument("--chunk", type=int, default=None)
     q.add_argument("--exact-budget", action="store_true")
+    q.add_argument("--generations", type=int, default=None, help="override the preset's L")
+    c = sub.add_parser("cli", help="kick optimize --workers N against --scheduler local, as processes")
+    c.add_argument("--preset", default="paper")
+    c.add_argument("--case", default="impact")
+    c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--workers", type=int, default=2)
+    c.add_argument("--exact-budget", action="store_true")
+    c.add_argument("--generations", type=int, default=None, help="override the preset's L")
+    c.add_argument("--no-warmup", dest="warmup", action="store_false",
+                   help="skip the untimed one-generation run of each command")
     m = sub.add_parser("model")
     m.add_argument("--overhead", required=True, help="JSON of the overhead sub-command")
     m.add_argument("--cells", type=int, default=40)
@@ -295,9 +401,14 @@ def main(argv=None) -> int:
     m.add_argument("--serial-s", type=float, default=5.0, help="cluster start, s")
     m.add_argument("--generations", type=int, default=200)
     m.add_argument("--rows", type=int, default=200, help="kicks per generation (exact budget: N)")
+    m.add_argument("--kick-s", type=float, default=None,
+                   help="one kick's time, s (default: the overhead file's own)")
+    m.add_argument("--sweep", default=None, help="JSON of the sweep sub-command (measured cells)")
+    m.add_argument("--population", default=None,
+                   help="JSON of the population sub-command (measured per-task overhead)")
     args = p.parse_args(argv)
     out = {"overhead": cmd_overhead, "sweep": cmd_sweep, "population": cmd_population,
-           "model": cmd_model}[args.cmd](args)
+           "cli": cmd_cli, "model": cmd_model}[args.cmd](args)
     if args.out is not None:
         args.out.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.out}")

@@ -1,9 +1,9 @@
-# The wall's stiffness: both cases, 4 stiffnesses, 3 seeds (24 cells; seeds 4, 5 add to it), quick preset at
+# The wall's stiffness: both cases, 4 stiffnesses, 5 seeds (40 cells), quick preset at
 # J == alpha = 0.12 exactly, t_f <= 0.1 s. Run: kick sweep results/sweep_K.yaml --out results/sweep_K
 grid:
   case: [impact, push]
   K: [1.7e5, 1.7e6, 1.7e7, 1.7e8]          # N/m
-  seed: [1, 2, 3]
+  seed: [1, 2, 3, 4, 5]
 fixed:
   preset: quick
   exact_budget: true
