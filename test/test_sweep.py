@@ -89,6 +89,12 @@ def test_sweep_equals_the_cells_run_one_after_another(client, tiny, tmp_path):
     assert _stable(got) == _stable(want)
     assert [r["case"] for r in got] == ["impact", "impact", "push", "push"]
     assert all(float(r["velocity"]) > 0 for r in got)
+    # the motion's columns come from each run folder's result.json
+    for r in got:
+        motion = json.loads((tmp_path / "dask" / r["run_dir"] / "result.json").read_text())["motion"]
+        assert r["contact_throughout"] == str(motion["contact_throughout"])
+        start = motion["contact_start"]
+        assert r["contact_start"] == ("" if start is None else repr(start))
     assert {r["worker"].split(" pid ")[0] for r in got} <= set(client.scheduler_info()["workers"])
     _same_folders(spec, tmp_path / "dask", seq)
 

@@ -38,8 +38,9 @@ SPEC_FILE = "sweep.yaml"
 RUNS_DIR = "runs"
 _TMP_PREFIX = ".tmp-"
 #: Columns after the grid keys (units: m/s, N^2 m^2 s, s, s).
-TABLE_COLUMNS = ("velocity", "velocity_tight", "J", "takeoff_time", "recheck_passed",
-                 "generations", "simulations", "wall_s", "worker", "cell_key", "run_dir")
+TABLE_COLUMNS = ("velocity", "velocity_tight", "J", "takeoff_time", "contact_start",
+                 "contact_throughout", "recheck_passed", "generations", "simulations", "wall_s",
+                 "worker", "cell_key", "run_dir")
 
 
 class SweepStore:
@@ -135,8 +136,11 @@ def table_row(spec: SweepSpec, cell: Cell, record: Mapping[str, Any], result: Ma
               run_dir: Path) -> dict[str, Any]:
     """The results.csv row of one finished cell."""
     row: dict[str, Any] = {k: cell.values[k] for k in spec.grid_keys}
+    motion = result.get("motion") or {}
     row.update(velocity=result.get("velocity"), velocity_tight=result.get("velocity_tight"),
                J=result.get("J"), takeoff_time=result.get("takeoff_time"),
+               contact_start=motion.get("contact_start"),
+               contact_throughout=motion.get("contact_throughout"),
                recheck_passed=result.get("recheck_passed"),
                generations=result.get("generations_completed"),
                simulations=result.get("n_simulations"), wall_s=result.get("wall_time_s"),
