@@ -1,7 +1,8 @@
 """A sweep folder's figure: take-off velocity against the grid key, per case.
 
 Top: every seed's velocity (dots), the best over seeds (line) and the median (dashed) per
-group; bottom: the ratio impact / push of the best and of the median (when the sweep has
+group, a push that left the wall before take-off (a strike, see
+:mod:`kick_ros.sweep.summary`) as a cross outside the push's lines; bottom: the ratio impact / push of the best and of the median (when the sweep has
 both cases). A log x axis when the grid values span more than a factor of 10.
 """
 from __future__ import annotations
@@ -39,6 +40,11 @@ def figure_sweep(summary: SweepSummary, *, title: str = ""):
         color = f"C{i}"
         for p in pts:
             ax.plot([p.x] * len(p.velocities), p.velocities, ".", color=color, alpha=0.45, ms=5)
+        strikes = [(p.x, v) for p in pts for v in p.strikes]
+        if strikes:
+            ax.plot([x for x, _ in strikes], [v for _, v in strikes], "x", color=color, ms=8,
+                    label=f"{label}: strike (left the wall), {len(strikes)} cell(s)")
+            label = f"{label} (pressed)"
         ax.plot([p.x for p in pts], [p.best for p in pts], "-o", color=color,
                 label=f"{label}: best of {max(len(p.velocities) for p in pts)} seeds")
         ax.plot([p.x for p in pts], [p.median for p in pts], "--", color=color, alpha=0.8,

@@ -2,6 +2,11 @@
 
 The x key of a sweep is its first numeric grid key other than ``seed`` (``alpha``, ``K``,
 ...); the other non-seed keys (``case`` among them) make the groups. Velocities in m/s.
+
+A push (Case 2) cell whose toe left the wall before take-off (``contact_throughout`` false
+in results.csv) is a strike, not a pressed push: Case 2's constraint (dphi1/dt < 0) allows
+it, but it is another motion, so it is kept apart (:attr:`SweepPoint.strikes`) and left out
+of the push's best and median.
 """
 from __future__ import annotations
 
@@ -19,11 +24,14 @@ __all__ = ["SweepPoint", "SweepSummary", "summarize", "load_summary", "markdown_
 
 @dataclass(frozen=True)
 class SweepPoint:
-    """One x value of one group: every seed's velocity and their best, median."""
+    """One x value of one group: every seed's velocity and their best, median.
+
+    ``strikes``: velocities of push cells that left the wall (not in ``velocities``)."""
 
     x: float
     velocities: tuple[float, ...]
     failed: int
+    strikes: tuple[float, ...] = ()
 
     @property
     def best(self) -> float:
@@ -69,12 +77,14 @@ def summarize(rows: Sequence[Mapping[str, str]], grid_keys: Sequence[str]) -> Sw
         label = ", ".join(r[k] if k == "case" else f"{k}={r[k]}" for k in group_keys) or "all"
         x = float(r[x_key])
         vel = _number(r["velocity"])
-        slot = acc.setdefault(label, {}).setdefault(x, [[], 0])
+        slot = acc.setdefault(label, {}).setdefault(x, [[], 0, []])
         if vel is None:
             slot[1] += 1
+        elif r.get("case") == "push" and r.get("contact_throughout") == "False":
+            slot[2].append(vel)
         else:
             slot[0].append(vel)
-    groups = {label: [SweepPoint(x, tuple(v), f) for x, (v, f) in sorted(pts.items())]
+    groups = {label: [SweepPoint(x, tuple(v), f, tuple(s)) for x, (v, f, s) in sorted(pts.items())]
               for label, pts in acc.items()}
     return SweepSummary(x_key=x_key, groups=groups)
 
