@@ -126,7 +126,7 @@ def _quick_spec(path: Path, seeds: int, cases: list[str]) -> Path:
 def cmd_sweep(args) -> dict:
     from kick_ros.sweep.runner import run_sweep
     from kick_ros.sweep.spec import load_spec
-    from kick_ros.sweep.store import read_table
+    from kick_ros.sweep.store import SweepStore, read_table
 
     tmp = Path(tempfile.mkdtemp(prefix="sweep_scaling_"))
     spec_path = Path(args.spec) if args.spec else _quick_spec(tmp / "spec.yaml", args.seeds,
@@ -149,12 +149,18 @@ def cmd_sweep(args) -> dict:
         rows = read_table(folder / "results.csv")
         rows_by_n[n] = rows
         work = sum(float(r["wall_s"]) for r in rows)
+        # the client rebuilds results.csv from every finished folder after each cell
+        t1 = time.perf_counter()
+        SweepStore(folder).write_table(spec)
+        rebuild = time.perf_counter() - t1
         out["runs"][n] = {"wall_s": wall, "cluster_start_s": t_start, "sweep_s": rep.wall_s,
                           "cell_work_s": work, "failed": len(rep.failed),
-                          "overhead_per_cell_s": (rep.wall_s - work / n) / len(rows)}
+                          "overhead_per_cell_s": (rep.wall_s - work / n) / len(rows),
+                          "table_rebuild_s": rebuild}
         print(f"{n} worker(s): wall {wall:.1f} s (cluster start {t_start:.1f} s, sweep "
               f"{rep.wall_s:.1f} s), cell work {work:.1f} s, overhead per cell "
-              f"{out['runs'][n]['overhead_per_cell_s']:.3f} s", flush=True)
+              f"{out['runs'][n]['overhead_per_cell_s']:.3f} s; one rebuild of the "
+              f"{len(rows)}-row table {rebuild * 1e3:.1f} ms", flush=True)
     ns = sorted(out["runs"])
     if len(ns) >= 2:
         a, b = out["runs"][ns[0]], out["runs"][ns[-1]]
@@ -291,6 +297,7 @@ def cmd_model(args) -> dict:
 
     # a sweep: C cells of cell_s each, on N one-thread workers
     cells, cell_s, start_s, o_cell = args.cells, args.cell_kicks * kick_s, args.serial_s, o_task
+    row_s = 0.0  # the client's rebuild of results.csv, per row (after every cell: ~C^2 / 2 rows)
     measured_sweep = None
     if args.sweep is not None:
         sw = json.loads(Path(args.sweep).read_text())
@@ -301,10 +308,13 @@ def cmd_model(args) -> dict:
         start_s = statistics.mean(r["wall_s"] - r["sweep_s"] for r in runs.values())  # start + close
         o_cell = max(0.0, one["overhead_per_cell_s"])
         measured_sweep = {n: r["wall_s"] for n, r in runs.items()}
+        row_s = min(r.get("table_rebuild_s", 0.0) for r in runs.values()) / cells
         out["sweep_load"] = [sw.get("load_before"), sw.get("load_after")]
 
-    def t_sweep(n: int) -> float:
-        return start_s + max(cells * c_sched, math.ceil(cells / n) * (cell_s + o_cell))
+    def t_sweep(n: int, c: int | None = None) -> float:
+        c = cells if c is None else c
+        client = c * c_sched + row_s * c * (c + 1) / 2  # serial: scheduler and the table
+        return start_s + max(client, math.ceil(c / n) * (cell_s + o_cell))
 
     # one run's population: G generations of R rows, cut by chunk_rows' rule (or finer)
     gens, rows = args.generations, args.rows
@@ -313,20 +323,20 @@ def cmd_model(args) -> dict:
         po = json.loads(Path(args.population).read_text())
         gens = po["batches"]
         rows = po["kicks"] / po["batches"]
-        o_task = max(0.0, po["overhead_per_task_s"])  # measured in the run itself, s
+        o_pop = max(0.0, po["overhead_per_task_s"])  # measured in the run itself, s
         measured_pop = {"threads_de_s": po["threads_de_s"], "dask_de_s": po["dask_de_s"],
                         "workers": po.get("workers", 2), "kicks": po["kicks"]}
         kick_pop = po["threads_de_s"] * po.get("workers", 2) / po["kicks"]
         out["population_load"] = [po.get("load_before"), po.get("load_after")]
     else:
-        kick_pop = kick_s
+        kick_pop, o_pop = kick_s, o_task
 
     def t_pop(n: int, size: int | None) -> tuple[float, int]:
         r = max(1, round(rows))
         if size is None:
-            size = chunk_rows(r, n, task_overhead_s=o_task, kick_s=kick_pop)
+            size = chunk_rows(r, n, task_overhead_s=o_pop, kick_s=kick_pop)
         m = math.ceil(r / size)
-        per_gen = latency + max(m * c_sched, math.ceil(m / n) * (size * kick_pop + o_task))
+        per_gen = latency + max(m * c_sched, math.ceil(m / n) * (size * kick_pop + o_pop))
         return gens * per_gen, m
 
     table = []
@@ -335,15 +345,21 @@ def cmd_model(args) -> dict:
         tb, mb = t_pop(n, max(1, math.ceil(round(rows) / (2 * n))))
         table.append({"N": n, "sweep_s": t_sweep(n), "pop_rule_s": ta, "pop_rule_tasks": ma,
                       "pop_2perworker_s": tb, "pop_2perworker_tasks": mb})
+    # where a sweep of many cells stops scaling: the client's serial share reaches the work
+    big = [{"cells": c, "N": n, "sweep_s": t_sweep(n, c), "ideal_s": start_s + c * cell_s / n}
+           for c in (640, 6400) for n in (64, 640)]
+    out["large_sweeps"] = big
     out.update({"cells": cells, "cell_s": cell_s, "cluster_start_s": start_s,
+                "table_row_s": row_s,
                 "overhead_per_cell_s": o_cell, "generations": gens, "rows": rows,
+                "population_task_overhead_s": o_pop,
                 "kick_pop_s": kick_pop, "table": table})
     print(f"from {args.overhead} (load {ov.get('load')}): task overhead {o_task * 1e3:.1f} ms, "
           f"scheduler {c_sched * 1e3:.2f} ms per task, round trip {latency * 1e3:.1f} ms; "
           f"kick {kick_s * 1e3:.3f} ms")
     print(f"sweep: {cells} cells of {cell_s:.2f} s, cluster start and close {start_s:.1f} s, overhead "
           f"{o_cell:.2f} s per cell; population: {gens} generations of {rows:.0f} rows, "
-          f"kick {kick_pop * 1e3:.3f} ms a core")
+          f"kick {kick_pop * 1e3:.3f} ms a core, {o_pop * 1e3:.1f} ms extra a task")
     if measured_sweep:
         print("sweep measured vs model: " + ", ".join(
             f"N={n}: {w:.1f} s vs {t_sweep(n):.1f} s" for n, w in sorted(measured_sweep.items())))
@@ -353,6 +369,9 @@ def cmd_model(args) -> dict:
         print(f"population measured vs model (N={n}, DE): {measured_pop['dask_de_s']:.2f} s vs "
               f"{t_pop(n, None)[0]:.2f} s (threads: {measured_pop['threads_de_s']:.2f} s)")
         out["population_measured"] = measured_pop
+    print(f"client: scheduler {c_sched * 1e3:.2f} ms a task, table rebuild {row_s * 1e6:.0f} us a row; "
+          + "; ".join(f"{b['cells']} cells on {b['N']} workers {b['sweep_s']:.0f} s (ideal "
+                      f"{b['ideal_s']:.0f} s)" for b in big))
     print("| N | sweep (s) | population, chunk rule (s, tasks/gen) | population, 2 tasks a worker (s, tasks/gen) |")
     print("|---:|---:|---:|---:|")
     for r in table:
