@@ -11,6 +11,8 @@ grid:
   - 1
   - 2
   - 3
+  - 4
+  - 5
 fixed:
   preset: quick
   exact_budget: true
