@@ -31,7 +31,7 @@ def encode(values: Sequence[float], dims: Sequence[tuple[str, int, int]] = ()) -
         # dim count 0, data_offset 0, data count n: 12 bytes, then 4 of padding to align
         # the doubles at 8 from the end of the header
         return _HEADER_LE + struct.pack(f"<III4x{n}d", 0, 0, n, *values)
-    return _HEADER_LE + layout_prefix(dims) + _data(values, len(layout_prefix(dims)))
+    return encode_after(layout_prefix(dims), values)
 
 
 def layout_prefix(dims: Sequence[tuple[str, int, int]]) -> bytes:

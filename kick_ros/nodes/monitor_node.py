@@ -314,9 +314,7 @@ class MonitorNode(ReleasingLifecycleNode):
     def take_thread_priority(self, *, offset: int = 0) -> None:
         """Put the calling thread under SCHED_FIFO ``thread_priority + offset`` (at least 1;
         nothing when thread_priority is 0); a refusal is one warning."""
-        if not self.has_parameter("thread_priority"):
-            return                                    # a bad value: configure reports it
-        base = int(self.get_parameter("thread_priority").value)
+        base = self._thread_priority()
         refused = take_fifo(max(1, base + offset)) if base > 0 else None
         if refused:
             self.get_logger().warning(f"{threading.current_thread().name}: {refused}")
@@ -324,9 +322,7 @@ class MonitorNode(ReleasingLifecycleNode):
     def take_dds_thread_priority(self, *, offset: int = 0) -> None:
         """This process's Fast DDS reception and event threads under SCHED_FIFO
         ``thread_priority + offset`` (at least 1; nothing when thread_priority is 0)."""
-        if not self.has_parameter("thread_priority"):
-            return
-        base = int(self.get_parameter("thread_priority").value)
+        base = self._thread_priority()
         if base > 0:
             n, refused = take_fifo_for_dds_threads(max(1, base + offset))
             if refused:
@@ -334,6 +330,13 @@ class MonitorNode(ReleasingLifecycleNode):
             else:
                 self.get_logger().info(f"{n} Fast DDS threads under SCHED_FIFO "
                                        f"{max(1, base + offset)}")
+
+    def _thread_priority(self) -> int:
+        """``thread_priority``, or 0 when it was not declared (a bad value: configure
+        reports it)."""
+        if not self.has_parameter("thread_priority"):
+            return 0
+        return int(self.get_parameter("thread_priority").value)
 
     def _close_intake(self) -> None:
         if self._intake is not None:
