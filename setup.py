@@ -63,5 +63,9 @@ setup(
             "motor_bridge = kick_ros.nodes.motor_bridge:main",
             "emulated_rig = kick_ros.hardware.rig:main",
         ],
+        # the emulated rig's bus between processes (kick_ros/hardware/loopback_bus.py)
+        "can.interface": [
+            "kick_loopback = kick_ros.hardware.loopback_bus:LoopbackBus",
+        ],
     },
 )

@@ -371,7 +371,9 @@ def test_the_monitor_has_the_endpoints_the_readme_lists(ros_context):
     try:
         assert autostart(node)
         _wait_for_graph(lambda: _compare(contract.MONITOR_NODE, _running(
-            node, (contract.MONITOR_NODE, f"{contract.MONITOR_NODE}_intake"))))
+            node, (contract.MONITOR_NODE, f"{contract.MONITOR_NODE}_intake",
+                   f"{contract.MONITOR_NODE}_joint_states_intake",
+                   f"{contract.MONITOR_NODE}_wrench_intake"))))
     finally:
         node.destroy_node()
 

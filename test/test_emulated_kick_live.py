@@ -1,5 +1,5 @@
 """The whole emulated kick as on the leg: emulated_rig, motor_bridge, monitor and optimizer,
-each its own process, on the wall clock (udp_multicast CAN on loopback, DDS on this
+each its own process, on the wall clock (kick_loopback CAN on loopback, DDS on this
 module's ROS_DOMAIN_ID). Asserts behaviour, not timing: the rig's leg kicks and takes off,
 the bridge has no fault, and the monitor's take-off velocity, measured through the
 protocol's quantised replies and the sensor frames, is the rig's own truth. The timeouts
@@ -57,10 +57,18 @@ def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
     th.start()
     procs, logs, hw = [], [], None
     try:
+        # Normal scheduling for the rig and the bridge: this kick is streamed by the
+        # optimizer at normal priority, and under SCHED_FIFO the emulated drivers (which
+        # on the leg are hardware, not this machine's CPU) and the bridge's loop took a
+        # core between them, which on a loaded 2-core machine starved the stream for
+        # 0.5 s at a time (the monitor's watchdog then stopped the kick; measured).
+        # kick run --hardware (timed execution) runs them under SCHED_FIFO:
+        # test_kick_hardware.py.
         hw = start_emulated_hardware(tmp_path, plan_file=PLAN, env=env, motor_timeout_ms=1000,
                                      bridge_params={"reply_timeout_s": 1.0,
-                                                    "command_timeout_s": 1.0},
-                                     start_timeout_s=180.0)
+                                                    "command_timeout_s": 1.0,
+                                                    "thread_priority": 0},
+                                     start_timeout_s=180.0, rig_priority=0)
         for name, module, params in (
             ("monitor", "kick_ros.nodes.monitor_node",
              {"use_sim_time": False, "watchdog_timeout_s": 0.5, "arm_timeout_s": 5.0}),
@@ -124,13 +132,7 @@ def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
 
 
 def _quantisation_bound() -> float:
-    from kick_ros.core.params import RobotParams
     from kick_ros.hardware.motors import load_motors
+    from kick_ros.hardware.resolution import cog_velocity_resolution_mps
 
-    p, motors = RobotParams(), load_motors(ROOT / "config" / "motors.yaml")
-    m, l, total = p.masses_kg, p.lengths_m, sum(p.masses_kg)
-    bound = 1e-6
-    for i, joint in enumerate(("ankle", "knee", "hip")):
-        step = 2 * motors.motor(joint).ranges.v_max / 4095 / motors.motor(joint).gear_ratio
-        bound += step * sum(m[: i + 1]) * sum(l[: i + 1]) / total
-    return bound  # 0.077 m/s for the shipped motors
+    return cog_velocity_resolution_mps(load_motors(ROOT / "config" / "motors.yaml"))

@@ -163,6 +163,9 @@ def test_missing_key_and_missing_file():
     (["--plan", "/nonexistent/plan.yaml"], "cannot read plan"),
     (["--motors", "/nonexistent/motors.yaml"], "cannot read"),
     (["--port", "70000"], "--port: 70000 is outside"),
+    (["--priority", "100"], "--priority: 100 is outside [0, 99]"),
+    (["--interface", "kick_loopback"], "--channel: the kick_loopback bus needs a directory"),
+    (["--channel", "/proc/no/such/dir"], "cannot open the CAN bus kick_loopback:/proc/no/such/dir"),
 ])
 def test_emulated_rig_bad_input_is_one_line_and_exit_2(argv, message, capsys):
     from kick_ros.hardware.rig import main

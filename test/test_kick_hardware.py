@@ -39,17 +39,11 @@ def _kick(*args: str, domain: int) -> subprocess.CompletedProcess:
 
 def _quantisation_bound() -> float:
     """The monitor's view against the rig's truth: one step of each joint rate's 12-bit
-    field (2 v_max / 4095) times the joint's lever on dG_y/dt, plus the rail's 1 um/s."""
-    from kick_ros.core.params import RobotParams
+    field times the joint's lever on dG_y/dt, plus the rail's 1 um/s."""
     from kick_ros.hardware.motors import load_motors
+    from kick_ros.hardware.resolution import cog_velocity_resolution_mps
 
-    p, motors = RobotParams(), load_motors(ROOT / "config" / "motors.yaml")
-    m, length, total = p.masses_kg, p.lengths_m, sum(p.masses_kg)
-    bound = 1e-6
-    for i, joint in enumerate(("ankle", "knee", "hip")):
-        step = 2 * motors.motor(joint).ranges.v_max / 4095 / motors.motor(joint).gear_ratio
-        bound += step * sum(m[: i + 1]) * sum(length[: i + 1]) / total
-    return bound
+    return cog_velocity_resolution_mps(load_motors(ROOT / "config" / "motors.yaml"))
 
 
 def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):

@@ -16,7 +16,7 @@ the plan that ran with the core, as the optimiser computes them.
 ``kick run --hardware emulated [--can-latency-ms L]`` is the same run with the leg's
 hardware side in place of ``sim_node``, as on the leg: ``emulated_rig`` (the leg behind
 emulated MIT-mode drivers, every CAN frame L ms late) and ``motor_bridge`` on a private
-``udp_multicast`` CAN bus (a free port of its own), the monitor and the optimiser on the
+CAN bus (:func:`kick_ros.hardware.emulated.new_bus_channel`), the monitor and the optimiser on the
 wall clock (no ``use_sim_time``, nothing publishes ``/clock``), four processes. The rig
 takes its initial posture from the plan, so it starts once the optimiser has written it;
 the bridge once the rig serves. The monitor starts the approved plan
@@ -34,7 +34,6 @@ the rig still listens). None outlives this process's ``run_realtime``.
 """
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -315,36 +314,42 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
     nodes = (NODES if hardware is None else
              HARDWARE_NODES_PLAN_GIVEN if plan_file is not None else HARDWARE_NODES)
     rig_plan = out / PLAN_FILE if plan_file is None else Path(plan_file).resolve()
-    port = 0
+    channel: Path | None = None
+    impulse_threshold_ns: float | None = None  # None: the detector's, for simulated states
     if hardware is not None:
-        from ..hardware.canbus import DEFAULT_MULTICAST_GROUP
-        from ..hardware.emulated import free_udp_port
+        from ..hardware.emulated import EMULATED_INTERFACE, new_bus_channel, remove_bus_channel
 
-        port = free_udp_port()
+        channel = new_bus_channel()
         optimizer["use_sim_time"] = False
         # it follows the plan's time from its execute reply, the plan starts the lead later:
         # its tail covers the lead, so that it disarms (zeros) after the plan's end
         optimizer["stream_tail_s"] = HARDWARE_EXECUTE_LEAD_S + 0.05
         # the rig and the bridge start after the plan is written: the optimiser waits
         optimizer["arm_timeout_s"] = float(arm_timeout_s) + RIG_START_TIMEOUT_S
+        from ..hardware.files import package_file
+        from ..hardware.motors import load_motors
+        from ..hardware.resolution import takeoff_impulse_threshold_ns
+
+        # the monitor sees the leg through the replies' 12-bit rates, not the exact state
+        impulse_threshold_ns = takeoff_impulse_threshold_ns(
+            load_motors(package_file("config/motors.yaml")))
         overrides["monitor"] = {"use_sim_time": False, "hold_time_scale": 1.0,
-                                "execute_lead_s": HARDWARE_EXECUTE_LEAD_S}
-        overrides["motor_bridge"] = {"can_interface": "udp_multicast",
-                                     "can_channel": DEFAULT_MULTICAST_GROUP, "can_port": port,
+                                "execute_lead_s": HARDWARE_EXECUTE_LEAD_S,
+                                "takeoff_impulse_threshold_ns": impulse_threshold_ns}
+        overrides["motor_bridge"] = {"can_interface": EMULATED_INTERFACE,
+                                     "can_channel": str(channel),
                                      "control_rate_hz": float(control_rate_hz),
                                      "reply_timeout_s": EMULATED_REPLY_TIMEOUT_S}
     mode = ("realtime" if hardware is None else
-            f"--hardware {hardware}, CAN latency {can_latency_ms:g} ms, bus port {port}")
+            f"--hardware {hardware}, CAN latency {can_latency_ms:g} ms, CAN bus {channel}")
     log(f"kick run {mode}: {out} (R {rtf:g}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']})")
     commands = {n: node_command(n, _write_overrides(params_dir, n, overrides[n]))
                 for n in nodes if n in overrides}
     if hardware is not None:
-        from ..hardware.canbus import DEFAULT_MULTICAST_GROUP
-
         commands["emulated_rig"] = [
-            _executable("emulated_rig"), "--plan", str(rig_plan), "--port", str(port),
-            "--channel", DEFAULT_MULTICAST_GROUP, "--can-latency-ms", f"{can_latency_ms!r}",
+            _executable("emulated_rig"), "--plan", str(rig_plan), "--interface",
+            EMULATED_INTERFACE, "--channel", str(channel), "--can-latency-ms", f"{can_latency_ms!r}",
             "--summary", str(out / RIG_SUMMARY_FILE), "--horizon", f"{horizon_s + 0.1!r}",
             "--sensor-rate-hz", f"{float(control_rate_hz)!r}"]
     stop_first = ("motor_bridge",) if hardware is not None else ()
@@ -424,13 +429,16 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         if node is not None:
             node.destroy_node()
         ros.close()
+        if channel is not None:
+            remove_bus_channel(channel)
         if interrupted:
             log(f"interrupted: children stopped ({codes}); bag kept in {bag_path}")
     parts = _parts(out, watcher, codes, control_rate_hz=control_rate_hz, horizon_s=horizon_s,
                    actuator="sim_node" if hardware is None else "motor_bridge")
     summary = summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
                         wall_total_s=time.perf_counter() - t_wall, env=env,
-                        control_rate_hz=control_rate_hz, real_time_factor=rtf)
+                        control_rate_hz=control_rate_hz, real_time_factor=rtf,
+                        impulse_threshold_ns=impulse_threshold_ns)
     summary["faults"] = list(dict.fromkeys(summary["faults"] + _actuator_faults(parts["sim"])))
     if hardware is None:
         summary["mode"] = "realtime (separate processes, timed execution)"
@@ -481,6 +489,12 @@ def _add_hardware(summary: dict[str, Any], out: Path, bridge: dict[str, Any], *,
     summary["relative_difference_rig"] = (None if v_rig is None or not predicted
                                           else v_rig / predicted - 1.0)
     summary["realised_takeoff_time_rig"] = rig.get("takeoff_time")
+    # the bag's stamps are the node clock's (wall time, no /clock): kick time from the
+    # plan's start at the bridge, as the rig and the prediction count it
+    start = _timed_plan_start_s(Path(summary["bag"]) if summary.get("bag") else None)
+    if summary.get("realised_takeoff_time") is not None and start is not None:
+        summary["realised_takeoff_time_node_clock_s"] = summary["realised_takeoff_time"]
+        summary["realised_takeoff_time"] = summary["realised_takeoff_time"] - float(start)
     summary["can_latency_ms"] = can_latency_ms
     summary["bridge"] = bridge
     summary["rig"] = rig
@@ -493,6 +507,23 @@ def _add_hardware(summary: dict[str, Any], out: Path, bridge: dict[str, Any], *,
     summary["applied"] = applied_at_rig(applied_rows, load_plan(out / "plan.yaml"),
                                         load_motors(package_file("config/motors.yaml")),
                                         rate_hz=control_rate_hz)
+
+
+def _timed_plan_start_s(bag: Path | None) -> float | None:
+    """The start of the timed plan the monitor sent (its header stamp, node clock, s)."""
+    if bag is None:
+        return None
+    from ..bag import BagError, read_bag
+    from ..contract import TIMED_TRAJECTORY
+    from ..nodes.messages import stamp_ns
+
+    try:
+        for m in read_bag(bag, topics=[TIMED_TRAJECTORY.name]):
+            if m.message.points:
+                return stamp_ns(m.message.header.stamp) * 1e-9
+    except BagError:
+        return None
+    return None
 
 
 def _actuator_faults(sim: dict[str, Any]) -> list[str]:

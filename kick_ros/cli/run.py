@@ -338,15 +338,19 @@ def _copy_history(out: Path, source: PlanSource | None) -> None:
         shutil.copyfile(folder / HISTORY_FILE, out / HISTORY_FILE)
 
 
-def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dict[str, Any]]:
+def read_takeoff_from_bag(bag: str | Path, params: Any = None, *,
+                          impulse_threshold_ns: float | None = None
+                          ) -> tuple[Any, dict[str, Any]]:
     """The take-off in a recorded bag (joint states + toe wrenches through
-    :class:`kick_ros.core.takeoff_detector.TakeoffDetector`) and facts about the stamps."""
+    :class:`kick_ros.core.takeoff_detector.TakeoffDetector`, ``impulse_threshold_ns`` in
+    N s: None = the detector's default, for simulated states) and facts about the stamps."""
     from ..bag import read_bag
     from ..contract import JOINT_STATES, STATE_JOINTS, TOE_WRENCH
     from ..core.takeoff_detector import TakeoffDetector
     from ..nodes.messages import stamp_ns
 
-    det = TakeoffDetector(params)
+    det = (TakeoffDetector(params) if impulse_threshold_ns is None else
+           TakeoffDetector(params, impulse_threshold_ns=float(impulse_threshold_ns)))
     topics = (JOINT_STATES.name, TOE_WRENCH.name)
     last = dict.fromkeys(topics, -1)
     decreasing = dict.fromkeys(topics, 0)
@@ -371,12 +375,13 @@ def read_takeoff_from_bag(bag: str | Path, params: Any = None) -> tuple[Any, dic
 
 def summarise(out: Path, bag_path: Path, parts: dict[str, dict[str, Any]], *,
                wall_kick_s: float, wall_total_s: float, env: dict[str, str],
-               control_rate_hz: float, real_time_factor: float) -> dict[str, Any]:
+               control_rate_hz: float, real_time_factor: float,
+               impulse_threshold_ns: float | None = None) -> dict[str, Any]:
     from ..bag import count_messages
 
     opt, mon = parts["optimizer"], parts["monitor"]
     counts = count_messages(bag_path)
-    takeoff, stamps = read_takeoff_from_bag(bag_path)
+    takeoff, stamps = read_takeoff_from_bag(bag_path, impulse_threshold_ns=impulse_threshold_ns)
     bag_v = None if takeoff is None else takeoff.velocity
     mon_v = mon.get("realised_velocity")
     realised = mon_v if mon_v is not None else bag_v

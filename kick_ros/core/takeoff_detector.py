@@ -65,11 +65,16 @@ def cog_velocity_from_joints(pre: np.ndarray, positions: Sequence[float],
         positions: ankle, knee, hip relative angles (rad) and rail y4 (m).
         velocities: their rates (rad/s, m/s).
     """
-    p = np.asarray(positions, dtype=float)
-    v = np.asarray(velocities, dtype=float)
-    z = model.absolute_from_joint(p[:3], p[3])
-    dz = model.absolute_from_joint(v[:3], v[3])  # the map is linear: rates map alike
-    x = np.concatenate([z, dz])
+    # model.absolute_from_joint's arithmetic on plain floats (the same bits: this runs for
+    # every joint state, and numpy's per-call cost was most of it); the map is linear, so
+    # the rates map alike
+    t1, t2, t3, y4 = (float(q) for q in positions[:4])
+    w1, w2, w3, dy4 = (float(q) for q in velocities[:4])
+    phi3 = t3
+    phi2 = t2 + phi3
+    dphi3 = w3
+    dphi2 = w2 + dphi3
+    x = np.array((y4, t1 + phi2, phi2, phi3, dy4, w1 + dphi2, dphi2, dphi3))
     return float(model.cog_velocity_y(x, pre))
 
 
@@ -194,13 +199,20 @@ class TakeoffDetector:
     def add_sample(self, t_s: float, positions: Sequence[float], velocities: Sequence[float],
                    f_n_n: float | None) -> TakeoffEstimate | None:
         """One complete sample: joint state and normal force (None if unknown) at ``t_s``."""
+        return self.add_velocity_sample(
+            t_s, cog_velocity_from_joints(self._pre, positions, velocities), f_n_n)
+
+    def add_velocity_sample(self, t_s: float, velocity_m_s: float,
+                            f_n_n: float | None) -> TakeoffEstimate | None:
+        """One complete sample given as the leg's dG_y/dt (m/s, what :meth:`add_sample`
+        computes from the joint state) and the normal force (N, None if unknown)."""
         key = _to_ns(t_s)
         if self._last_t_ns is not None and key <= self._last_t_ns:
             self.n_ignored += 1
             return self.result
         self._last_t_ns = key
         t = key / _NS
-        v = cog_velocity_from_joints(self._pre, positions, velocities)
+        v = float(velocity_m_s)
         if not math.isfinite(v):
             self.n_ignored += 1
             return self.result

@@ -43,7 +43,7 @@ from ..core.errors import FrameError, HardwareError
 from ..actuator.command_timeout import CommandTimeout
 from .motors import HardwareConfig, MotorConfig
 from .protocol import (COMMAND_LENGTH, ENTER_MOTOR_MODE, EXIT_MOTOR_MODE, SET_ZERO,
-                       decode_reply, encode_command)
+                       decode_reply, encode_torque_command)
 from .sensors import decode_rail, decode_toe_force
 
 __all__ = ["BridgeCore", "BridgeFault", "CommandSource", "HeldCommand", "MotorStatus"]
@@ -390,8 +390,7 @@ class BridgeCore:
         if limited != tau:
             s.clamped += 1
         s.command_nm = limited
-        return encode_command(p_des=0.0, v_des=0.0, kp=0.0, kd=0.0,
-                              t_ff=m.motor_torque(limited), ranges=m.ranges)
+        return encode_torque_command(m.motor_torque(limited), m.ranges)
 
     def step(self, now_s: float | None = None) -> bool:
         """One control period (see the module docstring); True if commands were sent."""

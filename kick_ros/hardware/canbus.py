@@ -1,9 +1,10 @@
 """Opening the CAN buses of a :class:`~kick_ros.hardware.motors.HardwareConfig`.
 
 On the leg: ``socketcan`` (``can0``...), or any python-can interface. Between processes
-without hardware: python-can's ``udp_multicast`` interface (UDP multicast on the
-loopback, python-can >= 4; its ``virtual`` interface only connects buses inside one
-process). A multicast bus delivers every frame to every bus on the group and port,
+without hardware (the emulated rig): :mod:`kick_ros.hardware.loopback_bus`
+(``kick_loopback``, UDP datagrams on the loopback, a directory per bus), or python-can's
+``udp_multicast`` interface (python-can's ``virtual`` interface only connects buses inside
+one process). A multicast bus delivers every frame to every bus on the group and port,
 including the sender's own frames, so readers must drop their own (the bridge and the rig
 tell them by id) and each run needs a port of its own. Its socket's receive buffer is
 raised to :data:`MULTICAST_RCVBUF` (the kernel caps it at ``net.core.rmem_max``): with the
@@ -16,8 +17,10 @@ from typing import Any
 
 from .motors import BusConfig, HardwareConfig
 
-__all__ = ["DEFAULT_MULTICAST_GROUP", "MULTICAST_RCVBUF", "open_bus", "open_buses"]
+__all__ = ["DEFAULT_MULTICAST_GROUP", "LOOPBACK_INTERFACE", "MULTICAST_RCVBUF", "open_bus", "open_buses"]
 
+#: The python-can interface name of :class:`kick_ros.hardware.loopback_bus.LoopbackBus`.
+LOOPBACK_INTERFACE = "kick_loopback"
 #: python-can's default IPv4 group of the udp_multicast interface.
 DEFAULT_MULTICAST_GROUP = "239.74.163.2"
 #: Receive buffer asked for on a udp_multicast socket, bytes.
@@ -28,6 +31,10 @@ def open_bus(bus: BusConfig, *, port: int = 0) -> Any:
     """A ``can.Bus`` for ``bus`` (``port``: the udp_multicast port, 0 = its default)."""
     import can
 
+    if bus.interface == LOOPBACK_INTERFACE:  # ours, whether or not its entry point is installed
+        from .loopback_bus import LoopbackBus
+
+        return LoopbackBus(bus.channel)
     kwargs: dict[str, Any] = {"interface": bus.interface, "channel": bus.channel}
     if bus.interface == "udp_multicast":
         if port:

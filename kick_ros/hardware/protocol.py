@@ -49,7 +49,7 @@ from ..core.errors import FrameError
 __all__ = [
     "COMMAND_LENGTH", "ENTER_MOTOR_MODE", "EXIT_MOTOR_MODE", "REPLY_LENGTH", "SET_ZERO",
     "Command", "MotorRanges", "Reply", "Special", "decode_command", "decode_reply",
-    "encode_command", "encode_reply", "float_to_uint", "special_frame", "uint_to_float",
+    "encode_command", "encode_reply", "encode_torque_command", "float_to_uint", "special_frame", "uint_to_float",
 ]
 
 COMMAND_LENGTH = 8
@@ -65,6 +65,7 @@ class Special(bytes, Enum):
     ZERO = _SPECIAL_PREFIX + b"\xfe"
 
 
+_SPECIALS = {s.value: s for s in Special}  # a lookup: Special(x) raises for every command
 ENTER_MOTOR_MODE = Special.ENTER.value
 EXIT_MOTOR_MODE = Special.EXIT.value
 SET_ZERO = Special.ZERO.value
@@ -146,6 +147,20 @@ def encode_command(*, p_des: float, v_des: float, kp: float, kd: float, t_ff: fl
                   kd_i >> 4, ((kd_i & 0xF) << 4) | (t >> 8), t & 0xFF))
 
 
+def encode_torque_command(t_ff: float, ranges: MotorRanges) -> bytes:
+    """:func:`encode_command` of a pure-torque command (``p_des = v_des = kp = kd = 0``),
+    the same bytes: only the torque field is computed each time."""
+    head = _TORQUE_HEADS.get(ranges)
+    if head is None:
+        zero = encode_command(p_des=0.0, v_des=0.0, kp=0.0, kd=0.0, t_ff=0.0, ranges=ranges)
+        head = _TORQUE_HEADS[ranges] = (zero[:6], zero[6] & 0xF0)
+    t = float_to_uint(t_ff, -ranges.t_max, ranges.t_max, 12)
+    return head[0] + bytes((head[1] | (t >> 8), t & 0xFF))
+
+
+_TORQUE_HEADS: dict[MotorRanges, tuple[bytes, int]] = {}
+
+
 def _check(data: bytes | bytearray, length: int, what: str) -> bytes:
     data = bytes(data)
     if len(data) != length:
@@ -198,7 +213,4 @@ def decode_reply(data: bytes | bytearray, ranges: MotorRanges) -> Reply:
 
 def special_frame(data: bytes | bytearray) -> Special | None:
     """Which special frame ``data`` is, None for anything else."""
-    try:
-        return Special(bytes(data))
-    except ValueError:
-        return None
+    return _SPECIALS.get(bytes(data))

@@ -29,6 +29,7 @@ see :func:`main`.
 from __future__ import annotations
 
 import argparse
+import gc
 import heapq
 import itertools
 import json
@@ -45,6 +46,8 @@ import numpy as np
 
 from ..core.errors import FrameError, HardwareConfigError, KickError
 from ..core.params import RobotParams
+from ..nodes import gc_policy
+from .canbus import LOOPBACK_INTERFACE
 from .motors import HardwareConfig, MotorConfig
 from .protocol import (COMMAND_LENGTH, Command, Special, decode_command, encode_reply,
                        float_to_uint, special_frame)
@@ -56,6 +59,12 @@ __all__ = ["DEFAULT_RAIL_CAN_ID", "DEFAULT_TOE_FORCE_CAN_ID", "EmulatedMotor", "
 DEFAULT_RAIL_CAN_ID = 0x10
 DEFAULT_TOE_FORCE_CAN_ID = 0x11
 
+
+#: SCHED_FIFO priority of the rig's thread: above the bridge's control loop (50), as the
+#: drivers it stands for run on their own hardware.
+RIG_PRIORITY = 60
+#: A garbage collection runs only when the next event is at least this far away, s.
+GC_SLACK_S = 3e-4
 
 @dataclass
 class EmulatedMotor:
@@ -121,7 +130,10 @@ class EmulatedRig:
         self.params = params or RobotParams()
         self.stepper = LegStepper(self.params, phi0)
         _warm_up(LegStepper(self.params, phi0))
-        self._joints: tuple[np.ndarray, np.ndarray, float, float] | None = None
+        # per leg state: (theta, dtheta, y4, dy4) and the toe force, computed once
+        self._joints: tuple[tuple[float, float, float], tuple[float, float, float], float,
+                            float] | None = None
+        self._toe_force: tuple[float, float] | None = None
         self.detector = TakeoffDetector(self.params)
         self.latency = float(can_latency_s)
         self.jitter = float(can_jitter_s)
@@ -136,13 +148,14 @@ class EmulatedRig:
         self._use_stamps = bool(use_frame_timestamps)
         self.motors = {m.can_id: EmulatedMotor(m) for m in config.motors}
         self._order = [self.motors[m.can_id] for m in config.motors]
+        self._index = {id(m): i for i, m in enumerate(self._order)}
         self._zero_codes = {m.can_id: float_to_uint(0.0, -m.ranges.t_max, m.ranges.t_max, 12)
                             for m in config.motors}
         self._events: list[tuple[float, int, str, Any]] = []
         self._seq = itertools.count()
         self.t0: float | None = None  # clock time of the kick's t = 0
         self.t_leg = 0.0              # kick time of the leg's state, s
-        self._tau_joint = np.zeros(3)
+        self._tau_joint = (0.0, 0.0, 0.0)
         self._next_sample_k = 0
         self.max_lag_s = 0.0
         self.late_frames = 0
@@ -221,43 +234,52 @@ class EmulatedRig:
             tk = self._next_sample_k * 1e-3
             if tk > self.t_leg + 1e-12:
                 self.stepper.advance(tk - self.t_leg, self._tau_joint)
-                self.t_leg, self._joints = tk, None
+                self.t_leg, self._joints, self._toe_force = tk, None, None
             self._sample(tk)
             self._next_sample_k += 1
         if t > self.t_leg + 1e-9:
             self.stepper.advance(t - self.t_leg, self._tau_joint)
-            self.t_leg, self._joints = t, None
+            self.t_leg, self._joints, self._toe_force = t, None, None
 
     def _sample(self, t: float) -> None:
         if self.detector.result is not None:
             return
-        theta, dtheta, rail, drail = self._joint_state()
-        self.detector.add_sample(t, [*theta, rail], [*dtheta, drail], self.stepper.toe_force[1])
+        # dG_y/dt from the leg's own state: what add_sample computes from the joint state
+        self.detector.add_velocity_sample(t, self.stepper.cog_velocity_y, self._toe()[1])
 
-    def _joint_state(self) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """(theta, dtheta, y4, dy4) of the leg now, computed once per leg state."""
+    def _joint_state(self) -> tuple[tuple[float, float, float], tuple[float, float, float],
+                                    float, float]:
+        """(theta, dtheta, y4, dy4) of the leg now, computed once per leg state: the
+        stepper's ``joint_positions`` and ``joint_velocities`` (model.md: theta = (phi1 -
+        phi2, phi2 - phi3, phi3)) in plain floats, the same arithmetic without numpy's
+        per-call cost (this runs several times a millisecond)."""
         if self._joints is None:
-            theta, rail = self.stepper.joint_positions()
-            dtheta, drail = self.stepper.joint_velocities()
-            self._joints = (theta, dtheta, rail, drail)
+            y4, p1, p2, p3, dy4, w1, w2, w3 = self.stepper.state[:8].tolist()
+            self._joints = ((p1 - p2, p2 - p3, p3), (w1 - w2, w2 - w3, w3), y4, dy4)
         return self._joints
+
+    def _toe(self) -> tuple[float, float]:
+        """The wall's force on the toe (f_T, f_N) now, N, computed once per leg state."""
+        if self._toe_force is None:
+            self._toe_force = self.stepper.toe_force
+        return self._toe_force
 
     def _motor_state(self, m: EmulatedMotor) -> tuple[float, float]:
         theta, dtheta, _, _ = self._joint_state()
-        i = self._order.index(m)
+        i = self._index[id(m)]
         c = m.config
-        return (c.motor_position(float(theta[i])) - m.zero_offset_motor,
-                c.motor_velocity(float(dtheta[i])))
+        return c.motor_position(theta[i]) - m.zero_offset_motor, c.motor_velocity(dtheta[i])
 
     def _update_torque(self, t_steady: float) -> None:
-        tau = np.zeros(3)
-        for i, m in enumerate(self._order):
+        tau = []
+        for m in self._order:
             p, v = self._motor_state(m)
-            tau[i] = m.config.joint_torque(m.torque(p, v, t_steady, self.motor_timeout_s))
-        if not np.array_equal(tau, self._tau_joint):
-            self._tau_joint = tau
+            tau.append(m.config.joint_torque(m.torque(p, v, t_steady, self.motor_timeout_s)))
+        tau_t = (tau[0], tau[1], tau[2])
+        if tau_t != self._tau_joint:
+            self._tau_joint = tau_t
             if self.t0 is not None:
-                self.applied.append((self.t_leg, *map(float, tau)))
+                self.applied.append((self.t_leg, *tau_t))
 
     def _deliver(self, ident: int, data: bytes, t_steady: float) -> None:
         m = self.motors[ident]
@@ -292,7 +314,7 @@ class EmulatedRig:
 
     def _sensors(self, t_steady: float) -> None:
         _, _, rail, drail = self._joint_state()
-        f_t, f_n = self.stepper.toe_force
+        f_t, f_n = self._toe()
         if self.rail_can_id is not None:
             self._schedule(self._delay(-1000 - self.rail_can_id, t_steady), "send",
                            (self.rail_can_id, encode_rail(rail, drail)))
@@ -322,6 +344,8 @@ class EmulatedRig:
                 if msg is not None:
                     self.receive(msg, self._clock())
             self.process(self._clock())
+            if gc_policy.manual() and self.next_due() - self._clock() > GC_SLACK_S:
+                gc_policy.collect_if_due()
 
     def summary(self) -> dict[str, Any]:
         """What the rig did (JSON-ready)."""
@@ -365,10 +389,12 @@ def _parser() -> argparse.ArgumentParser:
                    help="take the initial posture from this plan's phi0")
     p.add_argument("--phi0", type=float, nargs=3, default=None, metavar="RAD",
                    help="initial absolute angles phi_1..phi_3 (default 1.2 -0.6 0.6)")
-    p.add_argument("--interface", default="udp_multicast",
-                   help="python-can interface (default udp_multicast)")
+    p.add_argument("--interface", default=LOOPBACK_INTERFACE,
+                   help=f"python-can interface (default {LOOPBACK_INTERFACE}: "
+                        "kick_ros.hardware.loopback_bus, a directory as its channel)")
     p.add_argument("--channel", default=None,
-                   help="its channel (default: the multicast group 239.74.163.2)")
+                   help="its channel: the bus directory for kick_loopback (required), the "
+                        "group for udp_multicast (default 239.74.163.2)")
     p.add_argument("--port", type=int, default=0, help="udp_multicast port (0 = default)")
     p.add_argument("--can-latency-ms", type=float, default=0.0, metavar="L",
                    help="extra one-way delay of every frame, ms (default 0)")
@@ -386,6 +412,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="kick time after which the leg stands still (default 0.3 s)")
     p.add_argument("--summary", type=Path, default=None, metavar="FILE",
                    help="write the rig's summary (JSON) here on exit")
+    p.add_argument("--priority", type=int, default=RIG_PRIORITY, metavar="P",
+                   help="SCHED_FIFO priority of the rig's thread, 1-99, 0 = normal scheduling "
+                        f"(default {RIG_PRIORITY}: the drivers are hardware, they never wait "
+                        "for the machine; refused without CAP_SYS_NICE: a warning)")
     p.add_argument("--duration", type=float, default=0.0, metavar="S",
                    help="exit after this wall time (0 = at SIGINT/SIGTERM)")
     return p
@@ -414,17 +444,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not (math.isfinite(args.sensor_rate_hz) and 1.0 <= args.sensor_rate_hz <= 1e5):
             raise HardwareConfigError(f"--sensor-rate-hz: must be in [1, 100000], got "
                                       f"{args.sensor_rate_hz}")
+        if not 0 <= args.priority <= 99:
+            raise HardwareConfigError(f"--priority: {args.priority} is outside [0, 99]")
         if not 0 <= args.port <= 65535:
             raise HardwareConfigError(f"--port: {args.port} is outside [0, 65535]")
         config = load_motors(args.motors or default_motors_file())
         phi0 = (load_plan(args.plan).phi0 if args.plan is not None else
                 args.phi0 if args.phi0 is not None else [1.2, -0.6, 0.6])
+        if args.interface == LOOPBACK_INTERFACE and not args.channel:
+            raise HardwareConfigError(f"--channel: the {LOOPBACK_INTERFACE} bus needs a "
+                                      "directory (the bridge is given the same one)")
         bus_cfg = BusConfig(args.interface, args.channel or DEFAULT_MULTICAST_GROUP)
         config = config.with_bus(bus_cfg)
     except KickError as exc:
         print(f"emulated_rig: error: {exc}", file=sys.stderr)
         return 2
-    bus = open_bus(bus_cfg, port=args.port)
+    import can
+
+    try:
+        bus = open_bus(bus_cfg, port=args.port)
+    except (can.CanError, ValueError, OSError) as exc:
+        print(f"emulated_rig: error: cannot open the CAN bus {bus_cfg.interface}:"
+              f"{bus_cfg.channel}: {exc}", file=sys.stderr)
+        return 2
     # SIGINT too: a process started in the background inherits it ignored, and Python then
     # leaves it so (no KeyboardInterrupt, no summary)
     previous = signal.signal(signal.SIGTERM, _interrupt)
@@ -437,9 +479,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                           sensor_rate_hz=args.sensor_rate_hz,
                           rail_can_id=args.rail_can_id, toe_force_can_id=args.toe_force_can_id,
                           horizon_s=args.horizon)
+        from ..nodes.fifo_priority import take_fifo
+
+        # no collection inside a frame's handling: between events only (run())
+        gc.freeze()
+        gc_policy.take_over()
+        refused = take_fifo(args.priority)
+        if refused:
+            print(f"emulated_rig: warning: {refused}", file=sys.stderr, flush=True)
         print(f"emulated_rig: serving {bus_cfg.interface}:{bus_cfg.channel}"
               + (f" port {args.port}" if args.port else "")
-              + f", CAN latency {args.can_latency_ms:g} ms", flush=True)
+              + f", CAN latency {args.can_latency_ms:g} ms, SCHED_FIFO "
+              f"{0 if refused else args.priority}", flush=True)
         end = time.monotonic() + args.duration if args.duration > 0 else math.inf
         rig.run(threading.Event(), until=lambda: time.monotonic() > end)
     except KeyboardInterrupt:

@@ -52,7 +52,8 @@ from ..contract import (CLOCK, DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, MONIT
                         MONITOR_DISARM, MONITOR_ESTOP, MONITOR_EXECUTE, MONITOR_HEARTBEAT,
                         MONITOR_NODE, MONITOR_STATUS, PLAN, STATE_JOINTS, TIMED_TRAJECTORY,
                         TOE_WRENCH, TORQUE_REQUEST, TRAJECTORY_REQUEST)
-from ..core.errors import KickError, ParameterError
+from ..core.errors import ParameterError
+from ..core.takeoff_detector import DEFAULT_IMPULSE_THRESHOLD_NS, TakeoffDetector
 from ..safety import Action, MonitorLimits, MonitorLogic, MonitorState, Reason, TakeoffObserver
 from . import gc_policy
 from .common import (ParamSpec, ReleasingLifecycleNode, ThrottledLog, declare_parameters,
@@ -60,9 +61,9 @@ from .common import (ParamSpec, ReleasingLifecycleNode, ThrottledLog, declare_pa
                      run_node, steady_clock)
 from . import f64_cdr
 from .budget_topic import BudgetPublisher
-from .fifo_priority import take_fifo, take_fifo_for_dds_threads
 from .messages import duration_s, held_trajectory_msg
 from .request_intake import Intake, serialized, with_depth
+from .thread_priority import ThreadPriority
 
 __all__ = ["MonitorNode", "PARAMS", "Recorder", "main"]
 
@@ -112,6 +113,11 @@ PARAMS: tuple[ParamSpec, ...] = (
               "stale feedback)", "s", (1e-3, 60.0)),
     ParamSpec("heartbeat_period_s", 0.005, f"steady-clock period of {MONITOR_HEARTBEAT.name} "
               "while a timed plan is armed (keep it well below the actuators' timeout)", "s", (1e-4, 1.0)),
+    ParamSpec("takeoff_impulse_threshold_ns", DEFAULT_IMPULSE_THRESHOLD_NS, "least y-momentum "
+              "change over one joint-state interval that the take-off report counts as a "
+              "contact (the simulator's states: the default; a leg seen through quantised "
+              "encoders needs the total mass times their dG_y/dt resolution, which kick run "
+              "--hardware sets)", "N s", (0.0, 1000.0)),
     ParamSpec("thread_priority", 50, "SCHED_FIFO priority (1-99) of the thread that takes "
               f"{TORQUE_REQUEST.name} and runs the 1 kHz check, as ros2_control's "
               "controller_manager gives its update loop (under the monitor executable, the "
@@ -138,7 +144,7 @@ class Recorder(Protocol):
 RecorderFactory = Callable[["MonitorNode"], Recorder]
 
 
-class MonitorNode(ReleasingLifecycleNode):
+class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
     """The safety monitor (see the module docstring).
 
     Args:
@@ -175,6 +181,7 @@ class MonitorNode(ReleasingLifecycleNode):
         # /kick/torque_request comes in on the intake's thread; this lock serialises it
         # with every executor callback that touches the logic.
         self._intake_lock = threading.RLock()
+        self._state_intakes: list[Intake] = []
         self._intake: Intake | None = None
         self._intake_values: dict[str, Any] = {}
         self._gc = gc_policy.GcPauses()
@@ -194,6 +201,9 @@ class MonitorNode(ReleasingLifecycleNode):
             return TransitionCallbackReturn.FAILURE
         budget_clock = time.monotonic if limits.budget_clock == "steady" else self._ros_seconds
         self.logic = MonitorLogic(limits, steady_clock=time.monotonic, budget_clock=budget_clock)
+        self.takeoff = TakeoffObserver(TakeoffDetector(
+            impulse_threshold_ns=float(values["takeoff_impulse_threshold_ns"])))
+        self._plan_key = None
         self._diag_period = 1.0 / float(values["diagnostics_rate_hz"])
         self._cmd_pub = self.create_lifecycle_publisher(Float64MultiArray, EFFORT_COMMANDS.name,
                                                         qos_profile(EFFORT_COMMANDS))
@@ -213,10 +223,6 @@ class MonitorNode(ReleasingLifecycleNode):
             self.create_service(Trigger, MONITOR_EXECUTE.private, self._srv_execute),
             self.create_subscription(JointTrajectory, PLAN.name, self._on_plan,
                                      qos_profile(PLAN)),
-            self.create_subscription(JointState, JOINT_STATES.name, self._on_joint_state,
-                                     qos_profile(JOINT_STATES)),
-            self.create_subscription(WrenchStamped, TOE_WRENCH.name, self._on_wrench,
-                                     qos_profile(TOE_WRENCH)),
             self.create_service(Trigger, MONITOR_ARM.private, self._srv_arm),
             self.create_service(Trigger, MONITOR_DISARM.private, self._srv_disarm),
             self.create_service(Trigger, MONITOR_ESTOP.private, self._srv_estop),
@@ -232,6 +238,18 @@ class MonitorNode(ReleasingLifecycleNode):
         if self._intake.priority_error:
             self.get_logger().warning(f"{TORQUE_REQUEST.name} intake: "
                                       f"{self._intake.priority_error}")
+        # The leg's state at 1 kHz each, also taken by threads of their own, at normal
+        # priority: through the executor (SCHED_FIFO, one below the intake) each message
+        # cost ~0.3 ms of executor overhead, 0.8 of a core at 2 kHz, which starved every
+        # process at normal priority (the optimizer's stream); nothing in them is due
+        # within a period (the feedback timeout is 0.5 s)
+        self._state_intakes = [
+            Intake(self, JointState, JOINT_STATES.name, qos_profile(JOINT_STATES),
+                   lambda msg, info: self._on_joint_state(msg), lock=self._intake_lock,
+                   name="joint_states_intake"),
+            Intake(self, WrenchStamped, TOE_WRENCH.name, qos_profile(TOE_WRENCH),
+                   lambda msg, info: self._on_wrench(msg), lock=self._intake_lock,
+                   name="wrench_intake")]
         self.get_logger().info(
             f"configured: budget {limits.budget:.6g} N^2 m^2 s (alpha {limits.alpha_n2m2s:g}, "
             f"tolerance {limits.budget_tolerance:g}), limits {list(limits.torque_limit_nm)} N m, "
@@ -311,38 +329,14 @@ class MonitorNode(ReleasingLifecycleNode):
         self._gc.close()
         super().destroy_node()
 
-    def take_thread_priority(self, *, offset: int = 0) -> None:
-        """Put the calling thread under SCHED_FIFO ``thread_priority + offset`` (at least 1;
-        nothing when thread_priority is 0); a refusal is one warning."""
-        base = self._thread_priority()
-        refused = take_fifo(max(1, base + offset)) if base > 0 else None
-        if refused:
-            self.get_logger().warning(f"{threading.current_thread().name}: {refused}")
-
-    def take_dds_thread_priority(self, *, offset: int = 0) -> None:
-        """This process's Fast DDS reception and event threads under SCHED_FIFO
-        ``thread_priority + offset`` (at least 1; nothing when thread_priority is 0)."""
-        base = self._thread_priority()
-        if base > 0:
-            n, refused = take_fifo_for_dds_threads(max(1, base + offset))
-            if refused:
-                self.get_logger().warning(refused)
-            else:
-                self.get_logger().info(f"{n} Fast DDS threads under SCHED_FIFO "
-                                       f"{max(1, base + offset)}")
-
-    def _thread_priority(self) -> int:
-        """``thread_priority``, or 0 when it was not declared (a bad value: configure
-        reports it)."""
-        if not self.has_parameter("thread_priority"):
-            return 0
-        return int(self.get_parameter("thread_priority").value)
-
     def _close_intake(self) -> None:
         if self._intake is not None:
             intake, self._intake = self._intake, None
             intake.close()
             self._intake_values = intake.values()
+        states, self._state_intakes = self._state_intakes, []
+        for state_intake in states:
+            state_intake.close()
 
     def _destroy_entities(self) -> None:
         self._close_intake()

@@ -35,6 +35,7 @@ Stamps are the node clock (wall time: hardware runs without ``use_sim_time``).
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from typing import Any, Sequence
@@ -59,7 +60,11 @@ from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, Param
                      diagnostic_array, diagnostic_status, read_parameters, run_node,
                      status_values)
 from ..actuator.effort_command import check_effort_command
-from .messages import held_profile_from_msg, joint_state_msg, wrench_msg
+from . import gc_policy
+from .latency_histogram import LatencyHistogram
+from .messages import held_profile_from_msg
+from .state_cdr import joint_state_bytes, wrench_bytes
+from .thread_priority import ThreadPriority
 
 __all__ = ["PARAMS", "MotorBridgeNode", "main", "toe_force_in_wall"]
 
@@ -70,12 +75,18 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("motors_file", "", "motor description YAML (config/motors.yaml format); empty = "
               "the package's config/motors.yaml"),
     ParamSpec("can_interface", "", "python-can interface for every motor and sensor, "
-              "overriding motors_file (e.g. udp_multicast for the emulated rig); empty = the "
+              "overriding motors_file (e.g. kick_loopback for the emulated rig); empty = the "
               "file's"),
     ParamSpec("can_channel", "", "channel for every motor and sensor, overriding motors_file; "
               "empty = the file's"),
     ParamSpec("can_port", 0, "udp_multicast port (the emulated rig's); 0 = the interface's "
               "default", "", (0, 65535)),
+    ParamSpec("thread_priority", 50, "SCHED_FIFO priority (1-99) of the control loop's thread, "
+              "as ros2_control's controller_manager gives its update loop (under the "
+              "motor_bridge executable, the executor's thread one below: it holds the GIL the "
+              "loop needs; Fast DDS's reception threads two below); 0 = normal scheduling. "
+              "Needs CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf); refused: "
+              "one warning, normal scheduling", "", (0, 99)),
     ParamSpec("control_rate_hz", 1000.0, "control periods per second on the steady clock: one "
               "command to every motor each", "Hz", (1.0, 10000.0)),
     ParamSpec("command_timeout_s", 0.05, "steady-clock time without a command after which a "
@@ -138,7 +149,7 @@ def toe_force_in_wall(fx: float, fy: float, *, frame: str, theta: Sequence[float
     return c * fx - s * fy, s * fx + c * fy
 
 
-class MotorBridgeNode(ReleasingLifecycleNode):
+class MotorBridgeNode(ThreadPriority, ReleasingLifecycleNode):
     """The motor bridge (see the module docstring).
 
     Args:
@@ -157,6 +168,9 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._fault_reported = False
+        self.control_priority = 0  # the control thread's SCHED_FIFO priority (0: normal)
+        self.lateness: LatencyHistogram | None = None
+        self._gc = gc_policy.GcPauses()
         self.commands_received = 0
         self.commands_rejected: dict[str, int] = {}
         self.timed_received = 0
@@ -301,6 +315,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         self._halt()
         if self.core is not None:
             self.core.close()
+        self._gc.close()
         super().destroy_node()
 
     def _halt(self) -> None:
@@ -333,11 +348,15 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         plan's values). When the loop is more than a period late it goes on with the period
         under way, those in between skipped (counted as an overrun)."""
         assert self.core is not None and self.source is not None
+        refused = self.take_thread_priority()
+        self.control_priority = 0 if refused else int(self.values["thread_priority"])
         period = 1.0 / self.values["control_rate_hz"]
         anchor, k, generation = time.monotonic(), 0, self.source.generation
+        self.lateness = LatencyHistogram(low_s=1e-6, high_s=1.0)
         while not self._stop.is_set():
             if self.source.generation != generation:
                 generation = self.source.generation
+                self.lateness = LatencyHistogram(low_s=1e-6, high_s=1.0)  # per plan
                 if self.source.plan_start_s is not None:
                     anchor = self.source.plan_start_s
                     k = math.ceil((time.monotonic() - anchor) / period)
@@ -350,6 +369,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
                 self.overruns += 1
                 k = math.floor((time.monotonic() - anchor) / period)
                 t_k = anchor + k * period
+            self.lateness.add(time.monotonic() - t_k)
             try:
                 self.core.step(t_k)
                 self._publish_state()
@@ -363,6 +383,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
                                         "motors out of motor mode (deactivate and activate "
                                         "to clear)")
                 self.publish_diagnostics()
+            gc_policy.collect_if_due()  # right after the period's work: the next is a period away
             k += 1
 
     def _sensor(self, which: str) -> tuple[float, float] | None:
@@ -386,8 +407,9 @@ class MotorBridgeNode(ReleasingLifecycleNode):
         f_t, f_n = toe_force_in_wall(*toe, frame=self.values["toe_force_frame"], theta=theta,
                                      mount_angle_rad=self.values["toe_force_mount_angle_rad"])
         ns = self.get_clock().now().nanoseconds
-        self._pubs["js"].publish(joint_state_msg(ns, theta, rail[0], dtheta, rail[1], tau))
-        self._pubs["wrench"].publish(wrench_msg(ns, f_t, f_n))
+        # as bytes: building the message objects cost more than the rest of the period
+        self._pubs["js"].publish(joint_state_bytes(ns, theta, rail[0], dtheta, rail[1], tau))
+        self._pubs["wrench"].publish(wrench_bytes(ns, f_t, f_n))
         self.states_published += 1
 
     # ------------------------------------------------------------------ inputs
@@ -500,6 +522,7 @@ class MotorBridgeNode(ReleasingLifecycleNode):
     # ------------------------------------------------------------------ diagnostics
     def _on_diag_timer(self) -> None:
         self.publish_diagnostics()
+        gc_policy.collect_if_due()  # also while the control loop does not run
 
     def publish_diagnostics(self, activation_error: str = "") -> None:
         """Publish the bridge's status and one status per motor on /diagnostics now."""
@@ -514,6 +537,9 @@ class MotorBridgeNode(ReleasingLifecycleNode):
             "fault_detail": fault[1] if fault else activation_error,
             "periods": core.periods,
             "overruns": self.overruns,
+            "control_priority": self.control_priority,
+            **self._lateness_values(),
+            **self._gc.values(),
             "applied_torque_nm": list(core.applied),
             "command_timeout_s": self.source.timeout_s if self.source else None,
             "command_timeouts": self.source.timeouts if self.source else 0,
@@ -561,6 +587,16 @@ class MotorBridgeNode(ReleasingLifecycleNode):
                 hardware_id=f"kick_leg/{s.config.joint}_motor"))
         self._pubs["diag"].publish(diagnostic_array(self, statuses))
 
+    def _lateness_values(self) -> dict[str, Any]:
+        """How late the control loop started its periods (steady clock, since activation or
+        the last timed plan), ms."""
+        h = self.lateness
+        if h is None or h.count == 0:
+            return {"loop_late_p50_ms": None, "loop_late_p99_ms": None, "loop_late_max_ms": None}
+        return {"loop_late_p50_ms": round(h.percentile(0.5) * 1e3, 4),
+                "loop_late_p99_ms": round(h.percentile(0.99) * 1e3, 4),
+                "loop_late_max_ms": round(h.max_s * 1e3, 4)}
+
     def summary(self) -> dict[str, Any]:
         """The bridge's part of a run summary (JSON-ready)."""
         core = self.core
@@ -584,9 +620,25 @@ def _override_bus(config: HardwareConfig, interface: str, channel: str) -> Hardw
     return config.with_bus(BusConfig(interface, channel))
 
 
+#: The motor_bridge process's GIL switch interval, s (``sys.setswitchinterval``).
+GIL_SWITCH_INTERVAL_S = 0.0001
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run kick_ros motor_bridge [--ros-args ...]``: see :func:`common.run_node`."""
-    return run_node(MotorBridgeNode, args, warn_shared_memory=True)
+    # the control loop waits for the GIL while the executor runs Python: at most 0.1 ms,
+    # not Python's default 5 ms; and no collection starts inside a period
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+    gc_policy.take_over()
+
+    def build() -> MotorBridgeNode:
+        node = MotorBridgeNode()
+        # the executor's thread (this one) one below the control loop: it holds the GIL the
+        # loop needs (as in the monitor executable)
+        node.take_thread_priority(offset=-1)
+        node.take_dds_thread_priority(offset=-2)
+        return node
+    return run_node(build, args, warn_shared_memory=True)
 
 
 if __name__ == "__main__":

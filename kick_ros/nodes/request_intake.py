@@ -132,12 +132,13 @@ class Intake:
             controller_manager does for its update loop; 0: normal scheduling. Refused
             (no CAP_SYS_NICE or rtprio limit): :attr:`priority_error` says why, and the
             thread runs at normal priority.
+        name: suffix of the private node's name (``<owner>_<name>``: one per intake).
     """
 
     def __init__(self, owner: Node, msg_type: type, topic: str, qos: QoSProfile,
                  handler: Callable[[Any, dict], None], *, lock: Any,
                  clock_topic: str | None = None, raw: bool = False,
-                 priority: int = 0) -> None:
+                 priority: int = 0, name: str = "intake") -> None:
         self.topic = topic
         self.gaps = SequenceGaps()
         self.taken = 0
@@ -150,7 +151,7 @@ class Intake:
         self._handler = handler
         self._lock = lock
         self._stop = threading.Event()
-        self._node = private_node(owner, "intake")
+        self._node = private_node(owner, name)
         self._raw = bool(raw)
         self._sub = self._node.create_subscription(msg_type, topic, never_called, qos,
                                                    raw=self._raw)
