@@ -15,7 +15,7 @@ For each plan and CAN latency L it prints:
   L = 1 ms with a random extra delay per frame in [0, J] (seeded);
 * ``live``: ``--runs`` runs of ``kick run --hardware emulated --can-latency-ms L``, the
   real thing on the wall clock: ``emulated_rig`` (the leg, L ms on every frame),
-  ``motor_bridge`` (udp_multicast CAN on loopback, the timed plan by its clock),
+  ``motor_bridge`` (kick_loopback CAN on loopback, the timed plan by its clock),
   ``monitor`` and ``optimizer``, four processes on ROS_DOMAIN_ID ``--domain-id``; for each,
   the rig's own take-off velocity (its truth) against the held prediction, the periods
   whose planned codes reached the drivers in that period, and the faults.
@@ -105,6 +105,10 @@ def live(plan_file: str, latency_ms: float, *, domain_id: int, folder: Path,
             "bridge_overruns": _float(bridge.get("overruns")),
             "bridge_periods": _float(bridge.get("periods")),
             "timed_skipped_s": _float(bridge.get("timed_skipped_s")),
+            "loop_late_p50_ms": _float(bridge.get("loop_late_p50_ms")),
+            "loop_late_p99_ms": _float(bridge.get("loop_late_p99_ms")),
+            "loop_late_max_ms": _float(bridge.get("loop_late_max_ms")),
+            "realised_takeoff_time": s.get("realised_takeoff_time"),
             "rig_max_lag_ms": rig.get("max_lag_ms"), "rig_late_frames": rig.get("late_frames"),
             "wall_time_kick_s": s.get("wall_time_kick_s"), "folder": str(folder)}
 
@@ -190,7 +194,9 @@ def main(argv: list[str] | None = None) -> int:
                         a = r.get("applied") or {}
                         cells.append(
                             f"{_rel(r.get('rig_velocity'), off['zoh'])} "
-                            f"({a.get('on_time', '?')}/{a.get('periods', '?')}"
+                            f"[monitor {_rel(r.get('monitor_velocity'), off['zoh'])}] "
+                            f"({a.get('on_time', '?')}/{a.get('periods', '?')}, late max "
+                            f"{r.get('loop_late_max_ms') or '?'} ms"
                             + (f"; {', '.join(r['faults'])}" if r.get("faults") else "")
                             + (f"; {r['error']}" if r.get("error") else "") + ")")
                     text += " | " + ", ".join(cells)

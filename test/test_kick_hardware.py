@@ -49,8 +49,9 @@ def _quantisation_bound() -> float:
 def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):
     out = tmp_path / "hw"
     # 100 Hz: the emulated rig and the bridge are Python processes exchanging 8 frames a
-    # period over udp_multicast; at 1 kHz they need about a core each, which a shared
-    # 2-core machine does not always give (bench/emulated_kick.py measures 1 kHz)
+    # period over kick_loopback; at 1 kHz they need about half a core each, which a shared
+    # 2-core machine running the test suite does not give (bench/emulated_kick.py measures
+    # 1 kHz)
     proc = _kick("--hardware", "emulated", "--can-latency-ms", "1", "--control-rate", "100",
                  "--plan", str(PLAN), "--out", str(out), domain=DOMAIN_ID)
     logs = "\n".join(f"{f.name}: {f.read_text()[-800:]}" for f in (out / "logs").glob("*.log")) \
