@@ -1,6 +1,6 @@
 """Does the monitor keep up with a steady 1 kHz request stream from another process?
 
-``python bench/monitor_keepup.py [--requests N] [--busy] [--gc automatic] [--out FILE.json]``
+``python bench/monitor_keepup.py [--requests N] [--busy] [--awake] [--gc automatic] [--out FILE.json]``
 
 The real ``monitor`` executable runs in its own process (ROS_DOMAIN_ID 5 by default,
 localhost discovery, ``budget_clock:=steady``: no simulator here), armed with a small plan.
@@ -10,6 +10,11 @@ at ``--rate-hz`` on absolute steady-clock deadlines, ``[0, 0, k * 1e-7]`` N m fo
 names the request). Two take threads (:class:`kick_ros.nodes.request_intake.Intake`, no
 executor callbacks) read the requests and the forwarded commands back with their DDS
 message info. With ``--busy`` a CPU-bound busy-loop process runs beside it all along.
+With ``--awake`` one SCHED_IDLE busy loop per core keeps the cores from halting while they
+have nothing else to do (SCHED_IDLE: any other thread takes the core from it at once): what
+a real-time PC gets from disabling deep idle states (``/dev/cpu_dma_latency`` = 0, or
+``idle=poll``), which this virtual machine, with no cpuidle driver, cannot be told; an
+idle vCPU here halts, and the host takes milliseconds to run it again (cyclictest: README).
 
 Printed (and written to ``--out``):
 
@@ -65,6 +70,14 @@ sys.exit(run_node(MonitorNode, sys.argv[1:], warn_shared_memory=True))
 
 def uptime() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+def cpu_ticks() -> tuple[int, int]:
+    """(all, steal) clock ticks of every CPU so far (/proc/stat): steal is the time the
+    hypervisor ran something else while this virtual machine's vCPUs wanted to run."""
+    with open("/proc/stat") as f:
+        v = [int(x) for x in f.readline().split()[1:]]
+    return sum(v[:8]), v[7]
 
 
 def cpu_seconds(pid: int) -> float:
@@ -211,9 +224,14 @@ class Client:
         rclpy.try_shutdown(context=self.ctx)
 
 
+def _steal_share(t0: tuple[int, int], t1: tuple[int, int]) -> float:
+    return (t1[1] - t0[1]) / max(t1[0] - t0[0], 1)
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     isolate(args.domain)
     load_before = uptime()
+    ticks0 = cpu_ticks()
     params = {"budget_clock": "steady", "watchdog_timeout_s": args.watchdog_s,
               "arm_timeout_s": 10.0, "thread_priority": args.thread_priority}
     if args.check_period_s is not None:
@@ -226,6 +244,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         busy = subprocess.Popen([sys.executable, "-c", "while True: pass"],
                                 preexec_fn=lambda: os.sched_setscheduler(
                                     0, os.SCHED_OTHER, os.sched_param(0)))
+    awake = [subprocess.Popen([sys.executable, "-c", "while True: pass"],
+                              preexec_fn=lambda: os.sched_setscheduler(
+                                  0, os.SCHED_IDLE, os.sched_param(0)))
+             for _ in range(os.cpu_count() or 1)] if args.awake else []
     script = None
     if args.gc == "automatic":
         script = Path(tempfile.gettempdir()) / f"monitor_autogc_{os.getpid()}.py"
@@ -268,9 +290,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         client.close()
         monitor.stop()
-        if busy is not None:
-            busy.kill()
-            busy.wait()
+        for p in ([busy] if busy is not None else []) + awake:
+            p.kill()
+            p.wait()
         if script is not None:
             script.unlink(missing_ok=True)
     received = int(after["commands_received"]) - received0
@@ -296,11 +318,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "gc": {"policy": args.gc, "collections": int(after.get("gc_collections", "0") or 0) - gc0,
                "pause_max_ms": num("gc_pause_max_ms"), "pause_total_ms": num("gc_pause_total_ms")},
         "monitor_state": after.get("state"), "fault": after.get("fault_reason", ""),
-        "busy_loop": bool(args.busy), "rate_hz": args.rate_hz, "rt_priority": args.rt_priority,
+        "busy_loop": bool(args.busy), "cores_kept_awake": bool(args.awake),
+        "rate_hz": args.rate_hz, "rt_priority": args.rt_priority,
         "thread_priority": args.thread_priority, "sender_priority": args.sender_priority,
         "watchdog_timeout_s": args.watchdog_s, "check_period_s": args.check_period_s,
         **sender,
         "load_before": load_before, "load_after": uptime(),
+        # the share of the vCPUs' time the host took (steal) over the whole measurement
+        "steal_share": _steal_share(ticks0, cpu_ticks()),
     }
 
 
@@ -326,7 +351,8 @@ def print_summary(r: dict[str, Any]) -> None:
           f"counter {r['counted_lost_by_gap_counter']}, forwarded (seen here) "
           f"{r['forwarded_seen_here']}")
     print(f"forward delay p50 {f(d['p50'])} ms, p99 {f(d['p99'])} ms, max {f(d['max'])} ms"
-          f"{' (busy loop beside it)' if r['busy_loop'] else ''}")
+          f"{' (busy loop beside it)' if r['busy_loop'] else ''}"
+          f"{' (cores kept awake)' if r.get('cores_kept_awake') else ''}")
     w = r["forward_delay_ms_per_window"]
     print("forward delay per second of requests, p50/max ms (missing): " + " ".join(
         f"{f(x['p50'])}/{f(x['max'])}" + (f"({x['missing']})" if x["missing"] else "")
@@ -343,7 +369,8 @@ def print_summary(r: dict[str, Any]) -> None:
           f"pause {f(g['pause_max_ms'])} ms, total {f(g['pause_total_ms'])} ms")
     print(f"monitor state at the end {r['monitor_state']}"
           + (f", fault: {r['fault']}" if r["fault"] else ""))
-    print(f"load after: {r['load_after']}")
+    print(f"load after: {r['load_after']}; the host took {100 * r['steal_share']:.1f} % "
+          f"of the vCPUs' time (steal)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -351,6 +378,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--requests", type=int, default=100_000, help="requests to send")
     ap.add_argument("--rate-hz", type=float, default=1000.0, help="request rate (Hz)")
     ap.add_argument("--busy", action="store_true", help="run a CPU-bound busy loop beside it")
+    ap.add_argument("--awake", action="store_true",
+                    help="keep the cores from halting: a SCHED_IDLE busy loop per core")
     ap.add_argument("--gc", choices=("policy", "automatic"), default="policy",
                     help="the monitor's garbage collection: its policy, or Python's default")
     ap.add_argument("--watchdog-s", type=float, default=1.0,
