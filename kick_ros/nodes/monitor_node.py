@@ -177,6 +177,9 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
         self._beat_pub: Any = None
         self._beat_thread: threading.Thread | None = None
         self._beat_stop = threading.Event()
+        # set exactly while a timed plan is armed: the heartbeat thread sleeps on it otherwise
+        # (200 wake-ups a second for nothing each took the GIL from the request intake)
+        self._beat_wanted = threading.Event()
         self.heartbeats_sent = 0
         # /kick/torque_request comes in on the intake's thread; this lock serialises it
         # with every executor callback that touches the logic.
@@ -282,6 +285,7 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
         self._timers.append(self._budget_timer)
         self._start_recorder()
         self._beat_stop.clear()
+        self._beat_wanted.clear()
         self._beat_thread = threading.Thread(target=self._beat_loop, name="monitor_heartbeat",
                                              daemon=True)
         self._beat_thread.start()
@@ -376,7 +380,11 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
         200 Hz publisher beside it only takes the GIL from the stream (lockstep kick run:
         2.2 s against 2.7 s)."""
         self.take_thread_priority(offset=-1)
-        while not self._beat_stop.wait(self._heartbeat_period):
+        while not self._beat_stop.is_set():
+            if not self._beat_wanted.wait(0.5):
+                continue
+            if self._beat_stop.wait(self._heartbeat_period):
+                break
             logic, pub = self.logic, self._beat_pub
             if logic is None or pub is None or not self.context.ok():
                 continue
@@ -391,6 +399,7 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
 
     def _stop_heartbeat(self) -> None:
         self._beat_stop.set()
+        self._beat_wanted.set()
         if self._beat_thread is not None and self._beat_thread is not threading.current_thread():
             self._beat_thread.join(timeout=1.0)
         self._beat_thread = None
@@ -444,9 +453,12 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
             return
         action = self.logic.on_command(data, dims, data_offset, malformed=malformed)
         if action.ok and self._check_timer is not None:
-            # Restart the check from this command: a check then falls on the watchdog
-            # deadline (tick_period_s divides the timeout), and checks stay one period apart.
-            self._check_timer.reset()
+            # Restart the check from this command, half a period late: a stream at the check
+            # period would otherwise bring its next command at the very instant of a check,
+            # and wait behind it (forward delay p99 1.85 ms against 1.05-1.19 ms with the
+            # checks off the stream's beat, bench/monitor_keepup.py --awake); the watchdog
+            # then trips half a period after its deadline, at the latest
+            self._check_timer.reset(extra_ns=self._check_timer.timer_period_ns // 2)
         self._apply(action, TORQUE_REQUEST.name)
         if action.ok:
             self._schedule_budget_check()
@@ -522,7 +534,8 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
         if timer is None or self.logic is None:
             return
         delay = self.logic.budget_check_in()
-        if delay is None or delay >= self.logic.limits.tick_period_s:
+        # the next periodic check is at most 1.5 periods away (after a command, above)
+        if delay is None or delay >= 1.5 * self.logic.limits.tick_period_s:
             _park(timer)
             return
         # 1 us after the instant: the integral is then past the budget, not a rounding short.
@@ -609,10 +622,16 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
             self._report(action, source)
 
     def _sync_check_timer(self) -> None:
-        """Run the check timer exactly while armed."""
-        if self._check_timer is None or self.logic is None:
+        """Run the check timer exactly while armed (and the heartbeat while a timed plan is)."""
+        if self.logic is None:
             return
         armed = self.logic.state is MonitorState.ARMED
+        if armed and self.logic.execution is not None:
+            self._beat_wanted.set()
+        else:
+            self._beat_wanted.clear()
+        if self._check_timer is None:
+            return
         # a timed plan is watched through its feedback: a check every TIMED_CHECK_PERIOD_S
         # is enough there, and leaves the cores to the nodes that run the kick
         period_ns = int(round(1e9 * (TIMED_CHECK_PERIOD_S if self.logic.execution is not None

@@ -86,9 +86,9 @@ class IntakeTimer:
     def timer_period_ns(self, value: int) -> None:
         self._period_ns = max(1, int(value))
 
-    def reset(self) -> None:
-        """The next call one period from now."""
-        self._due_ns = time.monotonic_ns() + self._period_ns
+    def reset(self, *, extra_ns: int = 0) -> None:
+        """The next call one period (plus ``extra_ns``) from now, then one period apart."""
+        self._due_ns = time.monotonic_ns() + self._period_ns + max(0, int(extra_ns))
         self._intake._poke()
 
     def cancel(self) -> None:
