@@ -33,7 +33,6 @@ Parameters: :data:`PARAMS` (config/monitor.yaml).
 from __future__ import annotations
 
 import math
-import sys
 import threading
 import time
 from dataclasses import fields
@@ -58,12 +57,12 @@ from ..safety import Action, MonitorLimits, MonitorLogic, MonitorState, Reason, 
 from . import gc_policy
 from .common import (ParamSpec, ReleasingLifecycleNode, ThrottledLog, declare_parameters,
                      diagnostic_array, diagnostic_status, qos_profile, read_parameters,
-                     run_node, steady_clock)
+                     steady_clock)
 from . import f64_cdr
 from .budget_topic import BudgetPublisher
 from .messages import duration_s, held_trajectory_msg
 from .request_intake import Intake, serialized, with_depth
-from .thread_priority import ThreadPriority
+from .thread_priority import ThreadPriority, run_with_priority
 
 __all__ = ["MonitorNode", "PARAMS", "Recorder", "main"]
 
@@ -729,21 +728,9 @@ def _stamp_seconds(msg: Any) -> float:
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run kick_ros monitor [--ros-args ...]``: see :func:`common.run_node`; garbage
-    collection runs only between requests (:mod:`kick_ros.nodes.gc_policy`)."""
-    gc_policy.take_over()
-    # the intake thread waits for the GIL while the executor runs Python: at most 0.5 ms,
-    # not Python's default 5 ms
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-
-    def build() -> MonitorNode:
-        node = MonitorNode()
-        # The executor's thread (this one) under SCHED_FIFO too, one below the intake: it
-        # holds the GIL the intake needs, and at normal priority a busy machine preempts it
-        # while it does (measured: the intake then waited up to 10 ms for the GIL).
-        node.take_thread_priority(offset=-1)
-        node.take_dds_thread_priority(offset=-2)
-        return node
-    return run_node(build, args, warn_shared_memory=True)
+    collection runs only between requests (:mod:`kick_ros.nodes.gc_policy`), the intake
+    waits at most 0.5 ms for the GIL (:func:`thread_priority.run_with_priority`)."""
+    return run_with_priority(MonitorNode, args, gil_switch_interval_s=GIL_SWITCH_INTERVAL_S)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,6 @@ Stamps are the node clock (wall time: hardware runs without ``use_sim_time``).
 from __future__ import annotations
 
 import math
-import sys
 import threading
 import time
 from typing import Any, Sequence
@@ -57,14 +56,14 @@ from ..hardware.timed_command import TimedCommand
 from ..hardware.motors import BusConfig, HardwareConfig
 from .common import (COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, STATE_QOS, ParamSpec,
                      ReleasingLifecycleNode, ThrottledLog, declare_parameters,
-                     diagnostic_array, diagnostic_status, read_parameters, run_node,
+                     diagnostic_array, diagnostic_status, read_parameters,
                      status_values)
 from ..actuator.effort_command import check_effort_command
 from . import gc_policy
 from .latency_histogram import LatencyHistogram
 from .messages import held_profile_from_msg
 from .state_cdr import joint_state_bytes, wrench_bytes
-from .thread_priority import ThreadPriority
+from .thread_priority import ThreadPriority, run_with_priority
 
 __all__ = ["PARAMS", "MotorBridgeNode", "main", "toe_force_in_wall"]
 
@@ -625,20 +624,10 @@ GIL_SWITCH_INTERVAL_S = 0.0001
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """``ros2 run kick_ros motor_bridge [--ros-args ...]``: see :func:`common.run_node`."""
-    # the control loop waits for the GIL while the executor runs Python: at most 0.1 ms,
-    # not Python's default 5 ms; and no collection starts inside a period
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-    gc_policy.take_over()
-
-    def build() -> MotorBridgeNode:
-        node = MotorBridgeNode()
-        # the executor's thread (this one) one below the control loop: it holds the GIL the
-        # loop needs (as in the monitor executable)
-        node.take_thread_priority(offset=-1)
-        node.take_dds_thread_priority(offset=-2)
-        return node
-    return run_node(build, args, warn_shared_memory=True)
+    """``ros2 run kick_ros motor_bridge [--ros-args ...]``: see :func:`common.run_node`; the
+    control loop waits at most 0.1 ms for the GIL and no collection starts inside a period
+    (:func:`thread_priority.run_with_priority`)."""
+    return run_with_priority(MotorBridgeNode, args, gil_switch_interval_s=GIL_SWITCH_INTERVAL_S)
 
 
 if __name__ == "__main__":

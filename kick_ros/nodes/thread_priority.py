@@ -8,11 +8,13 @@ warning and normal scheduling.
 """
 from __future__ import annotations
 
+import sys
 import threading
+from typing import Callable, Sequence
 
 from .fifo_priority import take_fifo, take_fifo_for_dds_threads
 
-__all__ = ["ThreadPriority"]
+__all__ = ["ThreadPriority", "run_with_priority"]
 
 
 class ThreadPriority:
@@ -45,3 +47,27 @@ class ThreadPriority:
         if not self.has_parameter("thread_priority"):
             return 0
         return int(self.get_parameter("thread_priority").value)
+
+
+def run_with_priority(node_class: Callable[[], "ThreadPriority"], args: Sequence[str] | None,
+                      *, gil_switch_interval_s: float) -> int:
+    """The ``main()`` of a node with a real-time thread (:func:`common.run_node`): garbage
+    collection only where the node allows it (:mod:`kick_ros.nodes.gc_policy`), a GIL switch
+    interval of ``gil_switch_interval_s`` (s; the real-time thread waits at most that long
+    for the GIL while another thread runs Python, not Python's default 5 ms), and the
+    executor's thread (this one) under SCHED_FIFO one below the node's ``thread_priority``
+    (it holds the GIL the real-time thread needs, and at normal priority a busy machine
+    preempts it while it does: the monitor's intake then waited up to 10 ms), Fast DDS's
+    reception threads two below."""
+    from . import gc_policy
+    from .common import run_node
+
+    gc_policy.take_over()
+    sys.setswitchinterval(gil_switch_interval_s)
+
+    def build() -> "ThreadPriority":
+        node = node_class()
+        node.take_thread_priority(offset=-1)
+        node.take_dds_thread_priority(offset=-2)
+        return node
+    return run_node(build, args, warn_shared_memory=True)
