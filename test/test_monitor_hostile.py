@@ -345,7 +345,10 @@ class MonitorMachine(RuleBasedStateMachine):
             clamped = tuple(min(max(v, -lim), lim)
                             for v, lim in zip(payload, LIMITS.torque_limit_nm))
             if action.scaled:   # scaled down by one factor < 1 to fit the budget left
-                f = max(abs(a) / abs(b) for a, b in zip(action.publish, clamped) if b)
+                # the factor from the largest component: a subnormal one (hypothesis draws
+                # them) has too few significant bits to give it to 1e-12
+                a, b = max(zip(action.publish, clamped), key=lambda ab: abs(ab[1]))
+                f = abs(a) / abs(b)
                 assert 0.0 <= f < 1.0
                 assert action.publish == pytest.approx(tuple(f * v for v in clamped),
                                                        rel=1e-12, abs=1e-300)

@@ -62,7 +62,10 @@ def test_rclpy_is_started_and_signals_are_handled_in_one_place():
 def test_every_ros_executable_goes_through_start_ros():
     import re
 
-    scripts = re.findall(r'"(\w+) = (kick_ros[\w.]+):(\w+)"', (ROOT / "setup.py").read_text())
+    setup = (ROOT / "setup.py").read_text()
+    console = setup[setup.index('"console_scripts"'):]
+    console = console[:console.index("]")]          # not the can.interface entry point
+    scripts = re.findall(r'"(\w+) = (kick_ros[\w.]+):(\w+)"', console)
     assert len(scripts) >= 8
     for name, module, func in scripts:
         path = ROOT / (module.replace(".", "/") + ".py")
@@ -72,7 +75,13 @@ def test_every_ros_executable_goes_through_start_ros():
         main = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == func)
         called = {n.func.id for n in ast.walk(main)
                   if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
-        assert called & {"run_node", "start_ros"}, f"{name}: {module}.{func}"
+        assert called & {"run_node", "start_ros", "run_with_priority"}, f"{name}: {module}.{func}"
+    # the real-time nodes' main() is run_node behind their priorities
+    tree = ast.parse((ROOT / "kick_ros/nodes/thread_priority.py").read_text())
+    main = next(n for n in tree.body
+                if isinstance(n, ast.FunctionDef) and n.name == "run_with_priority")
+    assert "run_node" in {n.func.id for n in ast.walk(main)
+                          if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
     # kick run and kick run --realtime
     for rel in ("kick_ros/cli/run.py", "kick_ros/cli/realtime.py"):
         tree = ast.parse((ROOT / rel).read_text())
