@@ -22,19 +22,21 @@ class KickEvaluator:
     """The population-to-results interface of the DE: ``X (n, 3h+4) -> BatchResult``.
 
     Wraps :func:`kick_ros.core.simulate.evaluate_batch` (numba threads, deterministic per
-    row whatever ``workers``) and counts the kicks and the seconds spent simulating.
+    row whatever ``workers``) and counts the kicks and the seconds spent simulating;
+    ``method`` picks its integrator (:data:`kick_ros.core.simulate.METHODS`).
     """
 
     def __init__(self, *, h: int, params: RobotParams | None = None, horizon: float = 0.2,
                  workers: int | None = None, rtol: float = BATCH_RTOL,
                  atol: float = BATCH_ATOL, hmax: float = DEFAULT_HMAX_S,
-                 stop_when_dphi1_positive: bool = False) -> None:
+                 stop_when_dphi1_positive: bool = False, method: str = "dopri5") -> None:
         self.h = int(h)
         self.params = params or RobotParams()
         self.horizon = float(horizon)
         self.workers = workers
         self.rtol, self.atol, self.hmax = float(rtol), float(atol), float(hmax)
         self.stop_when_dphi1_positive = bool(stop_when_dphi1_positive)
+        self.method = str(method)
         self.n_kicks = 0
         self.n_calls = 0
         self.seconds = 0.0
@@ -51,7 +53,8 @@ class KickEvaluator:
         """The batch itself; a distributed evaluator overrides this (same rows, same results)."""
         return evaluate_batch(X, h=self.h, params=self.params, horizon=self.horizon,
                               workers=self.workers, rtol=self.rtol, atol=self.atol, hmax=self.hmax,
-                              stop_when_dphi1_positive=self.stop_when_dphi1_positive)
+                              stop_when_dphi1_positive=self.stop_when_dphi1_positive,
+                              method=self.method)
 
     @property
     def kicks_per_second(self) -> float:

@@ -15,7 +15,7 @@ from pathlib import Path
 __all__ = ["drop_stale_cache"]
 
 _HERE = Path(__file__).resolve().parent
-_SOURCES = ("model.py", "integrator.py", "simulate.py")
+_SOURCES = ("model.py", "integrator.py", "integrator_dop853.py", "simulate.py")
 _STAMP = "kernel_sources.sha256"
 
 

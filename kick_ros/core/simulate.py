@@ -15,13 +15,14 @@ from . import model
 from .errors import SimulationError
 from .integrator import (N_STATS, STAT, STATUS, TORQUE_CONSTANT, TORQUE_FOURIER, UNDECIDED,
                          integrate, torque_at)
+from .integrator_dop853 import integrate as integrate_dop853
 from .model import FREE, N_MECH, N_STATE, PRE_L, QUAD, STICK
 from .model import precompute as _precompute
 from .params import RobotParams
 from .plan import KickPlan
 
 __all__ = ["simulate", "simulate_state", "KickResult", "Trajectory", "evaluate_batch", "BatchResult", "LegStepper",
-           "DEFAULT_RTOL", "DEFAULT_ATOL", "BATCH_RTOL", "BATCH_ATOL", "DEFAULT_HORIZON_S", "design_vector", "plan_from_design"]
+           "DEFAULT_RTOL", "DEFAULT_ATOL", "BATCH_RTOL", "BATCH_ATOL", "DEFAULT_HORIZON_S", "METHODS", "design_vector", "plan_from_design"]
 
 #: Default tolerances of :func:`simulate` (relative, and absolute on m, rad, m/s, rad/s):
 #: the take-off velocity is converged to ~1e-8 and the take-off time to ~1e-6 relative
@@ -39,6 +40,10 @@ DEFAULT_HORIZON_S = 0.2
 #: Largest step in s: keeps the per-step scan for grazing dips on a resolved trajectory.
 DEFAULT_HMAX_S = 1e-3
 _MAX_STEPS = 2_000_000
+#: Integration methods of :func:`evaluate_batch`: Dormand-Prince 5(4)
+#: (:mod:`.integrator`, the default) and 8(5,3) (:mod:`.integrator_dop853`, fewer steps at
+#: tight tolerance: see the README's "Speed").
+METHODS = ("dopri5", "dop853")
 
 
 @dataclass(frozen=True)
@@ -324,12 +329,33 @@ def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, stop_dphi1, out):
             out[r, i] = stats[i]
 
 
+@njit(parallel=True, cache=True)
+def _batch_dop853(X, h, pre, horizon, rtol, atol, hmax, max_steps, stop_dphi1, out):
+    n = X.shape[0]
+    for r in prange(n):
+        A = np.ascontiguousarray(X[r, :3 * h].reshape((h, 3)))
+        tf = X[r, 3 * h]
+        x = np.zeros(N_STATE)
+        x[0] = (pre[PRE_L] * math.cos(X[r, 3 * h + 1]) + pre[PRE_L + 1] * math.cos(X[r, 3 * h + 2])
+                + pre[PRE_L + 2] * math.cos(X[r, 3 * h + 3]))
+        x[1] = X[r, 3 * h + 1]; x[2] = X[r, 3 * h + 2]; x[3] = X[r, 3 * h + 3]
+        stats = np.zeros(N_STATS)
+        integrate_dop853(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, tf, A, np.zeros(3), rtol,
+                  atol, hmax, 1e-6, True, stop_dphi1, np.zeros(0), np.zeros((0, N_STATE)),
+                  np.zeros(0, dtype=np.int64), stats, max_steps)
+        for i in range(N_STATS):
+            out[r, i] = stats[i]
+
+
 def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
                    horizon: float = DEFAULT_HORIZON_S, workers: int | None = None,
                    rtol: float = BATCH_RTOL, atol: float = BATCH_ATOL,
                    hmax: float = DEFAULT_HMAX_S,
-                   stop_when_dphi1_positive: bool = False) -> BatchResult:
+                   stop_when_dphi1_positive: bool = False, method: str = "dopri5") -> BatchResult:
     """Simulate every row of ``X`` (n, 3h + 4) to its take-off, in parallel threads.
+
+    ``method`` is one of :data:`METHODS`: the integrator (the same events, statistics and
+    result fields; ``n_steps`` counts its steps).
 
     Rows are independent, so the result is the same bit for bit for any ``workers``.
     With ``stop_when_dphi1_positive`` (the push case) a row stops as soon as
@@ -344,6 +370,9 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
         raise ValueError("X: contains non-finite values")
     if np.any(X[:, 3 * h] <= 0.0):
         raise ValueError("X: t_f column must be > 0")
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    batch = _batch if method == "dopri5" else _batch_dop853
     params = params or RobotParams()
     pre = precompute(params)
     out = np.zeros((X.shape[0], N_STATS))
@@ -351,7 +380,7 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
     if workers is not None:
         numba.set_num_threads(max(1, min(int(workers), numba.config.NUMBA_NUM_THREADS)))
     try:
-        _batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS, bool(stop_when_dphi1_positive), out)
+        batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS, bool(stop_when_dphi1_positive), out)
     finally:
         numba.set_num_threads(prev)
     ok = out[:, STAT["status"]] == 0

@@ -1,0 +1,633 @@
+"""Compiled Dormand-Prince 8(5,3) integrator (DOP853) of the leg with exact contact events:
+the optimiser's kernel (:func:`kick_ros.core.simulate.evaluate_batch`).
+
+The same contract, state, statistics and event rules as :mod:`kick_ros.core.integrator`
+(the Dormand-Prince 5(4) kernel, which :func:`kick_ros.core.simulate.simulate` and the
+simulator's stepper use): :func:`integrate` has its signature and fills the same ``stats``.
+What differs is the method. DOP853 (Hairer, Norsett and Wanner, *Solving ODEs I*, II.10;
+the coefficients are scipy's, ``scipy.integrate.DOP853``) is of order 8 with a 5th/3rd-order
+error estimate and a 7th-order dense output: at the tolerances a take-off velocity needs to
+~1e-9 it takes a fraction of the 5th-order method's steps, most of all through the wall
+spring's ringing in contact.
+
+Every accepted step builds its dense output (3 more stages) and is scanned on it at
+theta = 1/4, 1/2, 3/4, 1 exactly as the 5(4) kernel scans: g_N for a crossing and for an
+extremum past the wall (a dip or lift inside one step), the slip speed or the stick margin,
+and dphi_1/dt; in free flight the scan is skipped when a bound on the dense output's motion
+shows that the toe cannot reach the wall within the step. An event is located on the dense
+output (Illinois) and the state there recomputed by a DOP853 step of the shortened length.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy.integrate._ivp import dop853_coefficients as _dop853
+
+from .integrator import (N_STATS, STAT, ST_MAX_DPHI1, ST_MIN_DPHI1, ST_N_ACCEPTED,
+                         ST_N_EVENTS, ST_N_REJECTED, ST_PEAK_FN, ST_STATUS, ST_T_DPHI1_POSITIVE,
+                         ST_T_FINAL, ST_T_FIRST_EVENT, ST_H_LAST, ST_MODE_FINAL, ST_CONTACT_START,
+                         ST_N_CONTACTS, TORQUE_FOURIER, UNDECIDED, _ACC, _BUF, _F_LAST,
+                         _GAP_MARGIN, _MAX_EVENTS_AT_ONCE, _WS, _initial_mode, _mode_after_event,
+                         _reset_stats, torque3)
+from .model import (FREE, N_MECH, N_STATE, N_WORK, PRE_C, PRE_D, PRE_I, PRE_K, PRE_L, PRE_MTOT,
+                    PRE_MU, SINCOS, SLIDE_NEG, SLIDE_POS, STICK, toe, toe_ws)
+
+__all__ = ["integrate", "N_STAGES"]
+
+#: Stages of one step (the 13th, f at the step's end, is the next step's first).
+N_STAGES = _dop853.N_STAGES
+_NS = N_STAGES
+_NK = _dop853.N_STAGES_EXTENDED  # with the 3 stages of the dense output
+_A = np.ascontiguousarray(_dop853.A[:_NS, :_NS])
+_B = np.ascontiguousarray(_dop853.B)
+_C = np.ascontiguousarray(_dop853.C[:_NS])
+_E3 = np.ascontiguousarray(_dop853.E3)
+_E5 = np.ascontiguousarray(_dop853.E5)
+_A_EXTRA = np.ascontiguousarray(_dop853.A[_NS + 1:])
+_C_EXTRA = np.ascontiguousarray(_dop853.C[_NS + 1:])
+_D = np.ascontiguousarray(_dop853.D)
+_N_F = _dop853.INTERPOLATOR_POWER  # 7 coefficient rows of the dense output
+_THETAS = np.array([0.25, 0.5, 0.75, 1.0])
+# m: g_N = y4 - sum l_k cos phi_k carries a rounding error of a few 1e-16 m, so a crossing
+# counts when g_N passes the wall by more than this (a toe that starts at rest on the wall
+# leaves it as c t^3, below the rounding for the first microseconds).
+_G_NOISE = 1e-15
+# max over theta in [0, 1] of the factor theta^a (1 - theta)^b that multiplies the dense
+# output's row k (a = ceil((k+1)/2), b = floor((k+1)/2)): a^a b^b / (a + b)^(a + b)
+_F_MAX = np.array([1.0, 1 / 4, 4 / 27, 1 / 16, 108 / 3125, 1 / 64, 6912 / 823543])
+
+
+@njit(cache=True)
+def _dynamics(x, tau0, tau1, tau2, mode, pre, acc, ws):
+    """:func:`kick_ros.core.model.dynamics_ws` in scalars: the same equations (mass matrix,
+    velocity terms, wall force, Cholesky solve, friction by mode), unrolled, for the
+    right-hand side this kernel evaluates 15 times a step. Returns (f_N, f_T, f_stick) in N,
+    accelerations into ``acc`` (4,); leaves sin phi_1..3, cos phi_1..3 in ws[SINCOS:SINCOS+6]
+    as the model's does (for :func:`kick_ros.core.model.toe_ws`)."""
+    s1 = math.sin(x[1]); s2 = math.sin(x[2]); s3 = math.sin(x[3])
+    c1 = math.cos(x[1]); c2 = math.cos(x[2]); c3 = math.cos(x[3])
+    ws[SINCOS] = s1; ws[SINCOS + 1] = s2; ws[SINCOS + 2] = s3
+    ws[SINCOS + 3] = c1; ws[SINCOS + 4] = c2; ws[SINCOS + 5] = c3
+    w1 = x[5]; w2 = x[6]; w3 = x[7]
+    q1 = w1 * w1; q2 = w2 * w2; q3 = w3 * w3
+    D1 = pre[PRE_D]; D2 = pre[PRE_D + 1]; D3 = pre[PRE_D + 2]
+    C11 = pre[PRE_C]; C12 = pre[PRE_C + 1]; C13 = pre[PRE_C + 2]
+    C22 = pre[PRE_C + 4]; C23 = pre[PRE_C + 5]; C33 = pre[PRE_C + 8]
+    # cos and sin of phi_j - phi_k from the products
+    c12 = c1 * c2 + s1 * s2; c13 = c1 * c3 + s1 * s3; c23 = c2 * c3 + s2 * s3
+    s12 = s1 * c2 - c1 * s2; s13 = s1 * c3 - c1 * s3; s23 = s2 * c3 - c2 * s3
+    m00 = pre[PRE_MTOT]
+    m10 = D1 * s1; m20 = D2 * s2; m30 = D3 * s3
+    m11 = C11 * (c1 * c1 + s1 * s1) + pre[PRE_I]
+    m22 = C22 * (c2 * c2 + s2 * s2) + pre[PRE_I + 1]
+    m33 = C33 * (c3 * c3 + s3 * s3) + pre[PRE_I + 2]
+    m21 = C12 * c12; m31 = C13 * c13; m32 = C23 * c23
+    r0 = -(D1 * c1 * q1 + D2 * c2 * q2 + D3 * c3 * q3)
+    r1 = -(C12 * s12 * q2 + C13 * s13 * q3) + tau0
+    r2 = -(-C12 * s12 * q1 + C23 * s23 * q3) + (tau1 - tau0)
+    r3 = -(-C13 * s13 * q1 - C23 * s23 * q2) + (tau2 - tau1)
+    fN = 0.0
+    if mode != FREE:
+        l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
+        fN = -pre[PRE_K] * (x[0] - (l1 * c1 + l2 * c2 + l3 * c3))
+        r0 += fN
+        r1 += l1 * s1 * fN
+        r2 += l2 * s2 * fN
+        r3 += l3 * s3 * fN
+    # Cholesky factor L of M (inverse diagonal kept)
+    L00 = math.sqrt(m00); i0 = 1.0 / L00
+    L10 = m10 * i0; L20 = m20 * i0; L30 = m30 * i0
+    L11 = math.sqrt(m11 - L10 * L10); i1 = 1.0 / L11
+    L21 = (m21 - L20 * L10) * i1; L31 = (m31 - L30 * L10) * i1
+    L22 = math.sqrt(m22 - L20 * L20 - L21 * L21); i2 = 1.0 / L22
+    L32 = (m32 - L30 * L20 - L31 * L21) * i2
+    L33 = math.sqrt(m33 - L30 * L30 - L31 * L31 - L32 * L32); i3 = 1.0 / L33
+    y0 = r0 * i0
+    y1 = (r1 - L10 * y0) * i1
+    y2 = (r2 - L20 * y0 - L21 * y1) * i2
+    y3 = (r3 - L30 * y0 - L31 * y1 - L32 * y2) * i3
+    u3 = y3 * i3
+    u2 = (y2 - L32 * u3) * i2
+    u1 = (y1 - L21 * u2 - L31 * u3) * i1
+    u0 = (y0 - L10 * u1 - L20 * u2 - L30 * u3) * i0
+    if mode == FREE:
+        acc[0] = u0; acc[1] = u1; acc[2] = u2; acc[3] = u3
+        return 0.0, 0.0, 0.0
+    # M^-1 J_x for the slip direction J_x = (0, l1 c1, l2 c2, l3 c3)
+    j1 = l1 * c1; j2 = l2 * c2; j3 = l3 * c3
+    z0 = 0.0
+    z1 = j1 * i1
+    z2 = (j2 - L21 * z1) * i2
+    z3 = (j3 - L31 * z1 - L32 * z2) * i3
+    v3 = z3 * i3
+    v2 = (z2 - L32 * v3) * i2
+    v1 = (z1 - L21 * v2 - L31 * v3) * i1
+    v0 = (z0 - L10 * v1 - L20 * v2 - L30 * v3) * i0
+    wJ = j1 * v1 + j2 * v2 + j3 * v3
+    a0 = j1 * u1 + j2 * u2 + j3 * u3 - (l1 * s1 * q1 + l2 * s2 * q2 + l3 * s3 * q3)
+    fstick = -a0 / wJ
+    if mode == STICK:
+        fT = fstick
+    elif mode == SLIDE_POS:
+        fT = -pre[PRE_MU] * fN
+    else:
+        fT = pre[PRE_MU] * fN
+    acc[0] = u0 + v0 * fT; acc[1] = u1 + v1 * fT; acc[2] = u2 + v2 * fT; acc[3] = u3 + v3 * fT
+    return fN, fT, fstick
+
+
+@njit(cache=True)
+def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
+    """Time derivative of the 12-entry state (as :func:`kick_ros.core.integrator.rhs`, on
+    :func:`_dynamics`); returns (f_N, f_T) in N."""
+    tau0, tau1, tau2 = torque3(t, tk, tf, A, tconst)
+    fN, fT, _ = _dynamics(x, tau0, tau1, tau2, mode, pre, dx[4:8], ws)
+    for i in range(4):
+        dx[i] = x[4 + i]
+    dx[8] = tau0 * (x[5] - x[6]) + tau1 * (x[6] - x[7]) + tau2 * x[7]
+    if mode == FREE:
+        dx[9] = 0.0
+    else:
+        dgT = (pre[PRE_L] * ws[SINCOS + 3] * x[5] + pre[PRE_L + 1] * ws[SINCOS + 4] * x[6]
+               + pre[PRE_L + 2] * ws[SINCOS + 5] * x[7])
+        dx[9] = fT * dgT
+    dx[10] = tau0 * tau0 + tau1 * tau1 + tau2 * tau2
+    dx[11] = fN
+    return fN, fT
+
+
+@njit(cache=True)
+def _stage_state(x, h, K, a, s, xs):
+    """xs = x + h sum_{j < s} a_j K_j (the zero coefficients skipped; rows of K are
+    contiguous, so the inner loop vectorises)."""
+    for i in range(N_STATE):
+        xs[i] = 0.0
+    for j in range(s):
+        c = a[j]
+        if c != 0.0:
+            for i in range(N_STATE):
+                xs[i] += c * K[j, i]
+    for i in range(N_STATE):
+        xs[i] = x[i] + h * xs[i]
+
+
+@njit(cache=True)
+def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws):
+    """One DOP853 step from (t, x) with K[0] = f(t, x) given; K[12] = f(t + h, xnew) after.
+
+    Returns the error norm (the 5th- and 3rd-order estimates combined as in Hairer's code).
+    """
+    for s in range(1, _NS):
+        _stage_state(x, h, K, _A[s], s, xs)
+        rhs(t + _C[s] * h, xs, mode, pre, tk, tf, A, tconst, K[s], ws)
+    _stage_state(x, h, K, _B, _NS, xnew)
+    fN, fT = rhs(t + h, xnew, mode, pre, tk, tf, A, tconst, K[_NS], ws)
+    ws[_F_LAST] = fN
+    ws[_F_LAST + 1] = fT
+    e5 = 0.0
+    e3 = 0.0
+    for i in range(N_MECH):  # quadratures are not error-controlled
+        a5 = 0.0
+        a3 = 0.0
+        for j in range(_NS + 1):
+            if _E5[j] != 0.0:
+                a5 += _E5[j] * K[j, i]
+            if _E3[j] != 0.0:
+                a3 += _E3[j] * K[j, i]
+        sc = atol + rtol * max(abs(x[i]), abs(xnew[i]))
+        e5 += (a5 / sc) ** 2
+        e3 += (a3 / sc) ** 2
+    if e5 == 0.0 and e3 == 0.0:
+        return 0.0
+    return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * N_MECH)
+
+
+@njit(cache=True)
+def _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs, ws):
+    """The 7th-order dense output of an accepted step into F (7, N_STATE): 3 more stages."""
+    for e in range(_NK - _NS - 1):
+        s = _NS + 1 + e
+        _stage_state(x, h, K, _A_EXTRA[e], s, xs)
+        rhs(t + _C_EXTRA[e] * h, xs, mode, pre, tk, tf, A, tconst, K[s], ws)
+    for i in range(N_STATE):
+        dy = xnew[i] - x[i]
+        F[0, i] = dy
+        F[1, i] = h * K[0, i] - dy
+        F[2, i] = 2.0 * dy - h * (K[_NS, i] + K[0, i])
+    for r in range(4):
+        for i in range(N_STATE):
+            F[3 + r, i] = 0.0
+        for j in range(_NK):
+            c = _D[r, j]
+            if c != 0.0:
+                for i in range(N_STATE):
+                    F[3 + r, i] += c * K[j, i]
+        for i in range(N_STATE):
+            F[3 + r, i] *= h
+
+
+@njit(cache=True)
+def _interp_one(x, F, theta, i):
+    """Entry i of the dense output at fraction theta of the step."""
+    u = 1.0 - theta
+    v = F[6, i] * theta
+    v = (v + F[5, i]) * u
+    v = (v + F[4, i]) * theta
+    v = (v + F[3, i]) * u
+    v = (v + F[2, i]) * theta
+    v = (v + F[1, i]) * u
+    v = (v + F[0, i]) * theta
+    return x[i] + v
+
+
+@njit(cache=True)
+def _interp(x, h, F, theta, out, n):
+    """Dense output of the first n state entries at fraction theta of the step into out
+    (``h`` unused: the signature of the 5(4) kernel's, so the event helpers read alike)."""
+    for i in range(n):
+        out[i] = _interp_one(x, F, theta, i)
+
+
+@njit(cache=True)
+def _gap_change_bound(h, F, pre):
+    """Upper bound in m of |g_N(theta) - g_N(0)| on the dense output of a step, theta in [0, 1].
+
+    Position entry i moves by at most sum_k max|theta^a (1-theta)^b| |F_k,i| on the
+    interpolant, and g_N = y4 - sum l_k cos phi_k by at most |dy4| + sum l_k |dphi_k|
+    (cos is 1-Lipschitz). ``h`` unused (the rows of F carry it).
+    """
+    d0 = 0.0; d1 = 0.0; d2 = 0.0; d3 = 0.0
+    for k in range(_N_F):
+        b = _F_MAX[k]
+        d0 += b * abs(F[k, 0]); d1 += b * abs(F[k, 1])
+        d2 += b * abs(F[k, 2]); d3 += b * abs(F[k, 3])
+    return d0 + pre[PRE_L] * d1 + pre[PRE_L + 1] * d2 + pre[PRE_L + 2] * d3
+
+
+# Event functions, all evaluated on the dense output. kind:
+# 0 g_N, 1 dg_N/dt, 2 slip speed along the sliding direction, 3 stick margin mu f_N - |f_stick|
+@njit(cache=True)
+def _event_value(kind, theta, x, h, F, t0, mode, pre, tk, tf, A, tconst, buf):
+    _interp(x, h, F, theta, buf, N_MECH)
+    if kind <= 2:
+        gT, gN, dgT, dgN = toe(buf, pre)
+        if kind == 0:
+            return gN
+        if kind == 1:
+            return dgN
+        return dgT if mode == SLIDE_POS else -dgT
+    tau0, tau1, tau2 = torque3(t0 + theta * h, tk, tf, A, tconst)
+    fN, fT, fstick = _dynamics(buf, tau0, tau1, tau2, STICK, pre, buf[_ACC:_ACC + 4],
+                                 buf[_WS:_WS + N_WORK])
+    return pre[PRE_MU] * fN - abs(fstick)
+
+
+@njit(cache=True)
+def _root(kind, lo, hi, flo, fhi, x, h, F, t0, mode, pre, tk, tf, A, tconst, buf):
+    """Illinois root of an event function between theta lo and hi (sign change given)."""
+    if flo == 0.0:
+        return lo
+    side = 0
+    for _ in range(100):
+        if hi - lo <= 1e-14:
+            break
+        m = (lo * fhi - hi * flo) / (fhi - flo)
+        if not (lo < m < hi):
+            m = 0.5 * (lo + hi)
+        fm = _event_value(kind, m, x, h, F, t0, mode, pre, tk, tf, A, tconst, buf)
+        if fm == 0.0:
+            return m
+        if (fm > 0.0) == (fhi > 0.0):
+            hi = m; fhi = fm
+            if side == 1:
+                flo *= 0.5
+            side = 1
+        else:
+            lo = m; flo = fm
+            if side == -1:
+                fhi *= 0.5
+            side = -1
+    return hi
+
+
+@njit(cache=True)
+def _first_crossing(kind, want_positive, values_at, v0, x, h, F, t0, mode, pre, tk, tf, A,
+                    tconst, buf, limit):
+    """Earliest theta in (0, limit] where an event function crosses to the wanted sign.
+
+    ``values_at`` holds the function at _THETAS; ``v0`` at theta = 0 (clamped to the
+    starting side). Returns 2.0 when there is no crossing.
+    """
+    prev_t = 0.0
+    prev_v = v0
+    for s in range(4):
+        th = _THETAS[s]
+        if th > limit:
+            break
+        v = values_at[s]
+        eps = _G_NOISE if kind == 0 else 0.0
+        crossed = v > eps if want_positive else v < -eps
+        if crossed:
+            if kind == 0 and prev_t == 0.0 and prev_v == 0.0:
+                # the step starts on the wall (just after an event): if g_N first moved the
+                # other way, the crossing is after the turning point, not at theta = 0
+                d0 = _event_value(1, 0.0, x, h, F, t0, mode, pre, tk, tf, A, tconst, buf)
+                d1 = _event_value(1, th, x, h, F, t0, mode, pre, tk, tf, A, tconst, buf)
+                away = d0 < 0.0 < d1 if want_positive else d0 > 0.0 > d1
+                if away:
+                    tm = _root(1, 0.0, th, d0, d1, x, h, F, t0, mode, pre, tk, tf, A, tconst,
+                               buf)
+                    gm = _event_value(0, tm, x, h, F, t0, mode, pre, tk, tf, A, tconst, buf)
+                    if (gm < 0.0) if want_positive else (gm > 0.0):
+                        return _root(0, tm, th, gm, v, x, h, F, t0, mode, pre, tk, tf, A,
+                                     tconst, buf)
+            return _root(kind, prev_t, th, prev_v, v, x, h, F, t0, mode, pre, tk, tf, A, tconst,
+                         buf)
+        prev_t = th
+        prev_v = v
+    return 2.0
+
+
+@njit(cache=True)
+def _extremum_crossing(into_wall, gvals, dgvals, g0, dg0, x, h, F, t0, mode, pre, tk, tf, A,
+                       tconst, buf):
+    """A dip (FREE) or a lift (contact) of g_N between two scan points.
+
+    Finds an interior extremum of g_N (sign change of dg_N/dt between scan points) whose
+    value is past the wall, and returns the theta where g_N first crosses 0 before it
+    (2.0 when there is none). ``into_wall`` True looks for a minimum below 0.
+    """
+    prev_t = 0.0
+    prev_g = g0
+    prev_dg = dg0
+    for s in range(4):
+        th = _THETAS[s]
+        dg = dgvals[s]
+        turns = (prev_dg < 0.0 < dg) if into_wall else (prev_dg > 0.0 > dg)
+        if turns:
+            tm = _root(1, prev_t, th, prev_dg, dg, x, h, F, t0, mode, pre, tk, tf, A, tconst,
+                       buf)
+            gm = _event_value(0, tm, x, h, F, t0, mode, pre, tk, tf, A, tconst, buf)
+            past = gm < -_G_NOISE if into_wall else gm > _G_NOISE
+            if past:
+                glo = min(prev_g, 0.0) if not into_wall else max(prev_g, 0.0)
+                return _root(0, prev_t, tm, glo, gm, x, h, F, t0, mode, pre, tk, tf, A, tconst,
+                             buf)
+        prev_t = th
+        prev_g = gvals[s]
+        prev_dg = dg
+    return 2.0
+
+
+
+@njit(cache=True)
+def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
+              stop_at_takeoff, stop_dphi1_positive, ts, xs, ms, stats, max_steps):
+    """Advance the state ``x`` (12,) in place from t0 to t_end.
+
+    Args:
+        mode: contact mode at t0, or UNDECIDED to decide from the state and torques.
+        pre: :func:`kick_ros.core.model.precompute` vector.
+        tk, tf, A, tconst: torque source (TORQUE_FOURIER with duration tf in s and
+            coefficients A (h, 3) in N m, or TORQUE_CONSTANT with tconst (3,) in N m).
+        rtol, atol: error tolerances on the 8 mechanical states; hmax, h0: step limits in s.
+        stop_at_takeoff: return at the first take-off after t0.
+        stop_dphi1_positive: return as soon as dphi_1/dt > 0 is seen before take-off (the
+            push case's constraint (20) is then broken, whatever follows); the time is
+            stats[ST_T_DPHI1_POSITIVE] (-1 when it never happens).
+        ts, xs, ms: sample times (sorted, s), output states (n, 12) and modes (n,).
+        stats: output statistics, see :data:`STAT`.
+        max_steps: accepted + rejected step budget.
+
+    Returns:
+        The contact mode at the end.
+    """
+    _reset_stats(stats)
+    K = np.empty((_NK, N_STATE))
+    F = np.empty((_N_F, N_STATE))  # the accepted step's dense output
+    xs_buf = np.empty(N_STATE)
+    xnew = np.empty(N_STATE)
+    buf = np.empty(_BUF)
+    ws = buf[_WS:_WS + N_WORK]
+    gv = np.empty(4)
+    dgv = np.empty(4)
+    ev = np.empty(4)
+    dp = np.empty(4)  # dphi_1/dt at the scan points
+    t = t0
+    if mode == UNDECIDED:
+        mode = _initial_mode(x, t, pre, tk, tf, A, tconst)
+        if mode != FREE:
+            stats[ST_CONTACT_START] = t
+            stats[ST_N_CONTACTS] = 1.0
+    fN, fT = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
+    # toe kinematics and wall forces at x, from the right-hand side evaluated there (K[0])
+    _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
+    fN0 = fN; fT0 = fT; t_k0 = t
+    h = h0 if h0 > 0.0 else 1e-6
+    n_steps = 0
+    events_here = 0
+    t_last_event = -1.0
+    ip = 0
+    while ip < ts.shape[0] and ts[ip] <= t:
+        for i in range(N_STATE):
+            xs[ip, i] = x[i]
+        ms[ip] = mode
+        ip += 1
+    takeoff_seen = False
+    status = 0
+    while t < t_end:
+        if n_steps >= max_steps:
+            status = 1
+            break
+        h = min(h, hmax)
+        stop = t_end
+        if tk == TORQUE_FOURIER and t < tf < t_end:
+            stop = tf
+        at_stop = False
+        if t + h >= stop:
+            h = stop - t
+            at_stop = True
+        err = _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws)
+        n_steps += 1
+        # K[12] is f(t + h, xnew): keep its toe kinematics and forces for the next step
+        _, g1, dgT1, dg1 = toe_ws(xnew, pre, ws)
+        fN1 = ws[_F_LAST]; fT1 = ws[_F_LAST + 1]
+        if not (err <= 1.0):
+            if not math.isfinite(err) and h < 1e-13:
+                status = 4
+                break
+            stats[ST_N_REJECTED] += 1.0
+            fac = 0.9 * err ** -0.125 if math.isfinite(err) else 0.1
+            h *= max(0.1, min(1.0, fac))
+            if h < 1e-14 * max(1.0, abs(t)):
+                status = 3
+                break
+            continue
+        stats[ST_N_ACCEPTED] += 1.0
+        _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs_buf, ws)
+        # ---- the accepted step's first event (theta th_ev of kind kind_ev), if any ----
+        th_ev = 2.0
+        kind_ev = -1
+        far = mode == FREE and g0 > _gap_change_bound(h, F, pre) + _GAP_MARGIN
+        if far:
+            # the toe cannot reach the wall on this step's dense output: no event, and
+            # only dphi_1/dt is needed at the scan points
+            for s in range(4):
+                dp[s] = _interp_one(x, F, _THETAS[s], 5)
+        else:
+            for s in range(4):
+                _interp(x, h, F, _THETAS[s], buf, N_MECH)
+                if mode == STICK:
+                    # the stick margin mu f_N - |f_stick| here (event kind 3, as
+                    # _event_value computes it); the toe then from the same sines and cosines
+                    q0, q1, q2 = torque3(t + _THETAS[s] * h, tk, tf, A, tconst)
+                    fNs, _, fss = _dynamics(buf, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4],
+                                              buf[_WS:_WS + N_WORK])
+                    ev[s] = pre[PRE_MU] * fNs - abs(fss)
+                    gT, gN, dgT, dgN = toe_ws(buf, pre, buf[_WS:_WS + N_WORK])
+                else:
+                    gT, gN, dgT, dgN = toe(buf, pre)
+                gv[s] = gN
+                dgv[s] = dgN
+                dp[s] = buf[5]
+                if mode == SLIDE_POS:
+                    ev[s] = dgT
+                elif mode == SLIDE_NEG:
+                    ev[s] = -dgT
+            # g_N crossing 0 into the wall (free) or off it (contact), at a scan point or at
+            # an extremum between two; g0 clamped to the side the step starts on
+            into_wall = mode == FREE
+            g_start = max(g0, 0.0) if into_wall else min(g0, 0.0)
+            th = _first_crossing(0, not into_wall, gv, g_start, x, h, F, t, mode, pre, tk, tf,
+                                 A, tconst, buf, 1.0)
+            th2 = _extremum_crossing(into_wall, gv, dgv, g_start, dg0, x, h, F, t, mode, pre,
+                                     tk, tf, A, tconst, buf)
+            th = min(th, th2)
+            if th <= 1.0:
+                th_ev = th
+                kind_ev = 0
+        if not far and mode != FREE:
+            # the friction event: the stick margin or the slip speed reaching 0
+            if mode == STICK:
+                if t_k0 == t:
+                    fs0 = fT0  # K[0] = f(t, x) in STICK mode: its f_T is the holding force
+                else:
+                    q0, q1, q2 = torque3(t, tk, tf, A, tconst)
+                    fN0, _, fs0 = _dynamics(x, q0, q1, q2, STICK, pre, buf[_ACC:_ACC + 4], ws)
+                th3 = _first_crossing(3, False, ev, max(pre[PRE_MU] * fN0 - abs(fs0), 0.0), x, h,
+                                      F, t, mode, pre, tk, tf, A, tconst, buf, min(th_ev, 1.0))
+            else:
+                v0 = dgT0 if mode == SLIDE_POS else -dgT0
+                th3 = _first_crossing(2, False, ev, max(v0, 0.0), x, h, F, t, mode, pre, tk,
+                                      tf, A, tconst, buf, min(th_ev, 1.0))
+            if th3 < th_ev:
+                th_ev = th3
+                kind_ev = 3 if mode == STICK else 2
+            # deepest penetration inside the step (up to an event): a minimum of g_N
+            prev_dg = dg0
+            prev_t = 0.0
+            lim = min(th_ev, 1.0)
+            for s in range(5):
+                if s < 4 and _THETAS[s] < lim:
+                    th_s = _THETAS[s]
+                    g_s = gv[s]
+                    dg_s = dgv[s]
+                elif lim == 1.0:
+                    th_s = lim
+                    g_s = gv[3]
+                    dg_s = dgv[3]
+                else:
+                    th_s = lim
+                    g_s = _event_value(0, lim, x, h, F, t, mode, pre, tk, tf, A, tconst, buf)
+                    dg_s = _event_value(1, lim, x, h, F, t, mode, pre, tk, tf, A, tconst, buf)
+                if prev_dg < 0.0 < dg_s:
+                    tm = _root(1, prev_t, th_s, prev_dg, dg_s, x, h, F, t, mode, pre,
+                               tk, tf, A, tconst, buf)
+                    gm = _event_value(0, tm, x, h, F, t, mode, pre, tk, tf, A, tconst, buf)
+                    stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN], -pre[PRE_K] * gm)
+                stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN], -pre[PRE_K] * g_s)
+                if th_s >= lim:
+                    break
+                prev_dg = dg_s
+                prev_t = th_s
+        lim = min(th_ev, 1.0)
+        if not takeoff_seen:
+            for s in range(4):
+                if _THETAS[s] > lim:
+                    break
+                stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], dp[s])
+                stats[ST_MIN_DPHI1] = min(stats[ST_MIN_DPHI1], dp[s])
+                if dp[s] > 0.0 and stats[ST_T_DPHI1_POSITIVE] < 0.0:
+                    stats[ST_T_DPHI1_POSITIVE] = t + _THETAS[s] * h
+            if stop_dphi1_positive and stats[ST_T_DPHI1_POSITIVE] >= 0.0:
+                break
+        t_piece = t + lim * h
+        if kind_ev < 0:
+            t_piece = stop if at_stop else t + h
+        while ip < ts.shape[0] and ts[ip] <= t_piece:
+            th = (ts[ip] - t) / h
+            _interp(x, h, F, min(th, 1.0), buf, N_STATE)
+            for i in range(N_STATE):
+                xs[ip, i] = buf[i]
+            ms[ip] = mode
+            ip += 1
+        if kind_ev < 0:
+            for i in range(N_STATE):
+                x[i] = xnew[i]
+            for i in range(N_STATE):
+                K[0, i] = K[_NS, i]
+            g0 = g1; dgT0 = dgT1; dg0 = dg1
+            fN0 = fN1; fT0 = fT1; t_k0 = t + h
+            t = t_piece
+            if not takeoff_seen:
+                stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], x[5])
+                stats[ST_MIN_DPHI1] = min(stats[ST_MIN_DPHI1], x[5])
+            fac = 0.9 * err ** -0.125 if err > 0.0 else 5.0
+            h_next = h * max(0.2, min(5.0, fac))
+            if not at_stop or h_next > h:
+                h = h_next
+            continue
+        # ---- an event at theta = th_ev: recompute the state there by a shorter step ----
+        he = th_ev * h
+        if he > 0.0:
+            _rk_step(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws)
+            for i in range(N_STATE):
+                x[i] = xnew[i]
+        te = t + he
+        if te == t_last_event:
+            events_here += 1
+            if events_here > _MAX_EVENTS_AT_ONCE:
+                status = 2
+                break
+        else:
+            events_here = 0
+            t_last_event = te
+        stats[ST_N_EVENTS] += 1.0
+        if stats[ST_T_FIRST_EVENT] < 0.0:
+            stats[ST_T_FIRST_EVENT] = te
+        if not takeoff_seen and he > 0.0:
+            stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], x[5])
+            stats[ST_MIN_DPHI1] = min(stats[ST_MIN_DPHI1], x[5])
+        t = te
+        mode, took_off = _mode_after_event(kind_ev, mode, x, t, pre, tk, tf, A, tconst, buf,
+                                           stats, takeoff_seen)
+        if took_off:
+            takeoff_seen = True
+            if stop_at_takeoff:
+                break
+        fN0, fT0 = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
+        _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
+        t_k0 = t
+    if status == 0:
+        for i in range(N_STATE):
+            if not math.isfinite(x[i]):
+                status = 4
+    stats[ST_STATUS] = status
+    stats[ST_T_FINAL] = t
+    stats[ST_H_LAST] = h
+    stats[ST_MODE_FINAL] = mode
+    while ip < ts.shape[0] and ts[ip] <= t:
+        ip += 1
+    return mode
