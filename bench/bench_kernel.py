@@ -4,10 +4,14 @@
 ``kicks`` (default): two populations, each simulated in interleaved rounds (one thread each,
 the same rows) by
 
-* ``project``: :func:`kick_ros.core.simulate.evaluate_batch` (the DE's path), at rtol 1e-8 and
-  at each ``--rtols``;
+* ``dopri5``: :func:`kick_ros.core.simulate.evaluate_batch` with ``method="dopri5"`` (the
+  project's Dormand-Prince 5(4) kernel), at rtol 1e-8 and at each ``--rtols``;
 * ``frozen``: the kernel as it stood before the speed work, a verbatim copy kept in
   bench/kernel_baseline/ (every "x frozen" ratio is measured in this run against it);
+* ``today``: the kernel of main at a4b276f, a verbatim copy in bench/kernel_today/ (the
+  "x today" ratios), rtol 1e-8;
+* ``dop853``: ``evaluate_batch(method="dop853")``, the project's Dormand-Prince 8(5,3) kernel
+  (the DE's, :data:`kick_ros.core.simulate.BATCH_METHOD`), at each ``--dop853-rtols``;
 * ``plain``: a textbook numba DOPRI5 of the same model without events (bench/plain_dopri.py;
   friction regularised over 1e-4 m/s, take-off at the first step end past the wall), rtol 1e-8;
 * ``scipy``: bench/reference.py (numpy right-hand side, solve_ivp RK45, rtol 1e-8,
@@ -15,7 +19,9 @@ the same rows) by
   subset for its ratio).
 
 and prints per-kick times, steps, the ratios, and each one's take-off velocity error against
-the frozen kernel at rtol 1e-12 (atol 1e-14, hmax 0.1 ms). Populations:
+two references, the frozen 5(4) kernel and the DOP853 kernel at rtol 1e-12 (atol 1e-14,
+hmax 0.1 ms), on the rows where the two agree to 1e-9 (the rows where they do not are
+listed). Populations:
 
 * ``random``: ``--n`` DE-like kicks (coefficients uniform in [-2.5, 2.5] scaled to J = 0.12,
   t_f in [0.05, 0.1] s, initial angles uniform in the ranges (19)), horizon 0.15 s;
@@ -33,9 +39,11 @@ velocities beside the committed ones (results/paper/case*/seed*/result.json); wi
         [--kernels both|project]
 
 ``run``: whole paper-scale DE runs (``kick optimize``'s code path: run_optimize, 2 workers) of
-each case with the frozen kernel and with the project's, back to back, ``--repeat`` times
-alternating, printing the DE time of each, the ratio, and whether the two runs agree
-(best velocity, and the generation where the best histories first differ).
+each case with a baseline kernel (``--baseline today``, the default, or ``frozen``) and with
+the project's (``--method``, ``--rtol``), back to back, ``--repeat`` times alternating,
+printing the DE time of each, the ratio, and whether the two runs agree (best velocity, and
+the generation where the best histories first differ). ``seeds`` takes ``--method`` and
+``--rtol`` for the project's kernel too.
 
     .venv/bin/python bench/bench_kernel.py [kicks] [--n 200] [--rounds 5] [--rtols 1e-7]
         [--scipy-n 10] [--populations random,push] [--out FILE.json]
@@ -63,6 +71,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from kernel_baseline.batch import evaluate_batch_baseline  # noqa: E402
+from kernel_today.batch import evaluate_batch_today  # noqa: E402
 from plain_dopri import plain_batch  # noqa: E402
 
 from kick_ros.core.plan_budget import scale_to_budget  # noqa: E402
@@ -86,16 +95,20 @@ def load() -> str:
 class FrozenEvaluator(KickEvaluator):
     """The DE's evaluator running the frozen kernel."""
 
-    def __call__(self, X):
-        t0 = time.perf_counter()
-        out = evaluate_batch_baseline(X, h=self.h, params=self.params, horizon=self.horizon,
-                                      workers=self.workers, rtol=self.rtol, atol=self.atol,
-                                      hmax=self.hmax,
-                                      stop_when_dphi1_positive=self.stop_when_dphi1_positive)
-        self.seconds += time.perf_counter() - t0
-        self.n_kicks += int(np.shape(X)[0])
-        self.n_calls += 1
-        return out
+    def _evaluate(self, X):
+        return evaluate_batch_baseline(X, h=self.h, params=self.params, horizon=self.horizon,
+                                       workers=self.workers, rtol=self.rtol, atol=self.atol,
+                                       hmax=self.hmax,
+                                       stop_when_dphi1_positive=self.stop_when_dphi1_positive)
+
+
+class TodayEvaluator(KickEvaluator):
+    """The DE's evaluator running the kernel of a4b276f (bench/kernel_today) at its rtol 1e-8."""
+
+    def _evaluate(self, X):
+        return evaluate_batch_today(X, h=self.h, params=self.params, horizon=self.horizon,
+                                    workers=self.workers, rtol=1e-8, atol=1e-10, hmax=self.hmax,
+                                    stop_when_dphi1_positive=self.stop_when_dphi1_positive)
 
 
 def random_population(n: int, seed: int) -> np.ndarray:
@@ -142,9 +155,16 @@ def push_population(n: int, seed: int) -> np.ndarray:
     return X[np.sort(rng.choice(X.shape[0], size=min(n, X.shape[0]), replace=False))]
 
 
-def project(X, horizon, stop, rtol, atol=None):
+def project(X, horizon, stop, rtol, atol=None, method="dopri5", hmax=1e-3):
     r = evaluate_batch(X, h=H, horizon=horizon, workers=1, rtol=rtol,
-                       atol=atol if atol is not None else rtol * 1e-2, stop_when_dphi1_positive=stop)
+                       atol=atol if atol is not None else rtol * 1e-2, hmax=hmax,
+                       stop_when_dphi1_positive=stop, method=method)
+    return r.takeoff, r.takeoff_velocity, r.n_steps
+
+
+def today(X, horizon, stop, rtol):
+    r = evaluate_batch_today(X, h=H, horizon=horizon, workers=1, rtol=rtol, atol=rtol * 1e-2,
+                             stop_when_dphi1_positive=stop)
     return r.takeoff, r.takeoff_velocity, r.n_steps
 
 
@@ -171,29 +191,43 @@ def scipy_rows(X, horizon):
     return np.array(to), np.array(v), np.array(n)
 
 
-def errors(takeoff, v, ref_takeoff, ref_v) -> dict[str, Any]:
-    both = takeoff & ref_takeoff
+def errors(takeoff, v, ref_takeoff, ref_v, trusted) -> dict[str, Any]:
+    both = takeoff & ref_takeoff & trusted
     rel = np.abs(v[both] - ref_v[both]) / np.maximum(np.abs(ref_v[both]), V_SCALE)
     return {"median_err": float(np.median(rel)) if rel.size else math.nan,
             "p90_err": float(np.quantile(rel, 0.9)) if rel.size else math.nan,
             "max_err": float(np.max(rel)) if rel.size else math.nan,
-            "takeoff_disagree": int(np.sum(takeoff != ref_takeoff)), "compared": int(both.sum())}
+            "takeoff_disagree": int(np.sum((takeoff != ref_takeoff) & trusted)),
+            "compared": int(both.sum())}
 
 
 def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, rounds: int,
-                     rtols: list[float], scipy_n: int, seed: int) -> dict[str, Any]:
+                     rtols: list[float], dop853_rtols: list[float], scipy_n: int,
+                     seed: int) -> dict[str, Any]:
     n = X.shape[0]
+    # two references: the 5(4) kernel and the DOP853 kernel at rtol 1e-12 (atol 1e-14, hmax
+    # 0.1 ms); errors are taken on the rows where they agree (take-off and velocity to 1e-9)
     ref_to, ref_v, _ = frozen(X, horizon, stop, 1e-12, 1e-14, 1e-4)
+    ref2_to, ref2_v, _ = project(X, horizon, stop, 1e-12, 1e-14, "dop853", 1e-4)
+    with np.errstate(invalid="ignore"):
+        trusted = (ref_to == ref2_to) & (~ref_to | (np.abs(ref_v - ref2_v)
+                                                    <= 1e-9 * np.maximum(np.abs(ref_v), V_SCALE)))
     methods: dict[str, Callable] = {"frozen@1e-8": lambda: frozen(X, horizon, stop, 1e-8),
-                                    "project@1e-8": lambda: project(X, horizon, stop, 1e-8)}
+                                    "today@1e-8": lambda: today(X, horizon, stop, 1e-8),
+                                    "dopri5@1e-8": lambda: project(X, horizon, stop, 1e-8)}
     for r in rtols:
-        methods[f"project@{r:g}"] = (lambda r=r: project(X, horizon, stop, r))
+        methods[f"dopri5@{r:g}"] = (lambda r=r: project(X, horizon, stop, r))
+    for r in dop853_rtols:
+        methods[f"dop853@{r:g}"] = (lambda r=r: project(X, horizon, stop, r, method="dop853"))
     methods["plain@1e-8"] = lambda: plain(X, horizon, stop, 1e-8)
     rng = np.random.default_rng(seed + 1)
     sub = np.sort(rng.choice(n, size=min(scipy_n, n), replace=False)) if scipy_n else np.zeros(0, int)
     Xs = X[sub]
     if sub.size:
-        methods["project@1e-8 (scipy subset)"] = lambda: project(Xs, horizon, stop, 1e-8)
+        methods["dopri5@1e-8 (scipy subset)"] = lambda: project(Xs, horizon, stop, 1e-8)
+        for r in dop853_rtols:
+            methods[f"dop853@{r:g} (scipy subset)"] = (
+                lambda r=r: project(Xs, horizon, stop, r, method="dop853"))
         methods["scipy@1e-8 (subset)"] = lambda: scipy_rows(Xs, horizon)
     outs = {k: f() for k, f in methods.items()}  # warm-up (compilation) and the results
     times: dict[str, list[float]] = {k: [] for k in methods}
@@ -210,7 +244,8 @@ def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, round
         rows_n = sub.size if "subset" in k else n
         per = [t / rows_n for t in times[k]]
         to, v, steps = outs[k]
-        e = errors(to, v, ref_to[sub] if "subset" in k else ref_to, ref_v[sub] if "subset" in k else ref_v)
+        e = (errors(to, v, ref_to[sub], ref_v[sub], trusted[sub]) if "subset" in k
+             else errors(to, v, ref_to, ref_v, trusted))
         rows[k] = {"us_per_kick_median": 1e6 * statistics.median(per), "us_per_kick_min": 1e6 * min(per),
                    "steps_median": float(np.median(steps)), "steps_mean": float(np.mean(steps)),
                    "takeoffs": int(np.sum(to)), **e}
@@ -220,29 +255,41 @@ def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, round
     def ratio(a: str, b: str, clock=times) -> float:  # median over rounds of time(b) / time(a)
         return statistics.median(tb / ta for ta, tb in zip(clock[a], clock[b]))
 
+    untrusted = [int(i) for i in np.flatnonzero(~trusted)]
     print(f"\n{name}: {n} kicks, horizon {horizon} s, early stop at dphi1/dt > 0: {stop}; "
-          f"reference: frozen kernel at rtol 1e-12 ({int(ref_to.sum())} take-offs)")
+          f"reference: the 5(4) and the DOP853 kernel at rtol 1e-12 ({int(ref_to.sum())} take-offs), "
+          f"errors on the {int(trusted.sum())} rows where the two agree to 1e-9 (they disagree on "
+          f"rows {untrusted})")
     print(f"| method | us/kick (median of {rounds} rounds) | steps median (mean) | us/step | "
-          f"take-offs | v error median / 90 % / max | x frozen@1e-8 (CPU) | x plain@1e-8 (CPU) |")
-    print("|---|---:|---:|---:|---:|---|---:|---:|")
+          f"take-offs | v error median / 90 % / max | x frozen@1e-8 (CPU) | x today@1e-8 (CPU) | "
+          f"x plain@1e-8 (CPU) |")
+    print("|---|---:|---:|---:|---:|---|---:|---:|---:|")
     for k, r in rows.items():
-        xf = ratio(k, "frozen@1e-8") if "subset" not in k else math.nan
-        xp = ratio(k, "plain@1e-8") if "subset" not in k else math.nan
-        xfc = ratio(k, "frozen@1e-8", cpu) if "subset" not in k else math.nan
-        xpc = ratio(k, "plain@1e-8", cpu) if "subset" not in k else math.nan
+        sub_k = "subset" in k
+        xf = ratio(k, "frozen@1e-8") if not sub_k else math.nan
+        xt = ratio(k, "today@1e-8") if not sub_k else math.nan
+        xp = ratio(k, "plain@1e-8") if not sub_k else math.nan
+        xfc = ratio(k, "frozen@1e-8", cpu) if not sub_k else math.nan
+        xtc = ratio(k, "today@1e-8", cpu) if not sub_k else math.nan
+        xpc = ratio(k, "plain@1e-8", cpu) if not sub_k else math.nan
         r["x_frozen"], r["x_plain"], r["x_frozen_cpu"], r["x_plain_cpu"] = xf, xp, xfc, xpc
+        r["x_today"], r["x_today_cpu"] = xt, xtc
         print(f"| {k} | {r['us_per_kick_median']:.1f} | {r['steps_median']:.0f} ({r['steps_mean']:.0f}) | "
               f"{r.get('us_per_step', math.nan):.2f} | {r['takeoffs']}"
               f"{'' if not r['takeoff_disagree'] else ' (' + str(r['takeoff_disagree']) + ' differ)'} | "
               f"{r['median_err']:.1e} / {r['p90_err']:.1e} / {r['max_err']:.1e} | {xf:.2f} ({xfc:.2f}) | "
-              f"{xp:.2f} ({xpc:.2f}) |")
+              f"{xt:.2f} ({xtc:.2f}) | {xp:.2f} ({xpc:.2f}) |")
     if sub.size:
-        xs = ratio("project@1e-8 (scipy subset)", "scipy@1e-8 (subset)")
-        xsc = ratio("project@1e-8 (scipy subset)", "scipy@1e-8 (subset)", cpu)
-        print(f"scipy subset ({sub.size} rows): project@1e-8 {xs:.0f}x (CPU time {xsc:.0f}x) "
-              f"faster per kick than scipy RK45")
-        rows["x_scipy"], rows["x_scipy_cpu"] = xs, xsc
-    return {"n": n, "horizon": horizon, "early_stop": stop, "rounds": rounds, "methods": rows}
+        for k in [m for m in methods if m.endswith("(scipy subset)")]:
+            xs = ratio(k, "scipy@1e-8 (subset)")
+            xsc = ratio(k, "scipy@1e-8 (subset)", cpu)
+            label = k.replace(" (scipy subset)", "")
+            print(f"scipy subset ({sub.size} rows): {label} {xs:.0f}x (CPU time {xsc:.0f}x) "
+                  f"faster per kick than scipy RK45 at rtol 1e-8")
+            rows[f"x_scipy {label}"], rows[f"x_scipy_cpu {label}"] = xs, xsc
+        rows["x_scipy"], rows["x_scipy_cpu"] = rows["x_scipy dopri5@1e-8"], rows["x_scipy_cpu dopri5@1e-8"]
+    return {"n": n, "horizon": horizon, "early_stop": stop, "rounds": rounds,
+            "untrusted_rows": untrusted, "methods": rows}
 
 
 def kicks(args) -> dict[str, Any]:
@@ -256,7 +303,8 @@ def kicks(args) -> dict[str, Any]:
             X, horizon, stop = push_population(args.n, args.seed), 0.2, True
         else:
             raise SystemExit(f"--populations: unknown population {pop!r} (random, push)")
-        out[pop] = bench_population(pop, X, horizon, stop, args.rounds, args.rtols, args.scipy_n, args.seed)
+        out[pop] = bench_population(pop, X, horizon, stop, args.rounds, args.rtols,
+                                    args.dop853_rtols, args.scipy_n, args.seed)
     out["load_after"] = load()
     print(f"\nload average before {out['load_before']}, after {out['load_after']} (shared machine)")
     return out
@@ -273,15 +321,25 @@ def whole_runs(args) -> dict[str, Any]:
     X0 = random_population(4, 0)
     evaluate_batch(X0, h=H, workers=args.workers)
     evaluate_batch_baseline(X0, h=H, workers=args.workers)
-    res: dict[str, Any] = {"load_before": load(), "settings": settings.to_mapping(), "runs": []}
+    evaluate_batch_today(X0, h=H, workers=args.workers)
+    evaluate_batch(X0, h=H, workers=args.workers, method=args.method)
+    base_cls = FrozenEvaluator if args.baseline == "frozen" else TodayEvaluator
+    res: dict[str, Any] = {"load_before": load(), "settings": settings.to_mapping(), "runs": [],
+                           "baseline": args.baseline, "method": args.method, "rtol": args.rtol}
     for case in args.cases.split(","):
         for rep in range(args.repeat):
             order = ("frozen", "project") if rep % 2 == 0 else ("project", "frozen")
             got = {}
             for kind in order:
-                cls = FrozenEvaluator if kind == "frozen" else KickEvaluator
-                ev = cls(h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
-                         stop_when_dphi1_positive=case == "push")
+                if kind == "frozen":
+                    ev = base_cls(h=settings.harmonics, horizon=settings.horizon_s,
+                                  workers=args.workers, stop_when_dphi1_positive=case == "push")
+                else:
+                    ev = KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s,
+                                       workers=args.workers, stop_when_dphi1_positive=case == "push",
+                                       method=args.method,
+                                       **({} if args.rtol is None else {"rtol": args.rtol,
+                                                                        "atol": args.rtol * 1e-2}))
                 t0 = time.perf_counter()
                 o = run_optimize(case, settings, seed=args.seed, workers=args.workers, evaluator=ev)
                 wall = time.perf_counter() - t0
@@ -289,7 +347,7 @@ def whole_runs(args) -> dict[str, Any]:
                 got[kind] = {"de_s": o.de_time_s, "wall_s": wall, "sim_s": ev.seconds,
                              "kicks": ev.n_kicks, "velocity": o.velocity,
                              "de_best": o.result.velocity, "history": hist, "load": load()}
-                print(f"{case} seed {args.seed} {kind}: DE {o.de_time_s:.1f} s (simulation "
+                print(f"{case} seed {args.seed} {args.baseline if kind == 'frozen' else 'project ' + args.method}: DE {o.de_time_s:.1f} s (simulation "
                       f"{ev.seconds:.1f} s, {ev.n_kicks} kicks), DE best {o.result.velocity:.12f} m/s, "
                       f"load {load()}", flush=True)
             hf, hp = got["frozen"]["history"], got["project"]["history"]
@@ -302,7 +360,7 @@ def whole_runs(args) -> dict[str, Any]:
                    / abs(got["frozen"]["de_best"]),
                    "first_differing_generation": first}
             res["runs"].append(row)
-            print(f"  ratio frozen / project: DE {row['ratio_de']:.2f}x, simulation "
+            print(f"  ratio {args.baseline} / project: DE {row['ratio_de']:.2f}x, simulation "
                   f"{row['ratio_sim']:.2f}x; best velocities differ by {row['best_rel_diff']:.1e} "
                   f"relative; best histories {'identical' if first is None else 'differ from generation ' + str(first)}")
     res["load_after"] = load()
@@ -327,9 +385,14 @@ def seeds(args) -> dict[str, Any]:
         for seed in range(lo, hi + 1):
             best = {}
             for kind in (("frozen", "project") if args.kernels == "both" else ("project",)):
-                ev = (FrozenEvaluator if kind == "frozen" else KickEvaluator)(
-                    h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
-                    stop_when_dphi1_positive=case == "push")
+                ev = (FrozenEvaluator(h=settings.harmonics, horizon=settings.horizon_s,
+                                      workers=args.workers, stop_when_dphi1_positive=case == "push")
+                      if kind == "frozen" else
+                      KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s,
+                                    workers=args.workers, stop_when_dphi1_positive=case == "push",
+                                    method=args.method,
+                                    **({} if args.rtol is None else {"rtol": args.rtol,
+                                                                     "atol": args.rtol * 1e-2})))
                 t0 = time.perf_counter()
                 r = optimize(ev, settings, case=case, seed=seed)
                 best[kind] = (r, time.perf_counter() - t0)
@@ -377,6 +440,9 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds")
     ap.add_argument("--rtols", type=lambda s: [float(v) for v in s.split(",") if v], default=[],
                     help="extra tolerances of the project's kernel, comma separated")
+    ap.add_argument("--dop853-rtols", type=lambda s: [float(v) for v in s.split(",") if v],
+                    default=[1e-8, 1e-9], help="tolerances of the project's DOP853 kernel "
+                    "(evaluate_batch method='dop853'), comma separated")
     ap.add_argument("--scipy-n", type=int, default=10, help="rows of each population for scipy (0: none)")
     ap.add_argument("--populations", default="random,push")
     ap.add_argument("--make-pushes", action="store_true", help="re-record bench/data/push_trials.npz")
@@ -385,6 +451,12 @@ def main() -> int:
     ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="optimiser setting (run mode)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--baseline", choices=("frozen", "today"), default="today",
+                    help="run mode: the baseline kernel (bench/kernel_baseline or bench/kernel_today)")
+    ap.add_argument("--method", choices=("dopri5", "dop853"), default="dop853",
+                    help="run mode: the project's integrator")
+    ap.add_argument("--rtol", type=float, default=None,
+                    help="run mode: the project's rtol (atol = rtol / 100; default the DE's)")
     ap.add_argument("--out", type=Path, help="write the figures as JSON")
     args = ap.parse_args()
     if args.n < 1 or args.rounds < 1 or args.scipy_n < 0 or args.repeat < 1 or args.workers < 1:

@@ -96,3 +96,134 @@ def test_gap_change_bound_holds_on_the_dense_output():
         assert worst <= bound
         tight = max(tight, worst / bound)
     assert tight > 0.2  # the bound is not vacuous
+
+
+# ---------------------------------------------------------------------- the DOP853 kernel
+
+from kick_ros.core import integrator_dop853 as dop853  # noqa: E402
+from kick_ros.core.model import N_WORK, SINCOS, dynamics_ws  # noqa: E402
+from kick_ros.core.simulate import evaluate_batch, simulate, simulate_state  # noqa: E402
+
+
+def test_dop853_dynamics_equal_the_model():
+    """The unrolled right-hand side solves the model's equations: accelerations and forces
+    to 1e-12 relative (rounding of a 4x4 Cholesky with a condition number up to ~1e3), the
+    sines and cosines it leaves for the toe bit for bit."""
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        x = np.zeros(N_STATE)
+        x[1:4] = rng.uniform(-np.pi, np.pi, 3)
+        x[4:8] = rng.normal(0.0, 5.0, 4)
+        x[0] = float(np.sum(PRE[13:16] * np.cos(x[1:4]))) - rng.uniform(0.0, 1e-4)
+        tau = rng.normal(0.0, 2.0, 3)
+        for mode in (0, 1, -1, 2):
+            a_model, a_fast = np.empty(4), np.empty(4)
+            w_model, w_fast = np.zeros(N_WORK), np.zeros(N_WORK)
+            f_model = np.array(dynamics_ws(x, *tau, mode, PRE, a_model, w_model))
+            f_fast = np.array(dop853._dynamics(x, *tau, mode, PRE, a_fast, w_fast))
+            assert np.max(np.abs(a_fast - a_model)) <= 1e-12 * max(1.0, np.max(np.abs(a_model)))
+            assert np.max(np.abs(f_fast - f_model)) <= 1e-12 * max(1.0, np.max(np.abs(f_model)))
+            assert np.array_equal(w_fast[SINCOS:SINCOS + 6], w_model[SINCOS:SINCOS + 6])
+
+
+def test_dop853_agrees_with_the_dopri5_kernel_at_tight_tolerance():
+    """Two methods at rtol 1e-11: take-off velocities to 1e-8 relative (each is converged to
+    ~1e-10, README "Speed"), take-off times to 1e-6 relative (a push leaves the wall
+    slowly: test/test_convergence.py), the same take-offs and signs of max dphi1/dt. A row where the 5(4) kernel
+    leaves the wall within 10 us of a start at rest at a velocity below 1e-12 m/s is its
+    rounding artefact (see test_dop853_start_at_rest_follows_the_oracle) and is skipped."""
+    pushes = np.load(BENCH / "data" / "push_trials.npz")["X"][:20]
+    for X, horizon, stop in ((_random_kicks(30, 7), 0.15, False), (pushes, 0.2, True)):
+        a = evaluate_batch(X, h=H, horizon=horizon, rtol=1e-11, atol=1e-13, hmax=1e-4,
+                           stop_when_dphi1_positive=stop, workers=1)
+        b = evaluate_batch(X, h=H, horizon=horizon, rtol=1e-11, atol=1e-13, hmax=1e-4,
+                           stop_when_dphi1_positive=stop, workers=1, method="dop853")
+        artefact = a.takeoff & (a.takeoff_time < 1e-5) & (np.abs(a.takeoff_velocity) < 1e-12)
+        assert artefact.sum() <= 1
+        keep = ~artefact
+        assert np.array_equal(a.takeoff[keep], b.takeoff[keep])
+        both = keep & a.takeoff
+        assert both.sum() > 10
+        va, vb = a.takeoff_velocity[both], b.takeoff_velocity[both]
+        assert np.max(np.abs(va - vb) / np.maximum(np.abs(va), 0.01)) < 1e-8
+        assert np.allclose(a.takeoff_time[both], b.takeoff_time[both], rtol=1e-6, atol=0.0)
+        # max dphi1/dt is a maximum over each method's own scan points (1/4 steps): the
+        # sampled peak differs between step grids, its sign (constraint (20)) does not
+        assert np.array_equal(a.max_dphi1[both] < 0.0, b.max_dphi1[both] < 0.0)
+        assert np.allclose(a.max_dphi1[both], b.max_dphi1[both], rtol=1e-3, atol=1e-6)
+
+
+def test_dop853_start_at_rest_follows_the_oracle():
+    """A kick whose toe starts at rest on the wall and leaves it only at 17 ms: in the
+    first microseconds g_N ~ c t^3 is below the rounding of y4 - sum l cos phi, and the DOP853
+    kernel counts a crossing only past 1e-15 m, so it follows the contact as the
+    12-coordinate oracle does (take-off time to 1e-6 relative as in test/test_agreement.py, the
+    velocity to 1e-7)."""
+    from kick_ros.core.oracle import oracle_simulate
+    from kick_ros.core.simulate import plan_from_design
+    sys.path.insert(0, str(BENCH))
+    from bench_kernel import random_population
+    plan = plan_from_design(random_population(40, 1)[29], H)
+    ref = oracle_simulate(plan, horizon=0.15)
+    got = simulate(plan, horizon=0.15, method="dop853")
+    assert ref.takeoff_time == pytest.approx(0.01747, abs=1e-4)
+    assert got.takeoff_time == pytest.approx(ref.takeoff_time, rel=1e-6)
+    assert got.takeoff_velocity == pytest.approx(ref.takeoff_velocity, rel=1e-7)
+
+
+@pytest.mark.parametrize("hmax", [1e-4, 1e-3, 1e-2])
+def test_dop853_finds_a_graze_inside_one_step(hmax):
+    """test_physics.py's graze, with the DOP853 kernel: a 1 nm dip inside one step is a
+    contact shorter than 0.1 ms with peak f_N = K * depth (5 %); 1 nm above, no contact."""
+    from test_physics import P, _graze_state
+    x, t_min = _graze_state(depth=1e-9)
+    stats, _ = simulate_state(x, 0.05, params=P.replace(friction_coefficient=0.0), hmax=hmax,
+                              method="dop853")
+    assert stats["n_contacts"] == 1
+    assert stats["takeoff"] == 1.0
+    assert stats["contact_start"] < t_min < stats["takeoff_time"]
+    assert stats["takeoff_time"] - stats["contact_start"] < 1e-4
+    assert stats["peak_fN"] == pytest.approx(P.contact_stiffness_n_per_m * 1e-9, rel=0.05)
+    x_above, _ = _graze_state(depth=-1e-9)
+    stats, _ = simulate_state(x_above, 0.05, hmax=hmax, method="dop853")
+    assert stats["n_contacts"] == 0
+
+
+@pytest.mark.parametrize("index", [0, 1])
+def test_dop853_energy_is_conserved_through_an_elastic_impact(index):
+    """test_physics.py's balance with the DOP853 kernel: without friction, kinetic plus
+    spring energy minus the motors' work is constant to 1e-6 J through the impact."""
+    from conftest import IMPACT_PLANS
+    from test_physics import P as params
+    p = params.replace(friction_coefficient=0.0)
+    r = simulate(IMPACT_PLANS[index], p, sample_rate_hz=20000, method="dop853")
+    tr = r.trajectory
+    assert r.takeoff
+    gap = tr.y4 - (p.l[:3] * np.cos(tr.phi)).sum(axis=1)
+    E = tr.kinetic_energy + 0.5 * p.contact_stiffness_n_per_m * np.minimum(gap, 0.0) ** 2 - tr.W_tau
+    assert r.peak_normal_force > 10.0
+    assert np.max(np.abs(E - E[0])) < 1e-6
+    assert np.all(tr.W_fric == 0.0)
+
+
+def test_dop853_gap_change_bound_holds_on_its_dense_output():
+    """|g_N(theta) - g_N(0)| <= the bound for theta in [0, 1], on arbitrary dense outputs."""
+    rng = np.random.default_rng(12)
+    buf = np.empty(N_STATE)
+    thetas = np.linspace(0.0, 1.0, 2001)
+    tight = 0.0
+    for _ in range(300):
+        x = np.zeros(N_STATE)
+        x[1:4] = rng.uniform(-np.pi, np.pi, 3)
+        x[0] = float(np.sum(PRE[13:16] * np.cos(x[1:4]))) + rng.uniform(0.0, 0.01)
+        F = rng.normal(0.0, 1.0, (7, N_STATE)) * rng.choice([1e-5, 1e-3, 0.1])
+        g0 = x[0] - float(np.sum(PRE[13:16] * np.cos(x[1:4])))
+        bound = dop853._gap_change_bound(1.0, F, PRE)
+        worst = 0.0
+        for th in thetas:
+            dop853._interp(x, 1.0, F, th, buf, 4)
+            g = buf[0] - float(np.sum(PRE[13:16] * np.cos(buf[1:4])))
+            worst = max(worst, abs(g - g0))
+        assert worst <= bound
+        tight = max(tight, worst / bound)
+    assert tight > 0.1  # the bound is not vacuous

@@ -13,7 +13,8 @@ import time
 import numpy as np
 
 from .params import RobotParams
-from .simulate import BATCH_ATOL, BATCH_RTOL, DEFAULT_HMAX_S, BatchResult, evaluate_batch
+from .simulate import (BATCH_ATOL, BATCH_METHOD, BATCH_RTOL, DEFAULT_HMAX_S, BatchResult,
+                       evaluate_batch)
 
 __all__ = ["KickEvaluator"]
 
@@ -29,7 +30,7 @@ class KickEvaluator:
     def __init__(self, *, h: int, params: RobotParams | None = None, horizon: float = 0.2,
                  workers: int | None = None, rtol: float = BATCH_RTOL,
                  atol: float = BATCH_ATOL, hmax: float = DEFAULT_HMAX_S,
-                 stop_when_dphi1_positive: bool = False, method: str = "dopri5") -> None:
+                 stop_when_dphi1_positive: bool = False, method: str = BATCH_METHOD) -> None:
         self.h = int(h)
         self.params = params or RobotParams()
         self.horizon = float(horizon)

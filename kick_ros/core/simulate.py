@@ -22,7 +22,7 @@ from .params import RobotParams
 from .plan import KickPlan
 
 __all__ = ["simulate", "simulate_state", "KickResult", "Trajectory", "evaluate_batch", "BatchResult", "LegStepper",
-           "DEFAULT_RTOL", "DEFAULT_ATOL", "BATCH_RTOL", "BATCH_ATOL", "DEFAULT_HORIZON_S", "METHODS", "design_vector", "plan_from_design"]
+           "DEFAULT_RTOL", "DEFAULT_ATOL", "BATCH_RTOL", "BATCH_ATOL", "DEFAULT_HORIZON_S", "METHODS", "BATCH_METHOD", "design_vector", "plan_from_design"]
 
 #: Default tolerances of :func:`simulate` (relative, and absolute on m, rad, m/s, rad/s):
 #: the take-off velocity is converged to ~1e-8 and the take-off time to ~1e-6 relative
@@ -31,8 +31,9 @@ __all__ = ["simulate", "simulate_state", "KickResult", "Trajectory", "evaluate_b
 #: moves it by that over dg_N/dt.
 DEFAULT_RTOL = 1e-9
 DEFAULT_ATOL = 1e-11
-#: Screening tolerances of :func:`evaluate_batch` (the optimiser's inner loop): take-off
-#: velocity to ~1e-7 relative at 40 % less work; reported results are re-simulated.
+#: Screening tolerances of :func:`evaluate_batch` (the optimiser's inner loop): with
+#: :data:`BATCH_METHOD` the take-off velocity to ~1e-9 (random kicks) and ~2e-8 (pushes)
+#: relative, median (README "Speed"); reported results are re-simulated.
 BATCH_RTOL = 1e-8
 BATCH_ATOL = 1e-10
 #: The paper plots to 0.2 s and quotes G_y(0.2); a take-off later than this counts as none.
@@ -40,10 +41,12 @@ DEFAULT_HORIZON_S = 0.2
 #: Largest step in s: keeps the per-step scan for grazing dips on a resolved trajectory.
 DEFAULT_HMAX_S = 1e-3
 _MAX_STEPS = 2_000_000
-#: Integration methods of :func:`evaluate_batch`: Dormand-Prince 5(4)
-#: (:mod:`.integrator`, the default) and 8(5,3) (:mod:`.integrator_dop853`, fewer steps at
-#: tight tolerance: see the README's "Speed").
+#: Integration methods: Dormand-Prince 5(4) (:mod:`.integrator`, the default of
+#: :func:`simulate`, :func:`simulate_state` and :class:`LegStepper`) and 8(5,3)
+#: (:mod:`.integrator_dop853`: a fraction of the steps at the same accuracy, README "Speed").
 METHODS = ("dopri5", "dop853")
+#: Method of :func:`evaluate_batch` (the optimiser's evaluations and the tight re-check).
+BATCH_METHOD = "dop853"
 
 
 @dataclass(frozen=True)
@@ -162,10 +165,18 @@ def _full_state(params: RobotParams, phi0) -> np.ndarray:
     return x
 
 
+def _integrator(method: str):
+    """The compiled ``integrate`` of a method name of :data:`METHODS`."""
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    return integrate if method == "dopri5" else integrate_dop853
+
+
 def simulate(plan: KickPlan, params: RobotParams | None = None, *,
              horizon: float = DEFAULT_HORIZON_S, sample_rate_hz: float | None = None,
              stop_at_takeoff: bool | None = None, rtol: float = DEFAULT_RTOL,
-             atol: float = DEFAULT_ATOL, hmax: float = DEFAULT_HMAX_S) -> KickResult:
+             atol: float = DEFAULT_ATOL, hmax: float = DEFAULT_HMAX_S,
+             method: str = "dopri5") -> KickResult:
     """Simulate one kick from rest with the toe on the wall.
 
     Args:
@@ -176,8 +187,10 @@ def simulate(plan: KickPlan, params: RobotParams | None = None, *,
             horizon (the integration then runs to the horizon).
         stop_at_takeoff: stop at take-off (default: True without samples, False with).
         rtol, atol, hmax: integrator tolerances and largest step (s).
+        method: the integrator, one of :data:`METHODS`.
     """
     params = params or RobotParams()
+    run = _integrator(method)
     if not (horizon > 0.0 and math.isfinite(horizon)):
         raise SimulationError(f"horizon: must be a positive number of seconds, got {horizon}")
     if stop_at_takeoff is None:
@@ -194,7 +207,7 @@ def simulate(plan: KickPlan, params: RobotParams | None = None, *,
     xs = np.zeros((ts.shape[0], N_STATE))
     ms = np.zeros(ts.shape[0], dtype=np.int64)
     stats = np.zeros(N_STATS)
-    integrate(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, float(plan.t_f),
+    run(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, float(plan.t_f),
               np.ascontiguousarray(plan.a, dtype=float), np.zeros(3), rtol, atol, hmax, 1e-6,
               stop_at_takeoff, False, ts, xs, ms, stats, _MAX_STEPS)
     traj = _trajectory(params, pre, plan, ts, xs, ms) if ts.shape[0] else None
@@ -351,7 +364,8 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
                    horizon: float = DEFAULT_HORIZON_S, workers: int | None = None,
                    rtol: float = BATCH_RTOL, atol: float = BATCH_ATOL,
                    hmax: float = DEFAULT_HMAX_S,
-                   stop_when_dphi1_positive: bool = False, method: str = "dopri5") -> BatchResult:
+                   stop_when_dphi1_positive: bool = False,
+                   method: str = BATCH_METHOD) -> BatchResult:
     """Simulate every row of ``X`` (n, 3h + 4) to its take-off, in parallel threads.
 
     ``method`` is one of :data:`METHODS`: the integrator (the same events, statistics and
@@ -370,9 +384,7 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
         raise ValueError("X: contains non-finite values")
     if np.any(X[:, 3 * h] <= 0.0):
         raise ValueError("X: t_f column must be > 0")
-    if method not in METHODS:
-        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    batch = _batch if method == "dopri5" else _batch_dop853
+    batch = _batch if _integrator(method) is integrate else _batch_dop853
     params = params or RobotParams()
     pre = precompute(params)
     out = np.zeros((X.shape[0], N_STATS))
@@ -494,14 +506,15 @@ class LegStepper:
 def simulate_state(x0, duration: float, *, tau=(0.0, 0.0, 0.0),
                    params: RobotParams | None = None, sample_rate_hz: float | None = None,
                    stop_at_takeoff: bool = False, rtol: float = DEFAULT_RTOL,
-                   atol: float = DEFAULT_ATOL, hmax: float = DEFAULT_HMAX_S
-                   ) -> tuple[dict[str, float], Trajectory | None]:
+                   atol: float = DEFAULT_ATOL, hmax: float = DEFAULT_HMAX_S,
+                   method: str = "dopri5") -> tuple[dict[str, float], Trajectory | None]:
     """Integrate from an arbitrary mechanical state (8,) with constant torques (N m).
 
     For tests and studies that need a start other than rest on the wall. Returns the
     integrator statistics (:data:`kick_ros.core.integrator.STAT` names) and, when a sample
-    rate is given, the trajectory sampled from t = 0.
+    rate is given, the trajectory sampled from t = 0. ``method``: one of :data:`METHODS`.
     """
+    run = _integrator(method)
     params = params or RobotParams()
     pre = precompute(params)
     x = np.zeros(N_STATE)
@@ -514,7 +527,7 @@ def simulate_state(x0, duration: float, *, tau=(0.0, 0.0, 0.0),
     ms = np.zeros(ts.shape[0], dtype=np.int64)
     stats = np.zeros(N_STATS)
     tconst = np.asarray(tau, dtype=float)
-    integrate(x, 0.0, float(duration), UNDECIDED, pre, TORQUE_CONSTANT, 1.0, np.zeros((1, 3)),
+    run(x, 0.0, float(duration), UNDECIDED, pre, TORQUE_CONSTANT, 1.0, np.zeros((1, 3)),
               tconst, rtol, atol, hmax, 1e-6, stop_at_takeoff, False, ts, xs, ms, stats, _MAX_STEPS)
     named = {name: float(stats[i]) for name, i in STAT.items()}
     named["status_text"] = STATUS[int(stats[STAT["status"]])]
