@@ -1,11 +1,14 @@
-"""The kick kernel's shortcuts change no result.
+"""The kick kernels: the 5(4) kernel's shortcuts change no result, and the DOP853 kernel
+(the DE's) solves the same model with the same events.
 
 The integrator reuses what the last right-hand side computed (toe kinematics, the holding
 force), takes the end-of-step values from the event scan, and skips the scan in free flight
 when the step's dense output provably cannot reach the wall. None of this may change a bit:
 the batch evaluation and the stepper are compared with the frozen copy of the kernel kept
 as the speed baseline (bench/kernel_baseline), on DE-like random kicks and on pushes the Case
-2 DE simulated, and the bound behind the skip is checked on the dense output itself.
+2 DE simulated, and the bound behind the skip is checked on the dense output itself. The
+DOP853 kernel is held to the model's dynamics, to the 5(4) kernel and the oracle at tight
+tolerance, to test_physics.py's graze and energy balance, and its own skip bound.
 """
 from __future__ import annotations
 

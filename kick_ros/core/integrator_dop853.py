@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 from scipy.integrate._ivp import dop853_coefficients as _dop853
 
-from .integrator import (N_STATS, STAT, ST_MAX_DPHI1, ST_MIN_DPHI1, ST_N_ACCEPTED,
+from .integrator import (ST_MAX_DPHI1, ST_MIN_DPHI1, ST_N_ACCEPTED,
                          ST_N_EVENTS, ST_N_REJECTED, ST_PEAK_FN, ST_STATUS, ST_T_DPHI1_POSITIVE,
                          ST_T_FINAL, ST_T_FIRST_EVENT, ST_H_LAST, ST_MODE_FINAL, ST_CONTACT_START,
                          ST_N_CONTACTS, TORQUE_FOURIER, UNDECIDED, _ACC, _BUF, _F_LAST,
@@ -381,11 +381,11 @@ def _extremum_crossing(into_wall, gvals, dgvals, g0, dg0, x, h, F, t0, mode, pre
     return 2.0
 
 
-
 @njit(cache=True)
 def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
               stop_at_takeoff, stop_dphi1_positive, ts, xs, ms, stats, max_steps):
-    """Advance the state ``x`` (12,) in place from t0 to t_end.
+    """Advance the state ``x`` (12,) in place from t0 to t_end by DOP853 steps
+    (:func:`kick_ros.core.integrator.integrate`'s contract).
 
     Args:
         mode: contact mode at t0, or UNDECIDED to decide from the state and torques.
@@ -398,7 +398,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             push case's constraint (20) is then broken, whatever follows); the time is
             stats[ST_T_DPHI1_POSITIVE] (-1 when it never happens).
         ts, xs, ms: sample times (sorted, s), output states (n, 12) and modes (n,).
-        stats: output statistics, see :data:`STAT`.
+        stats: output statistics, see :data:`kick_ros.core.integrator.STAT`.
         max_steps: accepted + rejected step budget.
 
     Returns:

@@ -19,7 +19,8 @@ from .params import RobotParams
 from .plan import KickPlan, load_plan
 from .recheck import RECHECK_AGREEMENT, RECHECK_TOP, TIGHT_ATOL, TIGHT_HMAX_S, TIGHT_RTOL
 from .run_folder import PLAN_FILE, RESULT_FILE, write_run
-from .simulate import BATCH_ATOL, BATCH_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S, DEFAULT_RTOL
+from .simulate import (BATCH_ATOL, BATCH_METHOD, BATCH_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S,
+                       DEFAULT_RTOL)
 
 __all__ = ["CACHE_FORMAT", "ResultCache", "cache_key"]
 
@@ -29,14 +30,14 @@ CACHE_FORMAT = 1
 def cache_key(case: str, settings: OptimizerSettings, seed: int, params: RobotParams | None = None,
               *, recheck_top: int = RECHECK_TOP) -> str:
     """Hex digest of the inputs that decide a run's result (case, settings, seed, robot,
-    simulator tolerances, re-check, code version). The worker count is not part of it: the
+    simulator tolerances and the DE's integration method, re-check, code version). The worker count is not part of it: the
     result does not depend on it."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise OptimizerSettingsError(f"seed: a cached run needs a non-negative integer seed, got {seed!r}")
     doc = {"format": CACHE_FORMAT, "version": __version__, "case": case,
            "settings": {k: v for k, v in settings.to_mapping().items() if k != "name"},
            "seed": int(seed), "params": (params or RobotParams()).to_mapping(),
-           "sim": [BATCH_RTOL, BATCH_ATOL, DEFAULT_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S],
+           "sim": [BATCH_RTOL, BATCH_ATOL, DEFAULT_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S, BATCH_METHOD],
            "recheck": [recheck_top, TIGHT_RTOL, TIGHT_ATOL, TIGHT_HMAX_S, RECHECK_AGREEMENT]}
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:20]
