@@ -10,8 +10,8 @@ the same rows) by
   bench/kernel_baseline/ (every "x frozen" ratio is measured in this run against it);
 * ``today``: the kernel of main at a4b276f, a verbatim copy in bench/kernel_today/ (the
   "x today" ratios), rtol 1e-8;
-* ``dop853``: ``evaluate_batch(method="dop853")``, the project's Dormand-Prince 8(5,3) kernel
-  (the DE's, :data:`kick_ros.core.simulate.BATCH_METHOD`), at each ``--dop853-rtols``;
+* ``dop853``: ``evaluate_batch(method="dop853")``, the project's Dormand-Prince 8(5,3) kernel,
+  at each ``--dop853-rtols``;
 * ``plain``: a textbook numba DOPRI5 of the same model without events (bench/plain_dopri.py;
   friction regularised over 1e-4 m/s, take-off at the first step end past the wall), rtol 1e-8;
 * ``scipy``: bench/reference.py (numpy right-hand side, solve_ivp RK45, rtol 1e-8,

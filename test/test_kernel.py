@@ -1,5 +1,5 @@
 """The kick kernels: the 5(4) kernel's shortcuts change no result, and the DOP853 kernel
-(the DE's) solves the same model with the same events.
+(``method="dop853"``) solves the same model with the same events.
 
 The integrator reuses what the last right-hand side computed (toe kinematics, the holding
 force), takes the end-of-step values from the event scan, and skips the scan in free flight

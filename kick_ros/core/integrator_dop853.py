@@ -1,9 +1,10 @@
-"""Compiled Dormand-Prince 8(5,3) integrator (DOP853) of the leg with exact contact events:
-the optimiser's kernel (:func:`kick_ros.core.simulate.evaluate_batch`).
+"""Compiled Dormand-Prince 8(5,3) integrator (DOP853) of the leg with exact contact events
+(``method="dop853"`` of :func:`kick_ros.core.simulate.evaluate_batch` and
+:func:`kick_ros.core.simulate.simulate`).
 
 The same contract, state, statistics and event rules as :mod:`kick_ros.core.integrator`
-(the Dormand-Prince 5(4) kernel, which :func:`kick_ros.core.simulate.simulate` and the
-simulator's stepper use): :func:`integrate` has its signature and fills the same ``stats``.
+(the Dormand-Prince 5(4) kernel, the default of the DE, :func:`kick_ros.core.simulate.simulate`
+and the simulator's stepper): :func:`integrate` has its signature and fills the same ``stats``.
 What differs is the method. DOP853 (Hairer, Norsett and Wanner, *Solving ODEs I*, II.10;
 the coefficients are scipy's, ``scipy.integrate.DOP853``) is of order 8 with a 5th/3rd-order
 error estimate and a 7th-order dense output: at the tolerances a take-off velocity needs to

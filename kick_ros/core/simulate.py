@@ -31,9 +31,9 @@ __all__ = ["simulate", "simulate_state", "KickResult", "Trajectory", "evaluate_b
 #: moves it by that over dg_N/dt.
 DEFAULT_RTOL = 1e-9
 DEFAULT_ATOL = 1e-11
-#: Screening tolerances of :func:`evaluate_batch` (the optimiser's inner loop): with
-#: :data:`BATCH_METHOD` the take-off velocity to ~1e-9 (random kicks) and ~2e-8 (pushes)
-#: relative, median (README "Speed"); reported results are re-simulated.
+#: Screening tolerances of :func:`evaluate_batch` (the optimiser's inner loop): take-off
+#: velocity to ~2e-8 (5(4)) or ~2e-9 (8(5,3), random kicks) relative, median (README
+#: "Speed"), at 40 % less work than the defaults; reported results are re-simulated.
 BATCH_RTOL = 1e-8
 BATCH_ATOL = 1e-10
 #: The paper plots to 0.2 s and quotes G_y(0.2); a take-off later than this counts as none.
@@ -41,12 +41,12 @@ DEFAULT_HORIZON_S = 0.2
 #: Largest step in s: keeps the per-step scan for grazing dips on a resolved trajectory.
 DEFAULT_HMAX_S = 1e-3
 _MAX_STEPS = 2_000_000
-#: Integration methods: Dormand-Prince 5(4) (:mod:`.integrator`, the default of
-#: :func:`simulate`, :func:`simulate_state` and :class:`LegStepper`) and 8(5,3)
-#: (:mod:`.integrator_dop853`: a fraction of the steps at the same accuracy, README "Speed").
+#: Integration methods: Dormand-Prince 5(4) (:mod:`.integrator`, the default everywhere and
+#: the only one of :class:`LegStepper`) and 8(5,3) (:mod:`.integrator_dop853`: a fraction of
+#: the steps at the same accuracy, README "Speed").
 METHODS = ("dopri5", "dop853")
-#: Method of :func:`evaluate_batch` (the optimiser's evaluations and the tight re-check).
-BATCH_METHOD = "dop853"
+#: Default method of :func:`evaluate_batch` (the optimiser's evaluations and the re-check).
+BATCH_METHOD = "dopri5"
 
 
 @dataclass(frozen=True)
