@@ -13,7 +13,8 @@ the same rows) by
 * ``dop853``: ``evaluate_batch(method="dop853")``, the project's Dormand-Prince 8(5,3) kernel,
   at each ``--dop853-rtols``;
 * ``plain``: a textbook numba DOPRI5 of the same model without events (bench/plain_dopri.py;
-  friction regularised over 1e-4 m/s, take-off at the first step end past the wall), rtol 1e-8;
+  friction regularised over 1e-4 m/s, take-off at the first step end past the wall), rtol 1e-8,
+  with the kernels' 1 ms step limit (the "x plain" ratios) and without one;
 * ``scipy``: bench/reference.py (numpy right-hand side, solve_ivp RK45, rtol 1e-8,
   contact events), on a seeded subset of ``--scipy-n`` rows (the project is timed on the same
   subset for its ratio).
@@ -80,6 +81,7 @@ from reference import reference_simulate  # noqa: E402  (bench/)
 from kick_ros.core.simulate import evaluate_batch, plan_from_design, precompute  # noqa: E402
 from kick_ros.core.evaluator import KickEvaluator  # noqa: E402
 from kick_ros.core.params import RobotParams  # noqa: E402
+from kick_ros.core.kick_objective import ScreenBounds  # noqa: E402
 
 H = 10
 #: m/s: take-off velocity errors are relative to max(|v_ref|, V_SCALE) (some random kicks
@@ -109,6 +111,18 @@ class TodayEvaluator(KickEvaluator):
         return evaluate_batch_today(X, h=self.h, params=self.params, horizon=self.horizon,
                                     workers=self.workers, rtol=1e-8, atol=1e-10, hmax=self.hmax,
                                     stop_when_dphi1_positive=self.stop_when_dphi1_positive)
+
+
+def screen_of(args, case: str, settings) -> tuple[KickEvaluator, ScreenBounds] | None:
+    """The --screen evaluator (METHOD@RTOL) and its --screen-bounds, or None."""
+    if not args.screen:
+        return None
+    method, _, rtol = args.screen.partition("@")
+    rel, t_s, d1 = (float(v) for v in args.screen_bounds.split(","))
+    ev = KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
+                       stop_when_dphi1_positive=case == "push", method=method,
+                       rtol=float(rtol), atol=float(rtol) * 1e-2)
+    return ev, ScreenBounds(rel_velocity=rel, time_s=t_s, dphi1=d1)
 
 
 def random_population(n: int, seed: int) -> np.ndarray:
@@ -175,9 +189,9 @@ def frozen(X, horizon, stop, rtol, atol=None, hmax=1e-3):
     return r.takeoff, r.takeoff_velocity, r.n_steps
 
 
-def plain(X, horizon, stop, rtol):
+def plain(X, horizon, stop, rtol, hmax=1e-3):
     out = np.zeros((X.shape[0], 4))
-    plain_batch(X, H, precompute(RobotParams()), horizon, rtol, rtol * 1e-2, 1e-3, out)
+    plain_batch(X, H, precompute(RobotParams()), horizon, rtol, rtol * 1e-2, hmax, out)
     return out[:, 0] > 0, out[:, 2], out[:, 3].astype(np.int64)
 
 
@@ -220,6 +234,7 @@ def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, round
     for r in dop853_rtols:
         methods[f"dop853@{r:g}"] = (lambda r=r: project(X, horizon, stop, r, method="dop853"))
     methods["plain@1e-8"] = lambda: plain(X, horizon, stop, 1e-8)
+    methods["plain@1e-8 no step cap"] = lambda: plain(X, horizon, stop, 1e-8, horizon)
     rng = np.random.default_rng(seed + 1)
     sub = np.sort(rng.choice(n, size=min(scipy_n, n), replace=False)) if scipy_n else np.zeros(0, int)
     Xs = X[sub]
@@ -340,27 +355,38 @@ def whole_runs(args) -> dict[str, Any]:
                                        method=args.method,
                                        **({} if args.rtol is None else {"rtol": args.rtol,
                                                                         "atol": args.rtol * 1e-2}))
-                t0 = time.perf_counter()
-                o = run_optimize(case, settings, seed=args.seed, workers=args.workers, evaluator=ev)
-                wall = time.perf_counter() - t0
+                scr = screen_of(args, case, settings) if kind == "project" else None
+                t0, c0 = time.perf_counter(), time.process_time()
+                o = run_optimize(case, settings, seed=args.seed, workers=args.workers, evaluator=ev,
+                                 screen=scr)
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
                 hist = [g.best_velocity for g in o.result.history]
-                got[kind] = {"de_s": o.de_time_s, "wall_s": wall, "sim_s": ev.seconds,
-                             "kicks": ev.n_kicks, "velocity": o.velocity,
+                sim_s = ev.seconds + (scr[0].seconds if scr else 0.0)
+                got[kind] = {"de_s": o.de_time_s, "wall_s": wall, "cpu_s": cpu, "sim_s": sim_s,
+                             "kicks": ev.n_kicks, "screen_kicks": scr[0].n_kicks if scr else 0,
+                             "n_refined": o.result.n_refined,
+                             "n_screen_misses": o.result.n_screen_misses, "velocity": o.velocity,
                              "de_best": o.result.velocity, "history": hist, "load": load()}
-                print(f"{case} seed {args.seed} {args.baseline if kind == 'frozen' else 'project ' + args.method}: DE {o.de_time_s:.1f} s (simulation "
-                      f"{ev.seconds:.1f} s, {ev.n_kicks} kicks), DE best {o.result.velocity:.12f} m/s, "
-                      f"load {load()}", flush=True)
+                label = (args.baseline if kind == "frozen" else
+                         "project " + args.method + (f" screened by {args.screen}" if scr else ""))
+                print(f"{case} seed {args.seed} {label}: DE {o.de_time_s:.1f} s (CPU {cpu:.1f} s, "
+                      f"simulation {sim_s:.1f} s, {ev.n_kicks} kicks exact"
+                      + (f", {scr[0].n_kicks} screened, {o.result.n_refined} refined, "
+                         f"{o.result.n_screen_misses} outside the bound" if scr else "")
+                      + f"), DE best {o.result.velocity:.12f} m/s, load {load()}", flush=True)
             hf, hp = got["frozen"]["history"], got["project"]["history"]
             first = next((i + 1 for i, (a, b) in enumerate(zip(hf, hp))
                           if not (a == b or (math.isnan(a) and math.isnan(b)))), None)
             row = {"case": case, "repeat": rep, "frozen": got["frozen"], "project": got["project"],
                    "ratio_de": got["frozen"]["de_s"] / got["project"]["de_s"],
+                   "ratio_cpu": got["frozen"]["cpu_s"] / got["project"]["cpu_s"],
                    "ratio_sim": got["frozen"]["sim_s"] / got["project"]["sim_s"],
                    "best_rel_diff": abs(got["frozen"]["de_best"] - got["project"]["de_best"])
                    / abs(got["frozen"]["de_best"]),
                    "first_differing_generation": first}
             res["runs"].append(row)
-            print(f"  ratio {args.baseline} / project: DE {row['ratio_de']:.2f}x, simulation "
+            print(f"  ratio {args.baseline} / project: DE {row['ratio_de']:.2f}x (CPU "
+                  f"{row['ratio_cpu']:.2f}x), simulation "
                   f"{row['ratio_sim']:.2f}x; best velocities differ by {row['best_rel_diff']:.1e} "
                   f"relative; best histories {'identical' if first is None else 'differ from generation ' + str(first)}")
     res["load_after"] = load()
@@ -393,8 +419,9 @@ def seeds(args) -> dict[str, Any]:
                                     method=args.method,
                                     **({} if args.rtol is None else {"rtol": args.rtol,
                                                                      "atol": args.rtol * 1e-2})))
+                scr = screen_of(args, case, settings) if kind == "project" else None
                 t0 = time.perf_counter()
-                r = optimize(ev, settings, case=case, seed=seed)
+                r = optimize(ev, settings, case=case, seed=seed, screen=scr)
                 best[kind] = (r, time.perf_counter() - t0)
             rp, tp = best["project"]
             committed = ROOT / "results" / "paper" / key / f"seed{seed}" / "result.json"
@@ -414,13 +441,16 @@ def seeds(args) -> dict[str, Any]:
                    "v_committed_de": v_c, "same_design": same_x,
                    "same_velocity": bool(v_before == rp.velocity),
                    "rel_diff": abs(v_before - rp.velocity) / abs(v_before),
-                   "de_s_frozen": tf_, "de_s_project": tp}
+                   "de_s_frozen": tf_, "de_s_project": tp, "n_refined": rp.n_refined,
+                   "n_screen_misses": rp.n_screen_misses}
             res["rows"].append(row)
             vf.append(v_before)
             vp.append(rp.velocity)
             print(f"{case} seed {seed}: before {v_before:.12f} ({tf_:.1f} s), project "
                   f"{rp.velocity:.12f} ({tp:.1f} s), bit-identical velocity {row['same_velocity']}, "
-                  f"same design vector: {same_x}, committed DE best {v_c}", flush=True)
+                  f"same design vector: {same_x}, committed DE best {v_c}"
+                  + (f", {rp.n_refined} refined, {rp.n_screen_misses} outside the screen's bound"
+                     if args.screen else ""), flush=True)
         print(f"{case}: median / min / max best velocity over seeds {lo}-{hi}: before "
               f"{np.median(vf):.9f} / {np.min(vf):.9f} / {np.max(vf):.9f}, project "
               f"{np.median(vp):.9f} / {np.min(vp):.9f} / {np.max(vp):.9f}")
@@ -457,6 +487,11 @@ def main() -> int:
                     help="run mode: the project's integrator")
     ap.add_argument("--rtol", type=float, default=None,
                     help="run mode: the project's rtol (atol = rtol / 100; default the DE's)")
+    ap.add_argument("--screen", default=None, metavar="METHOD@RTOL",
+                    help="run/seeds modes: screen the project's trials with this kernel "
+                    "(e.g. dop853@1e-6), re-deciding close calls with the project's")
+    ap.add_argument("--screen-bounds", default="1e-5,5e-4,1e-3", metavar="REL,TIME_S,DPHI1",
+                    help="the screen's bounds (kick_objective.ScreenBounds)")
     ap.add_argument("--out", type=Path, help="write the figures as JSON")
     args = ap.parse_args()
     if args.n < 1 or args.rounds < 1 or args.scipy_n < 0 or args.repeat < 1 or args.workers < 1:

@@ -604,3 +604,57 @@ def test_initial_population_is_uniform_in_each_range():
         v = X[:, lay.phi0][:, i]
         assert v.min() >= lo and v.max() <= hi
         assert np.mean(v) == pytest.approx((lo + hi) / 2, abs=0.01 * (hi - lo))
+
+
+def _noisy(cost, width, seed):
+    """A screening cost: ``cost`` plus a deterministic per-row error within +-width."""
+    def screened(X):
+        c = cost(X)
+        u = np.sin(1e3 * X.sum(axis=1) + seed)  # in [-1, 1], the same for the same row
+        return c + width * u
+    return screened
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_screened_run_is_the_exact_run_bit_for_bit(seed):
+    """A screening cost within a known bound of the exact one: every selection, the bests of
+    every generation and the final population are the exact run's, and fewer exact
+    evaluations are made than trials."""
+    from kick_ros.core.de_solver import Screen
+    target = np.linspace(-1.0, 1.0, 6)
+
+    def exact(X):
+        return np.sum((X - target) ** 2, axis=1) + 0.1 * np.sum(np.cos(5 * X), axis=1)
+
+    width = 1e-3
+    runs = []
+    for screen in (None, Screen(refine=exact, uncertainty=lambda c, a: np.full(c.shape, 1.01 * width))):
+        rng = np.random.default_rng(seed)
+        snaps = []
+        r = de_minimize(exact if screen is None else _noisy(exact, width, seed),
+                        rng.uniform(-3, 3, (30, 6)), generations=150, scale_factor=0.6,
+                        crossover_rate=0.9, rng=rng, violation=lambda X: np.abs(X[:, 0] + 1.0),
+                        tolerance=lambda n: 2.0 * 0.99 ** n, screen=screen,
+                        on_generation=lambda s: snaps.append((s.best, s.population.X[s.best].copy(),
+                                                              s.population.cost[s.best])))
+        runs.append((r, snaps))
+    (r0, s0), (r1, s1) = runs
+    assert np.array_equal(r0.population.X, r1.population.X)
+    assert np.array_equal(r0.population.cost, r1.population.cost, equal_nan=True)
+    assert np.isfinite(r0.population.cost).sum() > 10
+    assert r0.best == r1.best and r0.n_evaluated == r1.n_evaluated
+    for a, b in zip(s0, s1):
+        assert a[0] == b[0] and np.array_equal(a[1], b[1]) and a[2] == b[2]
+    assert r1.n_screen_misses == 0
+    assert 0 < r1.n_refined < r1.n_evaluated
+
+
+def test_a_screen_whose_bound_is_broken_is_counted():
+    """A screen that errs by more than its claimed bound: the refined rows outside it count."""
+    from kick_ros.core.de_solver import Screen
+    exact = lambda X: np.sum(X ** 2, axis=1)  # noqa: E731
+    rng = np.random.default_rng(0)
+    r = de_minimize(_noisy(exact, 1e-2, 0), rng.uniform(-3, 3, (20, 4)), generations=60,
+                    scale_factor=0.6, crossover_rate=0.9, rng=rng,
+                    screen=Screen(refine=exact, uncertainty=lambda c, a: np.full(c.shape, 1e-3)))
+    assert r.n_screen_misses > 0

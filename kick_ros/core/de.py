@@ -14,10 +14,11 @@ from typing import Any, Callable
 import numpy as np
 
 from .de_history import GenerationInfo
-from .de_solver import GenerationState, de_minimize
+from .de_solver import GenerationState, Screen, de_minimize
 from .design import PRESETS, OptimizerSettings, repair_halfway, sample_population
 from .errors import OptimizerSettingsError
-from .kick_objective import CASES, KICK_AUX, Evaluator, kick_batch_cost
+from .kick_objective import (CASES, KICK_AUX, Evaluator, ScreenBounds, kick_batch_cost,
+                             screen_uncertainty)
 from .plan import KickPlan
 from .plan_budget import beta_schedule, budget_violation, scale_to_budget, torque_consumption
 
@@ -45,6 +46,9 @@ class OptimizeResult:
         population, population_cost, population_J, population_velocity,
         population_takeoff_time: final population (cost inf outside the tolerance; velocity
             and take-off time nan where not simulated), for re-checking the best few.
+        n_refined, n_screen_misses: with a screen, the kicks re-simulated by the exact
+            evaluator, and how many of them fell outside the screen's bound (0: every
+            decision is the exact evaluator's).
     """
 
     x: np.ndarray
@@ -67,6 +71,8 @@ class OptimizeResult:
     population_J: np.ndarray = field(default_factory=lambda: np.empty(0))
     population_velocity: np.ndarray = field(default_factory=lambda: np.empty(0))
     population_takeoff_time: np.ndarray = field(default_factory=lambda: np.empty(0))
+    n_refined: int = 0
+    n_screen_misses: int = 0
 
     def top(self, k: int) -> np.ndarray:
         """Indices into ``population`` of the k best valid individuals, best first."""
@@ -94,7 +100,8 @@ class OptimizeResult:
 
 def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, case: str = "impact",
              seed: int | None = None,
-             progress: Callable[[GenerationInfo], None] | None = None) -> OptimizeResult:
+             progress: Callable[[GenerationInfo], None] | None = None,
+             screen: tuple[Evaluator, ScreenBounds] | None = None) -> OptimizeResult:
     """Run the paper's DE on the kick problem.
 
     Args:
@@ -105,6 +112,10 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
         case: ``"impact"`` (Case 1) or ``"push"`` (Case 2, penalty for dphi1/dt >= 0).
         seed: seed of the generator; None draws one from OS entropy and records it.
         progress: called after each generation with a :class:`GenerationInfo`.
+        screen: (a cheaper evaluator, its :class:`ScreenBounds` against ``evaluate``): trials
+            are simulated by it, and every decision it could get wrong is re-decided by
+            ``evaluate`` (:class:`kick_ros.core.de_solver.Screen`), so the run is
+            ``evaluate``'s as long as the bounds hold. None: ``evaluate`` alone.
 
     Returns an :class:`OptimizeResult`; on Ctrl-C the best of the last complete generation
     with ``interrupted=True``.
@@ -131,14 +142,22 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
         if progress is not None:
             progress(info)
 
+    cost_fn = kick_batch_cost(evaluate, case, s.horizon_s)
+    screening = None
+    if screen is not None:
+        screen_ev, bounds = screen
+        screening = Screen(refine=cost_fn, uncertainty=lambda c, a: screen_uncertainty(
+            c, a, case=case, horizon=s.horizon_s, bounds=bounds))
+        cost_fn = kick_batch_cost(screen_ev, case, s.horizon_s)
     core = de_minimize(
-        kick_batch_cost(evaluate, case, s.horizon_s), sample_population(s, s.population_size, rng),
+        cost_fn, sample_population(s, s.population_size, rng),
         generations=L, scale_factor=s.scale_factor, crossover_rate=s.crossover_rate, rng=rng,
         violation=lambda X: budget_violation(X, h=h, alpha=s.alpha),
         tolerance=lambda n: float(beta_schedule(n, generations=L, eps=s.eps, rho=s.rho)),
         repair=lambda U, base: repair_halfway(U, base, lower, upper, bounded),
         transform=(lambda X: scale_to_budget(X, h=h, alpha=s.alpha)) if s.exact_budget else None,
-        distinct_from_target=s.distinct_from_target, n_aux=len(KICK_AUX), on_generation=on_generation)
+        distinct_from_target=s.distinct_from_target, n_aux=len(KICK_AUX), on_generation=on_generation,
+        screen=screening)
 
     pop, m = core.population, core.best
     eff = pop.effective_cost(core.beta)
@@ -150,7 +169,8 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
         generations_completed=core.generations_completed, interrupted=core.interrupted,
         beta=core.beta, history=history, population=pop.X.copy(), population_cost=eff,
         population_J=J, population_velocity=pop.aux[:, 1].copy(),
-        population_takeoff_time=pop.aux[:, 2].copy())
+        population_takeoff_time=pop.aux[:, 2].copy(), n_refined=core.n_refined,
+        n_screen_misses=core.n_screen_misses)
 
 
 def _info(state: GenerationState, s: OptimizerSettings) -> GenerationInfo:

@@ -26,7 +26,7 @@ import numpy as np
 from .errors import EvaluatorError, OptimizerSettingsError
 
 __all__ = ["survivor_mask", "best_index", "pick_difference_pairs", "binomial_crossover",
-           "DEPopulation", "GenerationState", "DECoreResult", "de_minimize"]
+           "DEPopulation", "GenerationState", "DECoreResult", "Screen", "de_minimize"]
 
 
 def survivor_mask(cost_x: np.ndarray, cost_u: np.ndarray, jc_x: np.ndarray,
@@ -145,6 +145,30 @@ class DECoreResult:
     generations_completed: int
     interrupted: bool
     n_evaluated: int
+    n_refined: int = 0
+    n_screen_misses: int = 0
+
+
+@dataclass(frozen=True)
+class Screen:
+    """A screening evaluation for :func:`de_minimize`: ``evaluate`` (its cost function) is a
+    cheap approximation, and every decision it could get wrong is re-decided on ``refine``.
+
+    Attributes:
+        refine: X (m, D) -> (cost, aux) of the exact cost function (the run's decisions are
+            those it would make alone).
+        uncertainty: (cost, aux) of ``evaluate`` -> half-width (m,) >= 0 (inf allowed) of an
+            interval around each screened cost that holds the exact one.
+
+    Where a trial's and its target's intervals overlap, both are refined before (17) decides;
+    the best of a population is refined together with every individual whose interval
+    reaches below the best's upper end; the final population is refined. So as long as the
+    intervals hold, every selection, every best and every reported cost are the exact cost
+    function's, and the run is the same as with ``refine`` alone, bit for bit.
+    """
+
+    refine: Callable[[np.ndarray], Any]
+    uncertainty: Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 def _call_evaluate(evaluate: Callable[[np.ndarray], Any], X: np.ndarray,
@@ -170,7 +194,8 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
                 repair: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
                 transform: Callable[[np.ndarray], np.ndarray] | None = None,
                 distinct_from_target: bool = False, n_aux: int = 0,
-                on_generation: Callable[[GenerationState], None] | None = None) -> DECoreResult:
+                on_generation: Callable[[GenerationState], None] | None = None,
+                screen: Screen | None = None) -> DECoreResult:
     """Minimise a cost with the paper's best/1/bin DE and tolerance-scheduled constraint.
 
     Args:
@@ -187,6 +212,8 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
         distinct_from_target: also require r1, r2 != k.
         n_aux: number of aux columns ``evaluate`` returns.
         on_generation: called after each generation's selection.
+        screen: ``evaluate`` is a screening evaluation re-decided on ``screen.refine``
+            (:class:`Screen`); None: ``evaluate`` decides alone.
 
     A KeyboardInterrupt inside the loop (evaluator or callback) stops it and returns the last
     complete population with ``interrupted=True``; raised before the initial population is
@@ -202,6 +229,33 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
     pop = DEPopulation(X=X0, jc=np.asarray(jc_of(X0), dtype=float), simulated=np.zeros(n, dtype=bool),
                        cost=np.full(n, np.nan), aux=np.full((n, n_aux), np.nan))
     n_eval = 0
+    # screening: the half-width of each individual's cost interval (0 = the exact cost)
+    err = np.zeros(n)
+    refined = [0, 0]  # rows refined, of them outside their interval (the screen's bound broken)
+
+    def refine_rows(X: np.ndarray, rows: np.ndarray, cost: np.ndarray, aux: np.ndarray,
+                    e: np.ndarray) -> None:
+        """The exact cost of X[rows] into cost, aux (in place), e[rows] = 0."""
+        rows = rows[e[rows] > 0.0]
+        if rows.size:
+            c, a = _call_evaluate(screen.refine, X[rows], n_aux)  # type: ignore[union-attr]
+            refined[1] += int(np.sum(np.abs(c - cost[rows]) > e[rows]))
+            cost[rows], aux[rows], e[rows] = c, a, 0.0
+            refined[0] += int(rows.size)
+
+    def certain_best(p: DEPopulation, b: float) -> tuple[DEPopulation, int]:
+        """best_index on exact costs: refine the best and every rival whose interval reaches it."""
+        eff = p.effective_cost(b)
+        if screen is None or not np.isfinite(eff).any():
+            return p, best_index(eff, p.jc)
+        e = np.where(np.isfinite(eff), err, 0.0)
+        top = float(np.min(eff + e))
+        rows = np.flatnonzero(np.isfinite(eff) & (eff - e <= top))
+        cost, aux = p.cost.copy(), p.aux.copy()
+        refine_rows(p.X, rows, cost, aux, err)
+        p = DEPopulation(X=p.X, jc=p.jc, simulated=p.simulated, cost=cost, aux=aux)
+        return p, best_index(p.effective_cost(b), p.jc)
+
     snapshot: tuple[DEPopulation, float, int, int] | None = None
     try:
         for gen in range(1, generations + 1):
@@ -213,9 +267,11 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
                 n_eval += int(need.sum())
                 cost, aux, sim = pop.cost.copy(), pop.aux.copy(), pop.simulated.copy()
                 cost[need], aux[need], sim[need] = c, a, True
+                if screen is not None:
+                    err[need] = screen.uncertainty(c, a)
                 pop = DEPopulation(X=pop.X, jc=pop.jc, simulated=sim, cost=cost, aux=aux)
+            pop, m = certain_best(pop, beta)
             eff = pop.effective_cost(beta)
-            m = best_index(eff, pop.jc)
             snapshot = (pop, beta, m, gen - 1)
             # b) mutation around the best, c) crossover, bounds, transform
             r1, r2 = pick_difference_pairs(rng, n, m, distinct_from_target=distinct_from_target)
@@ -231,17 +287,39 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
             feas_u = jc_u <= beta
             cost_u = np.full(n, np.nan)
             aux_u = np.full((n, n_aux), np.nan)
+            err_u = np.zeros(n)
             if feas_u.any():
                 c, a = _call_evaluate(evaluate, trial[feas_u], n_aux)
                 n_eval += int(feas_u.sum())
                 cost_u[feas_u], aux_u[feas_u] = c, a
+                if screen is not None:
+                    err_u[feas_u] = screen.uncertainty(c, a)
             eff_u = np.where(feas_u, cost_u, np.inf)
+            if screen is not None:
+                # (17) on two finite costs whose intervals overlap: decide on exact costs
+                both = np.isfinite(eff) & np.isfinite(eff_u)
+                gap = np.abs(np.where(both, eff_u, 0.0) - np.where(both, eff, 0.0))
+                close = np.flatnonzero(both & (gap <= err_u + np.where(both, err, 0.0)))
+                if close.size:
+                    refine_rows(trial, close, cost_u, aux_u, err_u)
+                    cost_x, aux_x = pop.cost.copy(), pop.aux.copy()
+                    refine_rows(pop.X, close, cost_x, aux_x, err)
+                    pop = DEPopulation(X=pop.X, jc=pop.jc, simulated=pop.simulated, cost=cost_x,
+                                       aux=aux_x)
+                    eff = pop.effective_cost(beta)
+                    eff_u = np.where(feas_u, cost_u, np.inf)
             win = survivor_mask(eff, eff_u, pop.jc, jc_u)
+            err = np.where(win, err_u, err)
             pop = DEPopulation(X=np.where(win[:, None], trial, pop.X), jc=np.where(win, jc_u, pop.jc),
                                simulated=np.where(win, feas_u, pop.simulated),
                                cost=np.where(win, cost_u, pop.cost),
                                aux=np.where(win[:, None], aux_u, pop.aux))
-            m = best_index(pop.effective_cost(beta), pop.jc)
+            if screen is not None and gen == generations:
+                # the final population with exact costs (the re-check ranks it)
+                cost, aux = pop.cost.copy(), pop.aux.copy()
+                refine_rows(pop.X, np.flatnonzero(pop.simulated), cost, aux, err)
+                pop = DEPopulation(X=pop.X, jc=pop.jc, simulated=pop.simulated, cost=cost, aux=aux)
+            pop, m = certain_best(pop, beta)
             snapshot = (pop, beta, m, gen)
             if on_generation is not None:
                 on_generation(GenerationState(gen, pop, beta, m, n_eval))
@@ -249,7 +327,7 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
         if snapshot is None:
             raise
         pop, beta, m, done = snapshot
-        return DECoreResult(pop, beta, m, done, True, n_eval)
+        return DECoreResult(pop, beta, m, done, True, n_eval, *refined)
     assert snapshot is not None
     pop, beta, m, done = snapshot
-    return DECoreResult(pop, beta, m, done, False, n_eval)
+    return DECoreResult(pop, beta, m, done, False, n_eval, *refined)

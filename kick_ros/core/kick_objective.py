@@ -27,7 +27,8 @@ import numpy as np
 from .errors import EvaluatorError, OptimizerSettingsError
 
 __all__ = ["CASES", "PENALTY_OFFSET", "PENALTY_CAP", "FAILURE_COST", "KICK_AUX",
-           "Evaluation", "EvaluationLike", "Evaluator", "kick_cost", "kick_batch_cost"]
+           "Evaluation", "EvaluationLike", "Evaluator", "kick_cost", "kick_batch_cost",
+           "ScreenBounds", "screen_uncertainty"]
 
 #: Cases of the paper: 1 = impact (no constraint), 2 = push (constraint (20)).
 CASES = ("impact", "push")
@@ -141,3 +142,44 @@ def kick_batch_cost(evaluate: Evaluator, case: str,
                          t_violation=None if tv is None else tv.astype(float), horizon=horizon)
         return cost, np.column_stack([takeoff.astype(float), v, tt_f, md_f])
     return core
+
+
+@dataclass(frozen=True)
+class ScreenBounds:
+    """How far a screening evaluator's kicks may be from the exact evaluator's
+    (:class:`kick_ros.core.de_solver.Screen`): measured bounds with a safety factor.
+
+    Attributes:
+        rel_velocity: bound on |v_screen - v_exact| / max(|v|, V_SCALE) of a real kick.
+        time_s: bound in s on the difference of the time of a (20) violation (each kernel
+            samples dphi1/dt at its own quarter steps) and the margin of a take-off to the
+            horizon.
+        dphi1: rad/s; a real kick with max dphi1/dt above -dphi1, or a violation whose first
+            positive sample is below dphi1, is near the tier boundary: not screened.
+    """
+
+    rel_velocity: float
+    time_s: float
+    dphi1: float
+
+    V_SCALE = 0.01  # m/s
+
+
+def screen_uncertainty(cost: np.ndarray, aux: np.ndarray, *, case: str, horizon: float,
+                       bounds: ScreenBounds) -> np.ndarray:
+    """Half-width of the interval around each screened cost (:func:`kick_cost`, with the aux
+    columns :data:`KICK_AUX`) that holds the exact cost; inf where the screen cannot tell
+    (failures, kicks near a tier boundary: v near 0, take-off near the horizon, dphi1/dt
+    near 0 in Case 2)."""
+    cost = np.asarray(cost, dtype=float)
+    aux = np.asarray(aux, dtype=float)
+    v, t_to, md = aux[:, 1], aux[:, 2], aux[:, 3]
+    err = np.full(cost.shape, np.inf)
+    with np.errstate(invalid="ignore"):
+        real = (cost < 0.0) & (v > ScreenBounds.V_SCALE) & (t_to < horizon - bounds.time_s)
+        if case == "push":
+            real &= md < -bounds.dphi1
+            pen = (cost >= PENALTY_OFFSET) & (cost <= PENALTY_OFFSET + 1.0) & (md > bounds.dphi1)
+            err[pen] = bounds.time_s / horizon
+    err[real] = bounds.rel_velocity * np.maximum(v[real], ScreenBounds.V_SCALE)
+    return err

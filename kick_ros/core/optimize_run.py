@@ -61,7 +61,8 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
                  progress: Callable[[GenerationInfo], None] | None = None,
                  out_dir: str | Path | None = None, recheck_top: int = RECHECK_TOP,
                  evaluator: Callable[[np.ndarray], Any] | None = None,
-                 push_early_stop: bool = True, command: str | None = None) -> RunOutcome:
+                 push_early_stop: bool = True, command: str | None = None,
+                 screen: tuple[Callable[[np.ndarray], Any], Any] | None = None) -> RunOutcome:
     """Run the DE on one case, re-check the best few at tight tolerance, write the files.
 
     Args:
@@ -78,6 +79,8 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
             is penalised whatever follows; the DE's ranking, hence the run, is the same bit
             for bit as without, see :func:`kick_ros.core.kick_objective.kick_cost`).
         command: the command line, recorded in the outputs.
+        screen: (a screening evaluator, its :class:`kick_ros.core.kick_objective.ScreenBounds`)
+            for the DE (:func:`kick_ros.core.de.optimize`); None: the evaluator alone.
 
     The reported ``score`` is the take-off velocity of :func:`kick_ros.core.simulate.simulate`
     at its default tolerances (what ``kick simulate`` prints for plan.yaml); ``score_de`` the
@@ -92,7 +95,7 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
         h=settings.harmonics, params=params, horizon=settings.horizon_s, workers=workers,
         stop_when_dphi1_positive=push_early_stop and case == "push")
     t0 = time.perf_counter()
-    result = optimize(ev, settings, case=case, seed=seed, progress=progress)
+    result = optimize(ev, settings, case=case, seed=seed, progress=progress, screen=screen)
     t_de = time.perf_counter() - t0
     try:
         report = recheck_result(result, k=recheck_top, params=params, workers=workers)
