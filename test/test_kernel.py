@@ -192,6 +192,41 @@ def test_dop853_finds_a_graze_inside_one_step(hmax):
     assert stats["n_contacts"] == 0
 
 
+def test_dop853_steps_past_hmax_only_off_the_wall():
+    """In free flight the DOP853 kernel steps past hmax where its bound keeps the toe off the
+    wall, and still finds the 1 nm graze of test_physics.py (the steps on which the toe can
+    touch are at most hmax, so the scan sees the dip as before); with the push case's
+    dphi1/dt watch (stop_dphi1_positive) it keeps hmax."""
+    from test_physics import P, _graze_state
+    from kick_ros.core.model import FREE
+    x, t_min = _graze_state(depth=1e-9)
+    stats, _ = simulate_state(x, 0.05, params=P.replace(friction_coefficient=0.0), hmax=1e-4,
+                              method="dop853")
+    assert stats["n_contacts"] == 1
+    assert stats["contact_start"] < t_min < stats["takeoff_time"]
+    assert stats["peak_fN"] == pytest.approx(P.contact_stiffness_n_per_m * 1e-9, rel=0.05)
+    assert stats["n_accepted"] < 0.5 * 0.05 / 1e-4  # steps longer than hmax were taken
+    # the same flight, 1 mm off the wall all along: long steps, no contact
+    far, _ = _graze_state(depth=-1e-3)
+    xs = np.zeros(N_STATE)
+    xs[:8] = far
+    pre = precompute(P)
+    out = {}
+    for stop in (False, True):
+        st = np.zeros(integrator.N_STATS)
+        dop853.integrate(xs.copy(), 0.0, 0.05, FREE, pre, integrator.TORQUE_CONSTANT, 1.0,
+                         np.zeros((1, 3)), np.zeros(3), 1e-9, 1e-11, 1e-4, 1e-6, False, stop,
+                         np.zeros(0), np.zeros((0, N_STATE)), np.zeros(0, dtype=np.int64), st,
+                         2_000_000)
+        out[stop] = st
+    assert out[False][integrator.STAT["n_contacts"]] == 0
+    assert out[False][integrator.STAT["n_accepted"]] < 0.5 * 0.05 / 1e-4
+    # with the watch every step is at most hmax (however far the run went before a stop)
+    w = out[True]
+    assert w[integrator.STAT["n_accepted"]] + 1 >= w[integrator.STAT["t_final"]] / 1e-4
+    assert w[integrator.STAT["t_final"]] > 1e-3
+
+
 @pytest.mark.parametrize("index", [0, 1])
 def test_dop853_energy_is_conserved_through_an_elastic_impact(index):
     """test_physics.py's balance with the DOP853 kernel: without friction, kinetic plus

@@ -17,6 +17,15 @@ extremum past the wall (a dip or lift inside one step), the slip speed or the st
 and dphi_1/dt; in free flight the scan is skipped when a bound on the dense output's motion
 shows that the toe cannot reach the wall within the step. An event is located on the dense
 output (Illinois) and the state there recomputed by a DOP853 step of the shortened length.
+
+The step limit ``hmax`` (1 ms by default: the scan's resolution for a dip inside one step)
+is lifted in free flight where that bound shows the toe cannot reach the wall: the next step
+may be as long as half the gap over the last far step's bound per second of step, and a step
+longer than ``hmax`` is kept only if its own bound keeps the toe off the wall (else it is
+redone at ``hmax``, counted as rejected). So every step on which the toe can touch the wall is
+at most ``hmax`` long and scanned as before. Not with ``stop_dphi1_positive`` (the push
+case): there dphi_1/dt is sampled at quarter steps of at most ``hmax`` throughout, as in the
+5(4) kernel.
 """
 from __future__ import annotations
 
@@ -438,11 +447,18 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         ip += 1
     takeoff_seen = False
     status = 0
+    # steps longer than hmax in free flight (see the module docstring): the bound on the
+    # last far step's g_N change per second of step; 0 when there is none to go by
+    free_rate = 0.0
+    long_ok = not stop_dphi1_positive
     while t < t_end:
         if n_steps >= max_steps:
             status = 1
             break
-        h = min(h, hmax)
+        cap = hmax
+        if long_ok and mode == FREE and free_rate > 0.0:
+            cap = max(hmax, 0.5 * (g0 - _GAP_MARGIN) / free_rate)
+        h = min(h, cap)
         stop = t_end
         if tk == TORQUE_FOURIER and t < tf < t_end:
             stop = tf
@@ -471,7 +487,16 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         # ---- the accepted step's first event (theta th_ev of kind kind_ev), if any ----
         th_ev = 2.0
         kind_ev = -1
-        far = mode == FREE and g0 > _gap_change_bound(h, F, pre) + _GAP_MARGIN
+        bound = _gap_change_bound(h, F, pre) if mode == FREE else 0.0
+        far = mode == FREE and g0 > bound + _GAP_MARGIN
+        if h > hmax and not far:
+            # a step longer than hmax is kept only where the toe provably stays off the
+            # wall: redo it at hmax, where the scan resolves a dip inside one step
+            stats[ST_N_REJECTED] += 1.0
+            h = hmax
+            free_rate = 0.0
+            continue
+        free_rate = bound / h if far else 0.0
         if far:
             # the toe cannot reach the wall on this step's dense output: no event, and
             # only dphi_1/dt is needed at the scan points
@@ -621,6 +646,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         fN0, fT0 = rhs(t, x, mode, pre, tk, tf, A, tconst, K[0], ws)
         _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
         t_k0 = t
+        free_rate = 0.0
     if status == 0:
         for i in range(N_STATE):
             if not math.isfinite(x[i]):
