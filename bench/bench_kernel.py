@@ -44,7 +44,11 @@ each case with a baseline kernel (``--baseline today``, the default, or ``frozen
 the project's (``--method``, ``--rtol``), back to back, ``--repeat`` times alternating,
 printing the DE time of each, the ratio, and whether the two runs agree (best velocity, and
 the generation where the best histories first differ). ``seeds`` takes ``--method`` and
-``--rtol`` for the project's kernel too.
+``--rtol`` for the project's kernel too. ``--screen METHOD@RTOL`` (run and seeds) makes the
+project's DE screen its trials with that kernel and re-decide every close call with the
+project's (:class:`kick_ros.core.de_solver.Screen`, bounds ``--screen-bounds REL,TIME_S,DPHI1``
+of :class:`kick_ros.core.kick_objective.ScreenBounds`); the refined kicks, and those outside
+their bound, are printed.
 
     .venv/bin/python bench/bench_kernel.py [kicks] [--n 200] [--rounds 5] [--rtols 1e-7]
         [--scipy-n 10] [--populations random,push] [--out FILE.json]
