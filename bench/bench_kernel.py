@@ -494,7 +494,7 @@ def main() -> int:
     ap.add_argument("--screen", default=None, metavar="METHOD@RTOL",
                     help="run/seeds modes: screen the project's trials with this kernel "
                     "(e.g. dop853@1e-6), re-deciding close calls with the project's")
-    ap.add_argument("--screen-bounds", default="1e-5,5e-4,1e-3", metavar="REL,TIME_S,DPHI1",
+    ap.add_argument("--screen-bounds", default="3e-4,5e-4,1e-3", metavar="REL,TIME_S,DPHI1",
                     help="the screen's bounds (kick_objective.ScreenBounds)")
     ap.add_argument("--out", type=Path, help="write the figures as JSON")
     args = ap.parse_args()
