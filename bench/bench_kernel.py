@@ -4,18 +4,25 @@
 ``kicks`` (default): two populations, each simulated in interleaved rounds (one thread each,
 the same rows) by
 
-* ``project``: :func:`kick_ros.core.simulate.evaluate_batch` (the DE's path), at rtol 1e-8 and
-  at each ``--rtols``;
+* ``dopri5``: :func:`kick_ros.core.simulate.evaluate_batch` with ``method="dopri5"`` (the
+  project's Dormand-Prince 5(4) kernel), at rtol 1e-8 and at each ``--rtols``;
 * ``frozen``: the kernel as it stood before the speed work, a verbatim copy kept in
   bench/kernel_baseline/ (every "x frozen" ratio is measured in this run against it);
+* ``today``: the kernel of main at a4b276f, a verbatim copy in bench/kernel_today/ (the
+  "x today" ratios), rtol 1e-8;
+* ``dop853``: ``evaluate_batch(method="dop853")``, the project's Dormand-Prince 8(5,3) kernel,
+  at each ``--dop853-rtols``;
 * ``plain``: a textbook numba DOPRI5 of the same model without events (bench/plain_dopri.py;
-  friction regularised over 1e-4 m/s, take-off at the first step end past the wall), rtol 1e-8;
+  friction regularised over 1e-4 m/s, take-off at the first step end past the wall), rtol 1e-8,
+  with the kernels' 1 ms step limit (the "x plain" ratios) and without one;
 * ``scipy``: bench/reference.py (numpy right-hand side, solve_ivp RK45, rtol 1e-8,
   contact events), on a seeded subset of ``--scipy-n`` rows (the project is timed on the same
   subset for its ratio).
 
 and prints per-kick times, steps, the ratios, and each one's take-off velocity error against
-the frozen kernel at rtol 1e-12 (atol 1e-14, hmax 0.1 ms). Populations:
+two references, the frozen 5(4) kernel and the DOP853 kernel at rtol 1e-12 (atol 1e-14,
+hmax 0.1 ms), on the rows where the two agree to 1e-9 (the rows where they do not are
+listed). Populations:
 
 * ``random``: ``--n`` DE-like kicks (coefficients uniform in [-2.5, 2.5] scaled to J = 0.12,
   t_f in [0.05, 0.1] s, initial angles uniform in the ranges (19)), horizon 0.15 s;
@@ -33,9 +40,15 @@ velocities beside the committed ones (results/paper/case*/seed*/result.json); wi
         [--kernels both|project]
 
 ``run``: whole paper-scale DE runs (``kick optimize``'s code path: run_optimize, 2 workers) of
-each case with the frozen kernel and with the project's, back to back, ``--repeat`` times
-alternating, printing the DE time of each, the ratio, and whether the two runs agree
-(best velocity, and the generation where the best histories first differ).
+each case with a baseline kernel (``--baseline today``, the default, or ``frozen``) and with
+the project's (``--method``, ``--rtol``), back to back, ``--repeat`` times alternating,
+printing the DE time of each, the ratio, and whether the two runs agree (best velocity, and
+the generation where the best histories first differ). ``seeds`` takes ``--method`` and
+``--rtol`` for the project's kernel too. ``--screen METHOD@RTOL`` (run and seeds) makes the
+project's DE screen its trials with that kernel and re-decide every close call with the
+project's (:class:`kick_ros.core.de_solver.Screen`, bounds ``--screen-bounds REL,TIME_S,DPHI1``
+of :class:`kick_ros.core.kick_objective.ScreenBounds`); the refined kicks, and those outside
+their bound, are printed.
 
     .venv/bin/python bench/bench_kernel.py [kicks] [--n 200] [--rounds 5] [--rtols 1e-7]
         [--scipy-n 10] [--populations random,push] [--out FILE.json]
@@ -63,6 +76,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from kernel_baseline.batch import evaluate_batch_baseline  # noqa: E402
+from kernel_today.batch import evaluate_batch_today  # noqa: E402
 from plain_dopri import plain_batch  # noqa: E402
 
 from kick_ros.core.plan_budget import scale_to_budget  # noqa: E402
@@ -71,6 +85,7 @@ from reference import reference_simulate  # noqa: E402  (bench/)
 from kick_ros.core.simulate import evaluate_batch, plan_from_design, precompute  # noqa: E402
 from kick_ros.core.evaluator import KickEvaluator  # noqa: E402
 from kick_ros.core.params import RobotParams  # noqa: E402
+from kick_ros.core.kick_objective import ScreenBounds  # noqa: E402
 
 H = 10
 #: m/s: take-off velocity errors are relative to max(|v_ref|, V_SCALE) (some random kicks
@@ -86,16 +101,32 @@ def load() -> str:
 class FrozenEvaluator(KickEvaluator):
     """The DE's evaluator running the frozen kernel."""
 
-    def __call__(self, X):
-        t0 = time.perf_counter()
-        out = evaluate_batch_baseline(X, h=self.h, params=self.params, horizon=self.horizon,
-                                      workers=self.workers, rtol=self.rtol, atol=self.atol,
-                                      hmax=self.hmax,
-                                      stop_when_dphi1_positive=self.stop_when_dphi1_positive)
-        self.seconds += time.perf_counter() - t0
-        self.n_kicks += int(np.shape(X)[0])
-        self.n_calls += 1
-        return out
+    def _evaluate(self, X):
+        return evaluate_batch_baseline(X, h=self.h, params=self.params, horizon=self.horizon,
+                                       workers=self.workers, rtol=self.rtol, atol=self.atol,
+                                       hmax=self.hmax,
+                                       stop_when_dphi1_positive=self.stop_when_dphi1_positive)
+
+
+class TodayEvaluator(KickEvaluator):
+    """The DE's evaluator running the kernel of a4b276f (bench/kernel_today) at its rtol 1e-8."""
+
+    def _evaluate(self, X):
+        return evaluate_batch_today(X, h=self.h, params=self.params, horizon=self.horizon,
+                                    workers=self.workers, rtol=1e-8, atol=1e-10, hmax=self.hmax,
+                                    stop_when_dphi1_positive=self.stop_when_dphi1_positive)
+
+
+def screen_of(args, case: str, settings) -> tuple[KickEvaluator, ScreenBounds] | None:
+    """The --screen evaluator (METHOD@RTOL) and its --screen-bounds, or None."""
+    if not args.screen:
+        return None
+    method, _, rtol = args.screen.partition("@")
+    rel, t_s, d1 = (float(v) for v in args.screen_bounds.split(","))
+    ev = KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
+                       stop_when_dphi1_positive=case == "push", method=method,
+                       rtol=float(rtol), atol=float(rtol) * 1e-2)
+    return ev, ScreenBounds(rel_velocity=rel, time_s=t_s, dphi1=d1)
 
 
 def random_population(n: int, seed: int) -> np.ndarray:
@@ -142,9 +173,16 @@ def push_population(n: int, seed: int) -> np.ndarray:
     return X[np.sort(rng.choice(X.shape[0], size=min(n, X.shape[0]), replace=False))]
 
 
-def project(X, horizon, stop, rtol, atol=None):
+def project(X, horizon, stop, rtol, atol=None, method="dopri5", hmax=1e-3):
     r = evaluate_batch(X, h=H, horizon=horizon, workers=1, rtol=rtol,
-                       atol=atol if atol is not None else rtol * 1e-2, stop_when_dphi1_positive=stop)
+                       atol=atol if atol is not None else rtol * 1e-2, hmax=hmax,
+                       stop_when_dphi1_positive=stop, method=method)
+    return r.takeoff, r.takeoff_velocity, r.n_steps
+
+
+def today(X, horizon, stop, rtol):
+    r = evaluate_batch_today(X, h=H, horizon=horizon, workers=1, rtol=rtol, atol=rtol * 1e-2,
+                             stop_when_dphi1_positive=stop)
     return r.takeoff, r.takeoff_velocity, r.n_steps
 
 
@@ -155,9 +193,9 @@ def frozen(X, horizon, stop, rtol, atol=None, hmax=1e-3):
     return r.takeoff, r.takeoff_velocity, r.n_steps
 
 
-def plain(X, horizon, stop, rtol):
+def plain(X, horizon, stop, rtol, hmax=1e-3):
     out = np.zeros((X.shape[0], 4))
-    plain_batch(X, H, precompute(RobotParams()), horizon, rtol, rtol * 1e-2, 1e-3, out)
+    plain_batch(X, H, precompute(RobotParams()), horizon, rtol, rtol * 1e-2, hmax, out)
     return out[:, 0] > 0, out[:, 2], out[:, 3].astype(np.int64)
 
 
@@ -171,29 +209,44 @@ def scipy_rows(X, horizon):
     return np.array(to), np.array(v), np.array(n)
 
 
-def errors(takeoff, v, ref_takeoff, ref_v) -> dict[str, Any]:
-    both = takeoff & ref_takeoff
+def errors(takeoff, v, ref_takeoff, ref_v, trusted) -> dict[str, Any]:
+    both = takeoff & ref_takeoff & trusted
     rel = np.abs(v[both] - ref_v[both]) / np.maximum(np.abs(ref_v[both]), V_SCALE)
     return {"median_err": float(np.median(rel)) if rel.size else math.nan,
             "p90_err": float(np.quantile(rel, 0.9)) if rel.size else math.nan,
             "max_err": float(np.max(rel)) if rel.size else math.nan,
-            "takeoff_disagree": int(np.sum(takeoff != ref_takeoff)), "compared": int(both.sum())}
+            "takeoff_disagree": int(np.sum((takeoff != ref_takeoff) & trusted)),
+            "compared": int(both.sum())}
 
 
 def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, rounds: int,
-                     rtols: list[float], scipy_n: int, seed: int) -> dict[str, Any]:
+                     rtols: list[float], dop853_rtols: list[float], scipy_n: int,
+                     seed: int) -> dict[str, Any]:
     n = X.shape[0]
+    # two references: the 5(4) kernel and the DOP853 kernel at rtol 1e-12 (atol 1e-14, hmax
+    # 0.1 ms); errors are taken on the rows where they agree (take-off and velocity to 1e-9)
     ref_to, ref_v, _ = frozen(X, horizon, stop, 1e-12, 1e-14, 1e-4)
+    ref2_to, ref2_v, _ = project(X, horizon, stop, 1e-12, 1e-14, "dop853", 1e-4)
+    with np.errstate(invalid="ignore"):
+        trusted = (ref_to == ref2_to) & (~ref_to | (np.abs(ref_v - ref2_v)
+                                                    <= 1e-9 * np.maximum(np.abs(ref_v), V_SCALE)))
     methods: dict[str, Callable] = {"frozen@1e-8": lambda: frozen(X, horizon, stop, 1e-8),
-                                    "project@1e-8": lambda: project(X, horizon, stop, 1e-8)}
+                                    "today@1e-8": lambda: today(X, horizon, stop, 1e-8),
+                                    "dopri5@1e-8": lambda: project(X, horizon, stop, 1e-8)}
     for r in rtols:
-        methods[f"project@{r:g}"] = (lambda r=r: project(X, horizon, stop, r))
+        methods[f"dopri5@{r:g}"] = (lambda r=r: project(X, horizon, stop, r))
+    for r in dop853_rtols:
+        methods[f"dop853@{r:g}"] = (lambda r=r: project(X, horizon, stop, r, method="dop853"))
     methods["plain@1e-8"] = lambda: plain(X, horizon, stop, 1e-8)
+    methods["plain@1e-8 no step cap"] = lambda: plain(X, horizon, stop, 1e-8, horizon)
     rng = np.random.default_rng(seed + 1)
     sub = np.sort(rng.choice(n, size=min(scipy_n, n), replace=False)) if scipy_n else np.zeros(0, int)
     Xs = X[sub]
     if sub.size:
-        methods["project@1e-8 (scipy subset)"] = lambda: project(Xs, horizon, stop, 1e-8)
+        methods["dopri5@1e-8 (scipy subset)"] = lambda: project(Xs, horizon, stop, 1e-8)
+        for r in dop853_rtols:
+            methods[f"dop853@{r:g} (scipy subset)"] = (
+                lambda r=r: project(Xs, horizon, stop, r, method="dop853"))
         methods["scipy@1e-8 (subset)"] = lambda: scipy_rows(Xs, horizon)
     outs = {k: f() for k, f in methods.items()}  # warm-up (compilation) and the results
     times: dict[str, list[float]] = {k: [] for k in methods}
@@ -210,7 +263,8 @@ def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, round
         rows_n = sub.size if "subset" in k else n
         per = [t / rows_n for t in times[k]]
         to, v, steps = outs[k]
-        e = errors(to, v, ref_to[sub] if "subset" in k else ref_to, ref_v[sub] if "subset" in k else ref_v)
+        e = (errors(to, v, ref_to[sub], ref_v[sub], trusted[sub]) if "subset" in k
+             else errors(to, v, ref_to, ref_v, trusted))
         rows[k] = {"us_per_kick_median": 1e6 * statistics.median(per), "us_per_kick_min": 1e6 * min(per),
                    "steps_median": float(np.median(steps)), "steps_mean": float(np.mean(steps)),
                    "takeoffs": int(np.sum(to)), **e}
@@ -220,29 +274,41 @@ def bench_population(name: str, X: np.ndarray, horizon: float, stop: bool, round
     def ratio(a: str, b: str, clock=times) -> float:  # median over rounds of time(b) / time(a)
         return statistics.median(tb / ta for ta, tb in zip(clock[a], clock[b]))
 
+    untrusted = [int(i) for i in np.flatnonzero(~trusted)]
     print(f"\n{name}: {n} kicks, horizon {horizon} s, early stop at dphi1/dt > 0: {stop}; "
-          f"reference: frozen kernel at rtol 1e-12 ({int(ref_to.sum())} take-offs)")
+          f"reference: the 5(4) and the DOP853 kernel at rtol 1e-12 ({int(ref_to.sum())} take-offs), "
+          f"errors on the {int(trusted.sum())} rows where the two agree to 1e-9 (they disagree on "
+          f"rows {untrusted})")
     print(f"| method | us/kick (median of {rounds} rounds) | steps median (mean) | us/step | "
-          f"take-offs | v error median / 90 % / max | x frozen@1e-8 (CPU) | x plain@1e-8 (CPU) |")
-    print("|---|---:|---:|---:|---:|---|---:|---:|")
+          f"take-offs | v error median / 90 % / max | x frozen@1e-8 (CPU) | x today@1e-8 (CPU) | "
+          f"x plain@1e-8 (CPU) |")
+    print("|---|---:|---:|---:|---:|---|---:|---:|---:|")
     for k, r in rows.items():
-        xf = ratio(k, "frozen@1e-8") if "subset" not in k else math.nan
-        xp = ratio(k, "plain@1e-8") if "subset" not in k else math.nan
-        xfc = ratio(k, "frozen@1e-8", cpu) if "subset" not in k else math.nan
-        xpc = ratio(k, "plain@1e-8", cpu) if "subset" not in k else math.nan
+        sub_k = "subset" in k
+        xf = ratio(k, "frozen@1e-8") if not sub_k else math.nan
+        xt = ratio(k, "today@1e-8") if not sub_k else math.nan
+        xp = ratio(k, "plain@1e-8") if not sub_k else math.nan
+        xfc = ratio(k, "frozen@1e-8", cpu) if not sub_k else math.nan
+        xtc = ratio(k, "today@1e-8", cpu) if not sub_k else math.nan
+        xpc = ratio(k, "plain@1e-8", cpu) if not sub_k else math.nan
         r["x_frozen"], r["x_plain"], r["x_frozen_cpu"], r["x_plain_cpu"] = xf, xp, xfc, xpc
+        r["x_today"], r["x_today_cpu"] = xt, xtc
         print(f"| {k} | {r['us_per_kick_median']:.1f} | {r['steps_median']:.0f} ({r['steps_mean']:.0f}) | "
               f"{r.get('us_per_step', math.nan):.2f} | {r['takeoffs']}"
               f"{'' if not r['takeoff_disagree'] else ' (' + str(r['takeoff_disagree']) + ' differ)'} | "
               f"{r['median_err']:.1e} / {r['p90_err']:.1e} / {r['max_err']:.1e} | {xf:.2f} ({xfc:.2f}) | "
-              f"{xp:.2f} ({xpc:.2f}) |")
+              f"{xt:.2f} ({xtc:.2f}) | {xp:.2f} ({xpc:.2f}) |")
     if sub.size:
-        xs = ratio("project@1e-8 (scipy subset)", "scipy@1e-8 (subset)")
-        xsc = ratio("project@1e-8 (scipy subset)", "scipy@1e-8 (subset)", cpu)
-        print(f"scipy subset ({sub.size} rows): project@1e-8 {xs:.0f}x (CPU time {xsc:.0f}x) "
-              f"faster per kick than scipy RK45")
-        rows["x_scipy"], rows["x_scipy_cpu"] = xs, xsc
-    return {"n": n, "horizon": horizon, "early_stop": stop, "rounds": rounds, "methods": rows}
+        for k in [m for m in methods if m.endswith("(scipy subset)")]:
+            xs = ratio(k, "scipy@1e-8 (subset)")
+            xsc = ratio(k, "scipy@1e-8 (subset)", cpu)
+            label = k.replace(" (scipy subset)", "")
+            print(f"scipy subset ({sub.size} rows): {label} {xs:.0f}x (CPU time {xsc:.0f}x) "
+                  f"faster per kick than scipy RK45 at rtol 1e-8")
+            rows[f"x_scipy {label}"], rows[f"x_scipy_cpu {label}"] = xs, xsc
+        rows["x_scipy"], rows["x_scipy_cpu"] = rows["x_scipy dopri5@1e-8"], rows["x_scipy_cpu dopri5@1e-8"]
+    return {"n": n, "horizon": horizon, "early_stop": stop, "rounds": rounds,
+            "untrusted_rows": untrusted, "methods": rows}
 
 
 def kicks(args) -> dict[str, Any]:
@@ -256,7 +322,8 @@ def kicks(args) -> dict[str, Any]:
             X, horizon, stop = push_population(args.n, args.seed), 0.2, True
         else:
             raise SystemExit(f"--populations: unknown population {pop!r} (random, push)")
-        out[pop] = bench_population(pop, X, horizon, stop, args.rounds, args.rtols, args.scipy_n, args.seed)
+        out[pop] = bench_population(pop, X, horizon, stop, args.rounds, args.rtols,
+                                    args.dop853_rtols, args.scipy_n, args.seed)
     out["load_after"] = load()
     print(f"\nload average before {out['load_before']}, after {out['load_after']} (shared machine)")
     return out
@@ -273,36 +340,57 @@ def whole_runs(args) -> dict[str, Any]:
     X0 = random_population(4, 0)
     evaluate_batch(X0, h=H, workers=args.workers)
     evaluate_batch_baseline(X0, h=H, workers=args.workers)
-    res: dict[str, Any] = {"load_before": load(), "settings": settings.to_mapping(), "runs": []}
+    evaluate_batch_today(X0, h=H, workers=args.workers)
+    evaluate_batch(X0, h=H, workers=args.workers, method=args.method)
+    base_cls = FrozenEvaluator if args.baseline == "frozen" else TodayEvaluator
+    res: dict[str, Any] = {"load_before": load(), "settings": settings.to_mapping(), "runs": [],
+                           "baseline": args.baseline, "method": args.method, "rtol": args.rtol}
     for case in args.cases.split(","):
         for rep in range(args.repeat):
             order = ("frozen", "project") if rep % 2 == 0 else ("project", "frozen")
             got = {}
             for kind in order:
-                cls = FrozenEvaluator if kind == "frozen" else KickEvaluator
-                ev = cls(h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
-                         stop_when_dphi1_positive=case == "push")
-                t0 = time.perf_counter()
-                o = run_optimize(case, settings, seed=args.seed, workers=args.workers, evaluator=ev)
-                wall = time.perf_counter() - t0
+                if kind == "frozen":
+                    ev = base_cls(h=settings.harmonics, horizon=settings.horizon_s,
+                                  workers=args.workers, stop_when_dphi1_positive=case == "push")
+                else:
+                    ev = KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s,
+                                       workers=args.workers, stop_when_dphi1_positive=case == "push",
+                                       method=args.method,
+                                       **({} if args.rtol is None else {"rtol": args.rtol,
+                                                                        "atol": args.rtol * 1e-2}))
+                scr = screen_of(args, case, settings) if kind == "project" else None
+                t0, c0 = time.perf_counter(), time.process_time()
+                o = run_optimize(case, settings, seed=args.seed, workers=args.workers, evaluator=ev,
+                                 screen=scr)
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
                 hist = [g.best_velocity for g in o.result.history]
-                got[kind] = {"de_s": o.de_time_s, "wall_s": wall, "sim_s": ev.seconds,
-                             "kicks": ev.n_kicks, "velocity": o.velocity,
+                sim_s = ev.seconds + (scr[0].seconds if scr else 0.0)
+                got[kind] = {"de_s": o.de_time_s, "wall_s": wall, "cpu_s": cpu, "sim_s": sim_s,
+                             "kicks": ev.n_kicks, "screen_kicks": scr[0].n_kicks if scr else 0,
+                             "n_refined": o.result.n_refined,
+                             "n_screen_misses": o.result.n_screen_misses, "velocity": o.velocity,
                              "de_best": o.result.velocity, "history": hist, "load": load()}
-                print(f"{case} seed {args.seed} {kind}: DE {o.de_time_s:.1f} s (simulation "
-                      f"{ev.seconds:.1f} s, {ev.n_kicks} kicks), DE best {o.result.velocity:.12f} m/s, "
-                      f"load {load()}", flush=True)
+                label = (args.baseline if kind == "frozen" else
+                         "project " + args.method + (f" screened by {args.screen}" if scr else ""))
+                print(f"{case} seed {args.seed} {label}: DE {o.de_time_s:.1f} s (CPU {cpu:.1f} s, "
+                      f"simulation {sim_s:.1f} s, {ev.n_kicks} kicks exact"
+                      + (f", {scr[0].n_kicks} screened, {o.result.n_refined} refined, "
+                         f"{o.result.n_screen_misses} outside the bound" if scr else "")
+                      + f"), DE best {o.result.velocity:.12f} m/s, load {load()}", flush=True)
             hf, hp = got["frozen"]["history"], got["project"]["history"]
             first = next((i + 1 for i, (a, b) in enumerate(zip(hf, hp))
                           if not (a == b or (math.isnan(a) and math.isnan(b)))), None)
             row = {"case": case, "repeat": rep, "frozen": got["frozen"], "project": got["project"],
                    "ratio_de": got["frozen"]["de_s"] / got["project"]["de_s"],
+                   "ratio_cpu": got["frozen"]["cpu_s"] / got["project"]["cpu_s"],
                    "ratio_sim": got["frozen"]["sim_s"] / got["project"]["sim_s"],
                    "best_rel_diff": abs(got["frozen"]["de_best"] - got["project"]["de_best"])
                    / abs(got["frozen"]["de_best"]),
                    "first_differing_generation": first}
             res["runs"].append(row)
-            print(f"  ratio frozen / project: DE {row['ratio_de']:.2f}x, simulation "
+            print(f"  ratio {args.baseline} / project: DE {row['ratio_de']:.2f}x (CPU "
+                  f"{row['ratio_cpu']:.2f}x), simulation "
                   f"{row['ratio_sim']:.2f}x; best velocities differ by {row['best_rel_diff']:.1e} "
                   f"relative; best histories {'identical' if first is None else 'differ from generation ' + str(first)}")
     res["load_after"] = load()
@@ -327,11 +415,17 @@ def seeds(args) -> dict[str, Any]:
         for seed in range(lo, hi + 1):
             best = {}
             for kind in (("frozen", "project") if args.kernels == "both" else ("project",)):
-                ev = (FrozenEvaluator if kind == "frozen" else KickEvaluator)(
-                    h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
-                    stop_when_dphi1_positive=case == "push")
+                ev = (FrozenEvaluator(h=settings.harmonics, horizon=settings.horizon_s,
+                                      workers=args.workers, stop_when_dphi1_positive=case == "push")
+                      if kind == "frozen" else
+                      KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s,
+                                    workers=args.workers, stop_when_dphi1_positive=case == "push",
+                                    method=args.method,
+                                    **({} if args.rtol is None else {"rtol": args.rtol,
+                                                                     "atol": args.rtol * 1e-2})))
+                scr = screen_of(args, case, settings) if kind == "project" else None
                 t0 = time.perf_counter()
-                r = optimize(ev, settings, case=case, seed=seed)
+                r = optimize(ev, settings, case=case, seed=seed, screen=scr)
                 best[kind] = (r, time.perf_counter() - t0)
             rp, tp = best["project"]
             committed = ROOT / "results" / "paper" / key / f"seed{seed}" / "result.json"
@@ -351,13 +445,16 @@ def seeds(args) -> dict[str, Any]:
                    "v_committed_de": v_c, "same_design": same_x,
                    "same_velocity": bool(v_before == rp.velocity),
                    "rel_diff": abs(v_before - rp.velocity) / abs(v_before),
-                   "de_s_frozen": tf_, "de_s_project": tp}
+                   "de_s_frozen": tf_, "de_s_project": tp, "n_refined": rp.n_refined,
+                   "n_screen_misses": rp.n_screen_misses}
             res["rows"].append(row)
             vf.append(v_before)
             vp.append(rp.velocity)
             print(f"{case} seed {seed}: before {v_before:.12f} ({tf_:.1f} s), project "
                   f"{rp.velocity:.12f} ({tp:.1f} s), bit-identical velocity {row['same_velocity']}, "
-                  f"same design vector: {same_x}, committed DE best {v_c}", flush=True)
+                  f"same design vector: {same_x}, committed DE best {v_c}"
+                  + (f", {rp.n_refined} refined, {rp.n_screen_misses} outside the screen's bound"
+                     if args.screen else ""), flush=True)
         print(f"{case}: median / min / max best velocity over seeds {lo}-{hi}: before "
               f"{np.median(vf):.9f} / {np.min(vf):.9f} / {np.max(vf):.9f}, project "
               f"{np.median(vp):.9f} / {np.min(vp):.9f} / {np.max(vp):.9f}")
@@ -377,6 +474,9 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds")
     ap.add_argument("--rtols", type=lambda s: [float(v) for v in s.split(",") if v], default=[],
                     help="extra tolerances of the project's kernel, comma separated")
+    ap.add_argument("--dop853-rtols", type=lambda s: [float(v) for v in s.split(",") if v],
+                    default=[1e-8, 1e-9], help="tolerances of the project's DOP853 kernel "
+                    "(evaluate_batch method='dop853'), comma separated")
     ap.add_argument("--scipy-n", type=int, default=10, help="rows of each population for scipy (0: none)")
     ap.add_argument("--populations", default="random,push")
     ap.add_argument("--make-pushes", action="store_true", help="re-record bench/data/push_trials.npz")
@@ -385,6 +485,17 @@ def main() -> int:
     ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="optimiser setting (run mode)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--baseline", choices=("frozen", "today"), default="today",
+                    help="run mode: the baseline kernel (bench/kernel_baseline or bench/kernel_today)")
+    ap.add_argument("--method", choices=("dopri5", "dop853"), default="dop853",
+                    help="run mode: the project's integrator")
+    ap.add_argument("--rtol", type=float, default=None,
+                    help="run mode: the project's rtol (atol = rtol / 100; default the DE's)")
+    ap.add_argument("--screen", default=None, metavar="METHOD@RTOL",
+                    help="run/seeds modes: screen the project's trials with this kernel "
+                    "(e.g. dop853@1e-6), re-deciding close calls with the project's")
+    ap.add_argument("--screen-bounds", default="3e-4,5e-4,1e-3", metavar="REL,TIME_S,DPHI1",
+                    help="the screen's bounds (kick_objective.ScreenBounds)")
     ap.add_argument("--out", type=Path, help="write the figures as JSON")
     args = ap.parse_args()
     if args.n < 1 or args.rounds < 1 or args.scipy_n < 0 or args.repeat < 1 or args.workers < 1:
