@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from kick_ros.core import model
-from kick_ros.core.joint_loads import (kick_joint_loads, newton_euler_loads, oracle_loads_at,
-                                       peak_loads)
+from kick_ros.core.joint_loads import (kick_joint_loads, newton_euler_loads, oracle_comparable,
+                                       oracle_loads_at, peak_loads)
 from kick_ros.core.oracle import oracle_reactions
 from kick_ros.core.params import RobotParams
 
@@ -42,7 +42,7 @@ def _scale(loads, i=None):
 def test_forces_agree_with_the_oracle_multipliers_at_the_same_states(kick):
     plan, res, loads = kick
     tr = res.trajectory
-    ok = (tr.t > 0.0) & (tr.mode != model.STICK)  # the oracle picks a slide from the slip sign
+    ok = oracle_comparable(P, tr)
     idx = np.flatnonzero(ok)
     pick = idx[np.linspace(0, idx.size - 1, 10).astype(int)]
     if tr.in_contact.any():  # and the samples of the largest ankle force in contact

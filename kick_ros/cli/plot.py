@@ -3,7 +3,8 @@
 A SOURCE is a plan file (simulated offline), a run folder of ``kick run`` or
 ``kick optimize``, a recorded MCAP bag, an optimiser history CSV
 (:mod:`kick_ros.plots.sources`), or a ``kick sweep`` folder (velocity against its grid key,
-per case: :mod:`kick_ros.plots.sweep`). Figures that the data cannot give are skipped with a
+per case: :mod:`kick_ros.plots.sweep`), or a study record ``.json`` of the joint-load or
+posture studies (:mod:`kick_ros.plots.study_figures`). Figures that the data cannot give are skipped with a
 warning on stderr naming what is missing; a SOURCE that gives no figure at all, or that
 cannot be read, is an error (one line, exit 2).
 """
@@ -46,7 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "optimiser run its convergence. Several SOURCEs: one folder each under "
                     "--out, plus the postures side by side and the spread over seeds.")
     p.add_argument("sources", nargs="+", type=Path, metavar="SOURCE",
-                   help="plan .yaml/.json, run folder, bag folder or .mcap, history .csv")
+                   help="plan .yaml/.json, run folder, bag folder or .mcap, history .csv, sweep "
+                        "folder, or a joint-load or posture study record .json")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: RUN_DIR/figures, or <SOURCE>_figures next to "
                         "a file or bag; ./figures for several SOURCEs)")
@@ -106,12 +108,19 @@ def _render(args: argparse.Namespace) -> int:
     from kick_ros.plots.animation import write_animation
     from kick_ros.plots.errors import MissingDataError
     from kick_ros.plots.render import posture_choice
+    from kick_ros.core.study_records import record_kind
+    from kick_ros.plots.study_figures import render_study
     from kick_ros.plots.sweep import is_sweep_folder, render_sweep
 
     sweeps = [src for src in args.sources if is_sweep_folder(src)]
     for src in sweeps:  # a sweep folder: velocity vs its grid key
         for path in render_sweep(src, _output_folder(args.out or src / "figures")):
             print(path)
+    studies = [src for src in args.sources if record_kind(src) is not None]
+    for src in studies:  # a study record: its figure next to it (or in --out)
+        for path in render_study(src, _output_folder(args.out or src.parent)):
+            print(path)
+    sweeps += studies
     if len(sweeps) == len(args.sources):
         return 0
     params = load_params(args.params)

@@ -44,7 +44,7 @@ from .simulate import DEFAULT_ATOL, DEFAULT_RTOL, Trajectory, precompute, simula
 
 __all__ = ["JointLoads", "PeakLoads", "JOINTS", "newton_euler_loads", "trajectory_accelerations",
            "loads_of_trajectory", "kick_joint_loads", "peak_loads", "oracle_loads_at",
-           "ANALYSIS_RATE_HZ"]
+           "oracle_comparable", "ANALYSIS_RATE_HZ"]
 
 #: Joint names in the order of the force arrays (body i+1 on body i at P_i).
 JOINTS = ("ankle", "knee", "hip")
@@ -227,6 +227,15 @@ def kick_joint_loads(plan: KickPlan, params: RobotParams | None = None, *,
                       atol=atol)
     assert result.trajectory is not None
     return result, loads_of_trajectory(params, result.trajectory)
+
+
+def oracle_comparable(params: RobotParams, traj: Trajectory, *, grazing_m: float = 1e-12) -> np.ndarray:
+    """Samples (bool mask) that :func:`oracle_loads_at` can solve as the simulator did: after
+    t = 0, not in stick (the oracle would pick a slide from the slip's sign), and with the
+    toe clear of the wall's surface by more than ``grazing_m`` (within rounding of g_N = 0 the
+    two formulations may see opposite signs of g_N)."""
+    g_n = traj.y4 - np.sum(params.l[:3] * np.cos(traj.phi), axis=1)
+    return (traj.t > 0.0) & (traj.mode != model.STICK) & (np.abs(g_n) > grazing_m)
 
 
 def oracle_loads_at(plan: KickPlan, params: RobotParams, t: Sequence[float], z, dz, *,

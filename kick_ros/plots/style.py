@@ -41,6 +41,8 @@ SIZES_PX: dict[str, tuple[int, int]] = {
     "convergence": (800, 700),    # best velocity and feasible fraction per generation
     "animation": (480, 640),      # GIF frames
     "sweep": (800, 700),          # velocity vs a sweep's grid key, and the hit/push ratio
+    "joint_loads": (800, 720),    # joint forces over a kick and around their peak
+    "posture_scatter": (1200, 480),  # take-off velocity vs effective mass and sigma_min
 }
 #: Joint names in wire order (the contract's) and their colours (paper's Fig. 7).
 JOINT_NAMES = PLAN_JOINTS
