@@ -272,6 +272,16 @@ def _report(outcome: Any, paths: dict[str, Path]) -> None:
     gy = s["G_y_at_0_2"]
     print(f"budget    J = {s['J']:.6f} N^2 m^2 s (alpha = {s['alpha']:g}, J - alpha = {s['J_minus_alpha']:+.2e})"
           + (f"; G_y(0.2 s) = {gy:.4f} m" if gy is not None else ""))
+    con = s.get("constraints")
+    if con is not None:
+        parts = []
+        if con.get("joint_force_limit_n") is not None:
+            parts.append(f"largest joint force {con.get('largest_joint_force_tight_n', float('nan')):.1f} N "
+                         f"(bound {con['joint_force_limit_n']:g} N, {con['n_force_checks']} force checks, "
+                         f"{con['force_check_seconds']:.1f} s)")
+        if con.get("knee_bend_min_rad") is not None:
+            parts.append(f"knee bend at t = 0 {con['knee_bend_rad']:.4f} rad (bound {con['knee_bend_min_rad']:g})")
+        print(f"bounds    {'; '.join(parts)}: {'kept' if con['kept'] else 'NOT KEPT'} at tight tolerance")
     kps = s["kicks_per_second"]
     print(f"work      {s['n_simulations']} kick simulations, {s['wall_time_s']:.1f} s wall"
           + (f", {kps:.0f} kicks/s" if kps is not None else ""))

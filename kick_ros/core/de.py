@@ -94,7 +94,9 @@ class OptimizeResult:
 
 def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, case: str = "impact",
              seed: int | None = None,
-             progress: Callable[[GenerationInfo], None] | None = None) -> OptimizeResult:
+             progress: Callable[[GenerationInfo], None] | None = None,
+             refine: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
+             ) -> OptimizeResult:
     """Run the paper's DE on the kick problem.
 
     Args:
@@ -105,6 +107,9 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
         case: ``"impact"`` (Case 1) or ``"push"`` (Case 2, penalty for dphi1/dt >= 0).
         seed: seed of the generator; None draws one from OS entropy and records it.
         progress: called after each generation with a :class:`GenerationInfo`.
+        refine: an extra constraint on the kick that may only raise a cost, checked on the
+            trials that would otherwise win (see :func:`.de_solver.de_minimize`;
+            :class:`.kick_constraints.KickConstraints` is the kick's).
 
     Returns an :class:`OptimizeResult`; on Ctrl-C the best of the last complete generation
     with ``interrupted=True``.
@@ -138,7 +143,8 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
         tolerance=lambda n: float(beta_schedule(n, generations=L, eps=s.eps, rho=s.rho)),
         repair=lambda U, base: repair_halfway(U, base, lower, upper, bounded),
         transform=(lambda X: scale_to_budget(X, h=h, alpha=s.alpha)) if s.exact_budget else None,
-        distinct_from_target=s.distinct_from_target, n_aux=len(KICK_AUX), on_generation=on_generation)
+        distinct_from_target=s.distinct_from_target, n_aux=len(KICK_AUX), on_generation=on_generation,
+        refine=refine)
 
     pop, m = core.population, core.best
     eff = pop.effective_cost(core.beta)

@@ -163,6 +163,14 @@ def _call_evaluate(evaluate: Callable[[np.ndarray], Any], X: np.ndarray,
     return cost, aux
 
 
+def _refined(refine: Callable[..., np.ndarray], X: np.ndarray, cost: np.ndarray, aux: np.ndarray,
+             rival: np.ndarray) -> np.ndarray:
+    out = np.asarray(refine(X, cost, aux, rival), dtype=float)
+    if out.shape != cost.shape or not np.all(np.isfinite(out)) or np.any(out < cost):
+        raise EvaluatorError("refine: must return a finite cost per row, never below the cost given")
+    return out
+
+
 def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, generations: int,
                 scale_factor: float, crossover_rate: float, rng: np.random.Generator,
                 violation: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -170,7 +178,9 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
                 repair: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
                 transform: Callable[[np.ndarray], np.ndarray] | None = None,
                 distinct_from_target: bool = False, n_aux: int = 0,
-                on_generation: Callable[[GenerationState], None] | None = None) -> DECoreResult:
+                on_generation: Callable[[GenerationState], None] | None = None,
+                refine: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
+                ) -> DECoreResult:
     """Minimise a cost with the paper's best/1/bin DE and tolerance-scheduled constraint.
 
     Args:
@@ -187,6 +197,12 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
         distinct_from_target: also require r1, r2 != k.
         n_aux: number of aux columns ``evaluate`` returns.
         on_generation: called after each generation's selection.
+        refine: ``(X, cost, aux, rival) -> cost``, an extra constraint that may only raise a
+            cost (a dearer check, e.g. one more simulation): called on evaluated rows with the
+            effective cost of the individual each must beat (``rival``; inf for a row that has
+            none, as in step a). A trial whose cost is above its rival's loses whatever the
+            check says, so ``refine`` may skip it; every individual that enters the population
+            has been refined, so the rival's cost already holds its constraint.
 
     A KeyboardInterrupt inside the loop (evaluator or callback) stops it and returns the last
     complete population with ``interrupted=True``; raised before the initial population is
@@ -210,6 +226,8 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
             need = (pop.jc <= beta) & ~pop.simulated
             if need.any():
                 c, a = _call_evaluate(evaluate, pop.X[need], n_aux)
+                if refine is not None:
+                    c = _refined(refine, pop.X[need], c, a, np.full(c.shape, np.inf))
                 n_eval += int(need.sum())
                 cost, aux, sim = pop.cost.copy(), pop.aux.copy(), pop.simulated.copy()
                 cost[need], aux[need], sim[need] = c, a, True
@@ -233,6 +251,8 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
             aux_u = np.full((n, n_aux), np.nan)
             if feas_u.any():
                 c, a = _call_evaluate(evaluate, trial[feas_u], n_aux)
+                if refine is not None:
+                    c = _refined(refine, trial[feas_u], c, a, eff[feas_u])
                 n_eval += int(feas_u.sum())
                 cost_u[feas_u], aux_u[feas_u] = c, a
             eff_u = np.where(feas_u, cost_u, np.inf)

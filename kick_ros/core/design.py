@@ -33,7 +33,7 @@ import yaml
 from .errors import OptimizerSettingsError
 from .plan import PHI0_BOUNDS, KickPlan
 
-__all__ = ["DesignLayout", "OptimizerSettings", "PRESETS", "load_presets", "load_preset",
+__all__ = ["DesignLayout", "OptimizerSettings", "OPTIONAL_CONSTRAINTS", "PRESETS", "load_presets", "load_preset",
            "settings_from_mapping", "sample_population", "repair_halfway", "find_config_file"]
 
 
@@ -108,6 +108,10 @@ class DesignLayout:
         return self.compose(plan.a, plan.t_f, plan.phi0)
 
 
+#: Settings that switch on an optional constraint of the kick (None = off).
+OPTIONAL_CONSTRAINTS = ("joint_force_limit_n", "knee_bend_min_rad")
+
+
 @dataclass(frozen=True)
 class OptimizerSettings:
     """Settings of the paper's DE (section III). Defaults are the ``paper`` preset.
@@ -132,6 +136,12 @@ class OptimizerSettings:
             budget bounds them anyway: |a| <= sqrt(2 (alpha + beta) / t_f)).
         distinct_from_target: also require r1, r2 != k (the target); the paper only asks
             r1 != r2 != best, which is the default.
+        joint_force_limit_n: optional bound in N on the largest joint force (ankle, knee or
+            hip, |F| of body i+1 on body i) up to take-off, a gearbox's limit; None = none.
+            Kicks over it rank below every kick within it (:mod:`.kick_constraints`).
+        knee_bend_min_rad: optional lower bound in rad on the initial knee bend
+            ``phi_3(0) - phi_2(0)`` (0 = a straight knee), keeping the start away from the
+            stretched leg; None = none.
     """
 
     name: str = "paper"
@@ -151,6 +161,8 @@ class OptimizerSettings:
     exact_budget: bool = False
     bound_coefficients: bool = False
     distinct_from_target: bool = False
+    joint_force_limit_n: float | None = None
+    knee_bend_min_rad: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -203,6 +215,15 @@ class OptimizerSettings:
         for key in ("exact_budget", "bound_coefficients", "distinct_from_target"):
             if not isinstance(getattr(self, key), bool):
                 raise OptimizerSettingsError(f"{key}: expected true or false, got {getattr(self, key)!r}")
+        for key, top in (("joint_force_limit_n", math.inf), ("knee_bend_min_rad", math.pi)):
+            value = getattr(self, key)
+            if value is None:
+                continue
+            value = _number(key, value)
+            if not 0.0 < value <= top:
+                raise OptimizerSettingsError(f"{key}: must be > 0{'' if top == math.inf else f' and <= {top:.6g}'}"
+                                             f" (or null for none), got {value}")
+            object.__setattr__(self, key, value)
 
     @property
     def layout(self) -> DesignLayout:
@@ -237,10 +258,14 @@ class OptimizerSettings:
         return _dc_replace(self, **changes)
 
     def to_mapping(self) -> dict[str, Any]:
-        """Plain mapping (YAML/JSON-ready) of every field."""
+        """Plain mapping (YAML/JSON-ready) of every field; the optional constraints
+        (:data:`OPTIONAL_CONSTRAINTS`) only when set, so a run without them maps (and caches)
+        as before they existed."""
         out: dict[str, Any] = {}
         for f in fields(self):
             value = getattr(self, f.name)
+            if value is None and f.name in OPTIONAL_CONSTRAINTS:
+                continue
             out[f.name] = [float(v) for v in value] if isinstance(value, tuple) else value
         return out
 

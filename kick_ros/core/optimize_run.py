@@ -91,8 +91,12 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
     ev = evaluator if evaluator is not None else KickEvaluator(
         h=settings.harmonics, params=params, horizon=settings.horizon_s, workers=workers,
         stop_when_dphi1_positive=push_early_stop and case == "push")
+    from .kick_constraints import KickConstraints
+
+    constraints = KickConstraints(settings, params)
     t0 = time.perf_counter()
-    result = optimize(ev, settings, case=case, seed=seed, progress=progress)
+    result = optimize(ev, settings, case=case, seed=seed, progress=progress,
+                      refine=constraints if constraints.active else None)
     t_de = time.perf_counter() - t0
     try:
         report = recheck_result(result, k=recheck_top, params=params, workers=workers)
@@ -101,6 +105,10 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
                                skipped="interrupted")
     wall = time.perf_counter() - t0
     outcome = _outcome(result, report, ev, params, wall, t_de, command)
+    if constraints.active:  # the reported kick's bounds, at tight tolerance
+        x = report.chosen.x if report.chosen is not None else result.x
+        outcome.summary["constraints"] = constraints.recheck(
+            x, takeoff_time=outcome.motion.get("takeoff_time"))
     if out_dir is not None:
         write_run(outcome, out_dir)
     return outcome
