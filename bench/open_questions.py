@@ -175,6 +175,11 @@ def posture_cmd(args: argparse.Namespace) -> int:
         group = "case1" if case == "impact" else "case2"
         if case == "push" and not r.push:
             group = "case2:strike"
+        settings = plan.extra.get("settings") or {}
+        if settings.get("knee_bend_min_rad") is not None:
+            group += f":knee>={settings['knee_bend_min_rad']:g}"
+        if settings.get("joint_force_limit_n") is not None:
+            group += f":F<={settings['joint_force_limit_n']:g}"
         points.append({"group": group, "source": str(path), **r.to_json_dict()})
         if (k + 1) % 10 == 0:
             print(f"posture: {k + 1}/{len(runs)} optimised kicks, {time.perf_counter() - t0:.1f} s",

@@ -86,6 +86,14 @@ def test_mass_matrix_gives_the_simulator_kinetic_energy(phi):
                               rel=1e-13)
 
 
+@pytest.mark.parametrize("t", [0.05851582585777245, 0.013458331905482082, 0.0038457624957173786])
+def test_state_at_awkward_times_is_filled(t):
+    """Times where 1 / (1 / t) rounds past t (seen on random kicks)."""
+    x = state_at(IMPACT_PLANS[0], P, t)
+    tr = simulate(IMPACT_PLANS[0], P, horizon=t + 1e-3, sample_rate_hz=1e5).trajectory
+    assert x[0] == pytest.approx(np.interp(t, tr.t, tr.y4), rel=1e-6)
+
+
 def test_state_at_is_the_dense_trajectory_state():
     plan = IMPACT_PLANS[0]
     t = 0.04

@@ -102,11 +102,12 @@ def state_at(plan: KickPlan, params: RobotParams, t: float, **sim: Any) -> np.nd
     ``t`` sampled at exactly 0 and ``t``)."""
     if not (t > 0.0 and math.isfinite(t)):
         raise SimulationError(f"state_at: t must be a time > 0 s, got {t}")
-    res = simulate(plan, params, horizon=t, sample_rate_hz=1.0 / t, **sim)
+    # 1 / (1 / t) may round an ulp past t: the horizon leaves room for that sample
+    res = simulate(plan, params, horizon=t * (1.0 + 1e-12), sample_rate_hz=1.0 / t, **sim)
     tr = res.trajectory
     assert tr is not None
-    if tr.t.size != 2:
-        raise SimulationError(f"state_at: expected samples at 0 and {t} s, got {tr.t.size}")
+    if tr.t.size != 2 or abs(tr.t[-1] - t) > 1e-12 * t or tr.y4[-1] == 0.0:
+        raise SimulationError(f"state_at: expected samples at 0 and {t} s, got {tr.t.tolist()}")
     return np.concatenate([tr.z[-1], [tr.dy4[-1]], tr.dphi[-1]])
 
 

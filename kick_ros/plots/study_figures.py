@@ -95,8 +95,13 @@ def figure_posture(rec: Mapping[str, Any]):
             sel = [p for p in points if str(p.get("group")) == g
                    and p.get(key) is not None and p.get("takeoff_velocity") is not None]
             marker, color = _MARKERS.get(g.split(":")[0], ("^", "tab:purple"))
+            extra = ":" in g  # a constrained or special variant of its case: open markers
+            if extra:
+                marker = "^" if "strike" not in g else "x"
+                color = f"C{3 + groups.index(g) % 7}"
             ax.plot([p[key] for p in sel], [p["takeoff_velocity"] for p in sel], marker,
                     color=color, ls="none", ms=4 if marker == "." else 5, alpha=0.8,
+                    mfc="none" if extra and marker != "x" else color,
                     label=f"{g} ({len(sel)})")
         ax.set_xlabel(label, fontsize=8)
         ax.grid(True, alpha=0.3)
