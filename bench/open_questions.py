@@ -212,19 +212,26 @@ def _posture_table(points: list[dict]) -> None:
     groups = sorted({p["group"] for p in points})
     print("| group | kicks | v (m/s) median [min-max] | m_eff / m at contact start, median "
           "[min-max] | sigma_min (m/rad) median [min-max] | knee at contact (rad) median | "
-          "Spearman(v, m_eff) | Spearman(v, sigma_min) |")
-    print("|---|---:|---|---|---|---:|---:|---:|")
+          "Spearman(v, m_eff) | Spearman(v, sigma_min) | toe speed into the wall (m/s), median | "
+          "point-mass estimate / v, median [min-max] |")
+    print("|---|---:|---|---|---|---:|---:|---:|---:|---|")
     for g in groups:
         sel = [p for p in points if p["group"] == g]
         v = np.array([p["takeoff_velocity"] for p in sel])
         me = np.array([p["m_eff_ratio_impact"] for p in sel])
         sg = np.array([p["sigma_min_impact"] for p in sel])
         kn = np.array([p["knee_impact"] for p in sel])
+        hits = [p for p in sel if not p["push"] and p.get("rigid_impact_estimate") is not None
+                and p["takeoff_velocity"] > 0.0]
+        ratio = np.array([p["rigid_impact_estimate"] / p["takeoff_velocity"] for p in hits])
+        speed = np.array([-p["toe_normal_speed_impact"] for p in hits])
 
         def rng_(a):
             return f"{np.median(a):.3g} [{np.min(a):.3g}-{np.max(a):.3g}]"
         print(f"| {g} | {len(sel)} | {rng_(v)} | {rng_(me)} | {rng_(sg)} | {np.median(kn):.3f} | "
-              f"{_spearman(v, me):+.2f} | {_spearman(v, sg):+.2f} |")
+              f"{_spearman(v, me):+.2f} | {_spearman(v, sg):+.2f} | "
+              f"{'-' if not hits else f'{np.median(speed):.3g} ({len(hits)} hits)'} | "
+              f"{'-' if not hits else rng_(ratio)} |")
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -253,25 +260,37 @@ def table_cmd(args: argparse.Namespace) -> int:
             if not res.takeoff:
                 raise BenchInputError(f"{plan_path}: the kick does not take off")
             pk = peak_loads(loads, t_end=res.takeoff_time)
+            post = posture_at_impact(plan, P)
             try:
                 cmd = json.loads((root / "result.json").read_text()).get("command")
             except (OSError, ValueError):
                 cmd = None
             bend = float(plan.phi0[2] - plan.phi0[1])
-            rows.append((root, plan, res, pk, bound, knee, bend, cmd))
+            rows.append({"root": root, "plan": plan, "res": res, "pk": pk, "bound": bound,
+                         "knee": knee, "bend": bend, "post": post, "cmd": cmd,
+                         "case": plan.extra.get("case"), "seed": plan.extra.get("seed")})
+    free = {(r["case"], r["seed"]): r["res"].takeoff_velocity for r in rows
+            if r["bound"] is None and r["knee"] is None}
     print("| run | case | seed | joint-force bound (N) | knee bend bound (rad) | v tight (m/s) | "
-          "J | largest joint force, tight (N) | joint | knee bend at t = 0 (rad) | "
-          "bound kept |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---|---:|---|")
-    for root, plan, res, pk, bound, knee, bend, cmd in rows:
+          "loss vs no bound | J | largest joint force (N), joint | knee bend at t = 0 (rad) | "
+          "knee at contact start (rad) | m_eff / m at contact start | bound kept |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|")
+    for r in rows:
+        pk, res, post = r["pk"], r["res"], r["post"]
         j = JOINTS[int(np.argmax(pk.peak))]
-        kept = ((bound is None or pk.largest <= bound) and (knee is None or bend >= knee - 1e-12))
-        print(f"| {root} | {plan.extra.get('case')} | {plan.extra.get('seed')} | "
-              f"{'-' if bound is None else f'{bound:g}'} | {'-' if knee is None else f'{knee:g}'} | "
-              f"{res.takeoff_velocity:.4f} | {plan.J:.4f} | {pk.largest:.1f} | {j} | {bend:.3f} | "
+        kept = ((r["bound"] is None or pk.largest <= r["bound"])
+                and (r["knee"] is None or r["bend"] >= r["knee"] - 1e-12))
+        ref = free.get((r["case"], r["seed"]))
+        loss = "-" if ref is None or (r["bound"] is None and r["knee"] is None) else \
+            f"{(1.0 - res.takeoff_velocity / ref) * 100:.1f} %"
+        bound_s = "-" if r["bound"] is None else f"{r['bound']:g}"
+        knee_s = "-" if r["knee"] is None else f"{r['knee']:g}"
+        print(f"| {r['root'].name} | {r['case']} | {r['seed']} | {bound_s} | {knee_s} | "
+              f"{res.takeoff_velocity:.4f} | {loss} | {r['plan'].J:.4f} | {pk.largest:.1f}, {j} | "
+              f"{r['bend']:.3f} | {post.knee_impact:.3f} | {post.m_eff_ratio_impact:.3f} | "
               f"{'yes' if kept else 'NO'} |")
-    for root, *_rest, cmd in rows:
-        print(f"{root}: {cmd}")
+    for r in rows:
+        print(f"{r['root']}: {r['cmd']}")
     return 0
 
 

@@ -114,6 +114,13 @@ def test_posture_at_impact_of_an_impact_and_a_push():
         assert 0.0 < r.m_eff_ratio_impact < 1.0
         assert r.m_eff_impact == pytest.approx(r.m_eff_ratio_impact * float(P.m.sum()))
         assert np.isfinite(r.m_eff_mean_contact) and r.sigma_min_impact >= 0.0
+    # a hit from rest: the leg meets the wall still at rest along y, toe moving into it
+    assert hit.cog_velocity_before == pytest.approx(0.0, abs=1e-9)
+    assert hit.toe_normal_speed_impact < 0.0
+    assert np.isnan(push.rigid_impact_estimate)
+    # the point-mass impact bounds the take-off velocity from above within 20 %: the contact
+    # lasts ~1 ms, during which the posture moves and the links ring (README, open questions)
+    assert hit.takeoff_velocity < hit.rigid_impact_estimate < 1.2 * hit.takeoff_velocity
     # the impact posture is where the toe meets the wall
     z = np.array(hit.z_impact)
     g_n = z[0] - float(np.sum(P.l[:3] * np.cos(z[1:])))

@@ -125,6 +125,11 @@ class PostureAtImpact:
         knee_impact: knee angle theta_2 = phi_2 - phi_3 there, rad (0 = straight).
         m_eff_mean_contact, sigma_min_mean_contact: impulse-weighted means over the contact
             (``int x f_N dt / int f_N dt``), kg and m/rad.
+        toe_normal_speed_impact: dg_N/dt at the contact start, m/s (< 0: into the wall).
+        cog_velocity_before: dG_y/dt at the contact start, m/s.
+        rigid_impact_estimate: the take-off velocity of a leg that met the wall as the point
+            mass m_eff on an elastic contact, ``dG_y/dt + 2 m_eff |dg_N/dt| / m_total``, m/s
+            (nan for a push from t = 0).
     """
 
     takeoff_velocity: float
@@ -140,6 +145,9 @@ class PostureAtImpact:
     knee_impact: float
     m_eff_mean_contact: float
     sigma_min_mean_contact: float
+    toe_normal_speed_impact: float = math.nan
+    cog_velocity_before: float = 0.0
+    rigid_impact_estimate: float = math.nan
 
     def to_json_dict(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
@@ -161,8 +169,12 @@ def posture_at_impact(plan: KickPlan, params: RobotParams | None = None, *,
     assert tr is not None
     tc, tt = float(res.contact_start), float(res.takeoff_time)
     push = tc == 0.0
-    z0 = (np.concatenate([[float(np.sum(params.l[:3] * np.cos(plan.phi0)))], plan.phi0])
-          if push else state_at(plan, params, tc)[:4])
+    if push:
+        x0 = np.concatenate([[float(np.sum(params.l[:3] * np.cos(plan.phi0)))], plan.phi0,
+                             np.zeros(4)])
+    else:
+        x0 = state_at(plan, params, tc)
+    z0 = x0[:4]
     m_tot = float(params.m.sum())
     m_eff = float(effective_normal_mass(params, z0))
     sig, manip = singularity_measures(params, z0)
@@ -174,9 +186,14 @@ def posture_at_impact(plan: KickPlan, params: RobotParams | None = None, *,
         s_mean = float(np.sum(singularity_measures(params, zs)[0] * w) / np.sum(w))
     else:
         m_mean = s_mean = math.nan
+    u = float(normal_jacobian(params, z0) @ x0[4:8])
+    v_pre = float((m_tot * x0[4] + np.sum(_chain_constants(params)[0] * np.sin(z0[1:4]) * x0[5:8]))
+                  / m_tot)
+    estimate = math.nan if push else v_pre + 2.0 * m_eff * max(-u, 0.0) / m_tot
     return PostureAtImpact(
         takeoff_velocity=float(res.takeoff_velocity), J=float(plan.J), contact_start=tc,
         takeoff_time=tt, push=push, z_impact=tuple(float(v) for v in z0),  # type: ignore[arg-type]
         m_eff_impact=m_eff, m_eff_ratio_impact=m_eff / m_tot, sigma_min_impact=float(sig),
         manipulability_impact=float(manip), knee_impact=float(z0[2] - z0[3]),
-        m_eff_mean_contact=m_mean, sigma_min_mean_contact=s_mean)
+        m_eff_mean_contact=m_mean, sigma_min_mean_contact=s_mean,
+        toe_normal_speed_impact=u, cog_velocity_before=v_pre, rigid_impact_estimate=estimate)
