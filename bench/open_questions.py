@@ -12,6 +12,8 @@ behind the README's section "The paper's open questions".
     # constrained optimiser runs (kick optimize folders): velocity, J and the peak joint
     # force re-checked at tight tolerance, against the bound and the unconstrained run
     .venv/bin/python bench/open_questions.py table results/open_questions/load_*
+    # the posture table again from the stored record (no simulation)
+    .venv/bin/python bench/open_questions.py posture-table results/open_questions/posture.json
 
 Every sub-command prints its table (markdown) and writes what it computed. Units: SI.
 """
@@ -208,6 +210,19 @@ def posture_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def posture_table_cmd(args: argparse.Namespace) -> int:
+    from kick_ros.core.study_records import StudyRecordError, read_record
+    try:
+        rec = read_record(args.record)
+    except StudyRecordError as exc:
+        raise BenchInputError(f"{args.record}: {exc}") from None
+    if rec.get("kind") != "posture":
+        raise BenchInputError(f"{args.record}: a {rec.get('kind')} record, not a posture record")
+    print(f"record made by: {rec.get('command')}")
+    _posture_table(rec["points"])
+    return 0
+
+
 def _posture_table(points: list[dict]) -> None:
     groups = sorted({p["group"] for p in points})
     print("| group | kicks | v (m/s) median [min-max] | m_eff / m at contact start, median "
@@ -256,37 +271,45 @@ def table_cmd(args: argparse.Namespace) -> int:
             settings = plan.extra.get("settings", {}) or {}
             bound = settings.get("joint_force_limit_n")
             knee = settings.get("knee_bend_min_rad")
-            res, loads = kick_joint_loads(plan, P, horizon=0.2, sample_rate_hz=args.rate, **TIGHT)
-            if not res.takeoff:
-                raise BenchInputError(f"{plan_path}: the kick does not take off")
-            pk = peak_loads(loads, t_end=res.takeoff_time)
-            post = posture_at_impact(plan, P)
             try:
-                cmd = json.loads((root / "result.json").read_text()).get("command")
+                summary = json.loads((root / "result.json").read_text())
             except (OSError, ValueError):
-                cmd = None
+                summary = {}
+            cmd = summary.get("command")
+            con = summary.get("constraints") or {}
+            post = posture_at_impact(plan, P)
+            if post is None:
+                raise BenchInputError(f"{plan_path}: the kick does not take off")
+            if "largest_joint_force_tight_n" in con:  # run_optimize's tight re-check
+                largest = float(con["largest_joint_force_tight_n"])
+                joint = JOINTS[int(np.argmax(con["peak_joint_force_tight_n"]))]
+            else:
+                res, loads = kick_joint_loads(plan, P, horizon=0.2, sample_rate_hz=args.rate, **TIGHT)
+                pk = peak_loads(loads, t_end=res.takeoff_time)
+                largest, joint = pk.largest, JOINTS[int(np.argmax(pk.peak))]
+            v = summary.get("velocity_tight") or post.takeoff_velocity
             bend = float(plan.phi0[2] - plan.phi0[1])
-            rows.append({"root": root, "plan": plan, "res": res, "pk": pk, "bound": bound,
+            rows.append({"root": root, "plan": plan, "v": float(v), "largest": largest,
+                         "joint": joint, "bound": bound,
                          "knee": knee, "bend": bend, "post": post, "cmd": cmd,
                          "case": plan.extra.get("case"), "seed": plan.extra.get("seed")})
-    free = {(r["case"], r["seed"]): r["res"].takeoff_velocity for r in rows
+    free = {(r["case"], r["seed"]): r["v"] for r in rows
             if r["bound"] is None and r["knee"] is None}
     print("| run | case | seed | joint-force bound (N) | knee bend bound (rad) | v tight (m/s) | "
           "loss vs no bound | J | largest joint force (N), joint | knee bend at t = 0 (rad) | "
           "knee at contact start (rad) | m_eff / m at contact start | bound kept |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|")
     for r in rows:
-        pk, res, post = r["pk"], r["res"], r["post"]
-        j = JOINTS[int(np.argmax(pk.peak))]
-        kept = ((r["bound"] is None or pk.largest <= r["bound"])
+        post = r["post"]
+        kept = ((r["bound"] is None or r["largest"] <= r["bound"])
                 and (r["knee"] is None or r["bend"] >= r["knee"] - 1e-12))
         ref = free.get((r["case"], r["seed"]))
         loss = "-" if ref is None or (r["bound"] is None and r["knee"] is None) else \
-            f"{(1.0 - res.takeoff_velocity / ref) * 100:.1f} %"
+            f"{(1.0 - r['v'] / ref) * 100:.1f} %"
         bound_s = "-" if r["bound"] is None else f"{r['bound']:g}"
         knee_s = "-" if r["knee"] is None else f"{r['knee']:g}"
         print(f"| {r['root'].name} | {r['case']} | {r['seed']} | {bound_s} | {knee_s} | "
-              f"{res.takeoff_velocity:.4f} | {loss} | {r['plan'].J:.4f} | {pk.largest:.1f}, {j} | "
+              f"{r['v']:.4f} | {loss} | {r['plan'].J:.4f} | {r['largest']:.1f}, {r['joint']} | "
               f"{r['bend']:.3f} | {post.knee_impact:.3f} | {post.m_eff_ratio_impact:.3f} | "
               f"{'yes' if kept else 'NO'} |")
     for r in rows:
@@ -315,7 +338,11 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--alpha", type=float, default=0.12, help="J of the random kicks (exact)")
     b.add_argument("--out", default="results/open_questions/posture.json")
     b.set_defaults(func=posture_cmd)
-    c = sub.add_parser("table", help="constrained runs re-checked at tight tolerance")
+    d = sub.add_parser("posture-table", help="the posture table again from a stored record")
+    d.add_argument("record", help="a posture record (.json) written by the posture sub-command")
+    d.set_defaults(func=posture_table_cmd)
+    c = sub.add_parser("table", help="constrained runs: the tight re-check of each run's "
+                       "result.json (the joint force simulated here when the run has no bound)")
     c.add_argument("folders", nargs="+", help="kick optimize folders (globs)")
     c.add_argument("--rate", type=float, default=2e6, help="sample rate of the re-check, Hz")
     c.set_defaults(func=table_cmd)
