@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""The paper's open questions on joint loads and posture: the numbers and the stored records
-behind the README's section "The paper's open questions".
+"""The paper's open questions (joint loads, posture, an elastic toe): the numbers and the
+stored records behind the README's section "The paper's open questions".
 
     # joint forces of a kick (a record per plan, its figure by kick plot), the peak table
     .venv/bin/python bench/open_questions.py joint-loads results/best_case1_J0.120.yaml \\
@@ -12,6 +12,12 @@ behind the README's section "The paper's open questions".
     # constrained optimiser runs (kick optimize folders): velocity, J and the peak joint
     # force re-checked at tight tolerance, against the bound and the unconstrained run
     .venv/bin/python bench/open_questions.py table results/open_questions/load_*
+    # an elastic toe: kick sweep folders over K (and the damping), v and peak f_N of every
+    # cell at tight tolerance, the Pareto front (record drawn by kick plot)
+    .venv/bin/python bench/open_questions.py soft-toe results/sweep_K \\
+        results/open_questions/sweep_soft_toe --out results/open_questions/soft_toe.json
+    # repeated hits: every contact of plans within 0.3 s, first and last take-off
+    .venv/bin/python bench/open_questions.py contacts results/open_questions/sweep_repeated/runs/*/plan.yaml
     # the posture table again from the stored record (no simulation)
     .venv/bin/python bench/open_questions.py posture-table results/open_questions/posture.json
 
@@ -317,6 +323,142 @@ def table_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def soft_toe_cmd(args: argparse.Namespace) -> int:
+    """Every cell of the given ``kick sweep`` folders (a K grid, optionally a damping): the
+    reported plan simulated again at tight tolerance with its cell's robot, v and peak f_N."""
+    from kick_ros.core.simulate import simulate
+    from kick_ros.sweep.spec import SweepSpecError, load_spec
+
+    points = []
+    for folder in args.sweeps:
+        root = Path(folder)
+        try:
+            spec = load_spec(root / "sweep.yaml")
+        except SweepSpecError as exc:
+            raise BenchInputError(f"{root}: {exc}") from None
+        for cell in spec.cells:
+            plan_path = root / "runs" / cell.name / "plan.yaml"
+            if not plan_path.is_file():
+                print(f"soft-toe: {plan_path}: not run yet, skipped", file=sys.stderr)
+                continue
+            plan = load_plan(plan_path)
+            pr = cell.params
+            res = simulate(plan, pr, horizon=cell.settings.horizon_s, **TIGHT)
+            if not res.takeoff:
+                raise BenchInputError(f"{plan_path}: no take-off at tight tolerance")
+            push = cell.case == "push"
+            tr = simulate(plan, pr, horizon=min(cell.settings.horizon_s, res.takeoff_time * 1.02),
+                          sample_rate_hz=args.rate, **TIGHT).trajectory
+            pressed = bool(np.all(tr.in_contact[(tr.t > 0) & (tr.t < res.takeoff_time)]))
+            peak = float(np.max(tr.f_N))  # sampled (the damped force peaks off the g_N minimum)
+            if pr.contact_damping_s_per_m == 0.0:  # the kernel's, at the located g_N minimum
+                peak = max(peak, float(res.peak_normal_force))
+            points.append({
+                "case": cell.case, "seed": cell.seed, "K": pr.contact_stiffness_n_per_m,
+                "c_HC": pr.contact_damping_s_per_m, "velocity": res.takeoff_velocity,
+                "peak_f_N": peak,
+                "contact_s": res.takeoff_time - (res.contact_start or 0.0),
+                "takeoff_time": res.takeoff_time, "J": plan.J,
+                "motion": ("pressed push" if pressed else "strike") if push else "hit",
+                "source": str(plan_path)})
+    if not points:
+        raise BenchInputError("no run folder with a plan in the given sweeps")
+    rec = {"points": points, "sample_rate_hz": args.rate, "tolerances": TIGHT,
+           "title": "take-off velocity and peak normal force against the contact stiffness"}
+    out = write_record(args.out, "soft_toe", rec, command=_command())
+    _soft_toe_table(points)
+    print(f"wrote {out} ({len(points)} runs)")
+    return 0
+
+
+def pareto_front(points: list[dict]) -> list[dict]:
+    """The kicks no other kick beats on both counts (higher v, lower peak f_N), by peak."""
+    pts = sorted(points, key=lambda p: (p["peak_f_N"], -p["velocity"]))
+    front, best = [], -math.inf
+    for p in pts:
+        if p["velocity"] > best:
+            front.append(p)
+            best = p["velocity"]
+    return front
+
+
+def _soft_toe_table(points: list[dict]) -> None:
+    print("| case (motion) | K (N/m) | c_HC (s/m) | runs | v best (m/s) | v median | peak f_N of "
+          "the best (N) | contact of the best (ms) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    keys = sorted({(p["case"], p["motion"], p["K"], p["c_HC"]) for p in points})
+    for case, motion, K, c in keys:
+        sel = [p for p in points if (p["case"], p["motion"], p["K"], p["c_HC"]) == (case, motion, K, c)]
+        b = max(sel, key=lambda p: p["velocity"])
+        v = np.array([p["velocity"] for p in sel])
+        print(f"| {case} ({motion}) | {K:.3g} | {c:g} | {len(sel)} | {b['velocity']:.4f} | "
+              f"{np.median(v):.4f} | {b['peak_f_N']:.1f} | {b['contact_s'] * 1e3:.2f} |")
+    for case in ("impact", "push"):
+        sel = [p for p in points if p["case"] == case and p["motion"] != "strike"]
+        if not sel:
+            continue
+        front = pareto_front(sel)
+        print(f"{case}: Pareto front (peak f_N N, v m/s, K, c_HC): " + ", ".join(
+            f"({p['peak_f_N']:.0f}, {p['velocity']:.4f}, {p['K']:.3g}, {p['c_HC']:g})" for p in front))
+
+
+def contacts_cmd(args: argparse.Namespace) -> int:
+    """Every contact of each plan within the horizon (tight tolerance, dense samples): when,
+    how hard, and dG_y/dt after it; the first-take-off and the last-contact velocities."""
+    from kick_ros.core.simulate import simulate
+
+    print("| plan | contact | from (ms) | to (ms) | peak f_N (N) | dG_y/dt after (m/s) |")
+    print("|---|---:|---:|---:|---:|---:|")
+    summary = []
+    for path in args.plans:
+        plan = load_plan(path)
+        tr = simulate(plan, P, horizon=args.horizon, sample_rate_hz=args.rate, **TIGHT).trajectory
+        ic = tr.in_contact.astype(int)
+        starts = list(np.flatnonzero(np.diff(ic) == 1) + 1)
+        if ic[0]:
+            starts.insert(0, 0)
+        ends = np.flatnonzero(np.diff(ic) == -1) + 1
+        for k, a in enumerate(starts):
+            later = ends[ends > a]
+            b = int(later[0]) if later.size else ic.size - 1
+            print(f"| {path} | {k + 1} | {tr.t[a] * 1e3:.3f} | {tr.t[b] * 1e3:.3f} | "
+                  f"{np.max(tr.f_N[a:b + 1]):.1f} | {tr.dG_y[b]:.4f} |")
+        first = simulate(plan, P, horizon=args.horizon, **TIGHT)
+        last = simulate(plan, P, horizon=args.horizon, last_contact=True, **TIGHT)
+        summary.append((path, len(starts), first, last))
+        if args.record and path == args.plans[0]:
+            from kick_ros.core.model import body_points
+            cons = []
+            for a in starts:
+                later = ends[ends > a]
+                b = int(later[0]) if later.size else ic.size - 1
+                cons.append({"from_s": float(tr.t[a]), "to_s": float(tr.t[b]),
+                             "peak_f_N": float(np.max(tr.f_N[a:b + 1])),
+                             "dG_y_after": float(tr.dG_y[b])})
+            at = [0.0] + [c["from_s"] for c in cons] + ([last.takeoff_time] if last.takeoff else [])
+            z = np.column_stack([tr.y4, tr.phi])
+            legs = [{"t": float(t), "points": body_points(P, z[int(np.argmin(np.abs(tr.t - t)))]).tolist()}
+                    for t in at]
+            tb, _mb, fb = _binned_max(tr.t, np.zeros((tr.t.size, 1)), tr.f_N, SERIES_BIN_S)
+            idx = np.searchsorted(tr.t, tb)
+            rec = {"label": Path(path).stem, "horizon_s": args.horizon, "J": plan.J,
+                   "first_takeoff": {"t": first.takeoff_time, "v": first.takeoff_velocity},
+                   "last_takeoff": {"t": last.takeoff_time, "v": last.takeoff_velocity},
+                   "contacts": cons, "legs": legs,
+                   "series": {"t": _g7(tb), "f_N": _g7(fb), "dG_y": _g7(tr.dG_y[idx]),
+                              "bin_s": SERIES_BIN_S, "note": "f_N: max per bin"},
+                   "title": f"{Path(path).stem}: {len(cons)} contacts, judged after the last"}
+            out = write_record(args.record, "repeated_hits", rec, command=_command())
+            print(f"wrote {out}")
+    for path, n, first, last in summary:
+        v1 = "none" if not first.takeoff else f"{first.takeoff_velocity:.4f} m/s at {first.takeoff_time * 1e3:.2f} ms"
+        v2 = ("none (on the wall at the horizon)" if not last.takeoff
+              else f"{last.takeoff_velocity:.4f} m/s at {last.takeoff_time * 1e3:.2f} ms")
+        print(f"{path}: {n} contacts in {args.horizon:g} s; first take-off {v1}; after the last "
+              f"contact {v2}")
+    return 0
+
+
 def _command() -> str:
     return " ".join(shlex.quote(a) for a in [".venv/bin/python", "bench/open_questions.py", *sys.argv[1:]])
 
@@ -341,6 +483,19 @@ def main(argv: list[str] | None = None) -> int:
     d = sub.add_parser("posture-table", help="the posture table again from a stored record")
     d.add_argument("record", help="a posture record (.json) written by the posture sub-command")
     d.set_defaults(func=posture_table_cmd)
+    e = sub.add_parser("soft-toe", help="kick sweep folders over K (and c_HC): v and peak "
+                       "f_N of every cell at tight tolerance, the Pareto front")
+    e.add_argument("sweeps", nargs="+", help="kick sweep output folders (with sweep.yaml)")
+    e.add_argument("--rate", type=float, default=2e6, help="sample rate of the peak, Hz")
+    e.add_argument("--out", default="results/open_questions/soft_toe.json")
+    e.set_defaults(func=soft_toe_cmd)
+    f = sub.add_parser("contacts", help="every contact of plans within a horizon (repeated hits)")
+    f.add_argument("plans", nargs="+", help="plan files")
+    f.add_argument("--horizon", type=float, default=0.3, help="s (default 0.3)")
+    f.add_argument("--rate", type=float, default=1e6, help="sample rate, Hz (default 1e6)")
+    f.add_argument("--record", default=None, help="write the first plan's contacts as a "
+                   "repeated_hits record (.json, drawn by kick plot)")
+    f.set_defaults(func=contacts_cmd)
     c = sub.add_parser("table", help="constrained runs: the tight re-check of each run's "
                        "result.json (the joint force simulated here when the run has no bound)")
     c.add_argument("folders", nargs="+", help="kick optimize folders (globs)")

@@ -49,7 +49,8 @@ def test_batch_equals_the_frozen_kernel_bit_for_bit(rtol):
                              (pushes, 0.2, False)):
         new = _stats(_batch, X, horizon, stop, rtol)
         old = _stats(frozen_batch._batch, X, horizon, stop, rtol)
-        assert np.array_equal(new, old, equal_nan=True)
+        n = frozen_integrator.N_STATS  # later statistics (the last take-off) are new ones
+        assert np.array_equal(new[:, :n], old[:, :n], equal_nan=True)
         assert new[:, 1].sum() > 5  # take-offs happened: the comparison covers contacts
 
 

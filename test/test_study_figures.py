@@ -116,3 +116,37 @@ def test_open_questions_bench_bad_input_is_one_line_exit_2(argv, message):
     assert proc.returncode == 2, proc.stderr
     err = proc.stderr.strip().splitlines()
     assert len(err) == 1 and message in err[0] and "Traceback" not in proc.stderr, err
+
+
+def test_a_soft_toe_record_is_drawn_by_kick_plot(tmp_path):
+    pts = [{"case": case, "motion": "hit" if case == "impact" else "pressed push", "seed": s,
+            "K": K, "c_HC": c, "velocity": v * (1 + 0.01 * s), "peak_f_N": f, "contact_s": 1e-3}
+           for case, v0 in (("impact", 1.5), ("push", 0.45))
+           for K, f in ((1e4, 300.0), (1.7e5, 1300.0), (1.7e7, 11400.0))
+           for c in (0.0, 0.25) for s in (1, 2)
+           for v in [v0 * (1.0 - 0.1 * (K < 1e5)) * (1.0 - 0.2 * (c > 0))]]
+    pts.append({"case": "push", "motion": "strike", "seed": 5, "K": 1.7e7, "c_HC": 0.0,
+                "velocity": 1.28, "peak_f_N": 9500.0, "contact_s": 1e-3})
+    rec = write_record(tmp_path / "soft.json", "soft_toe", {"points": pts}, command="test")
+    assert kick("plot", str(rec), "--out", str(tmp_path / "fig")) == 0
+    png = tmp_path / "fig" / "soft.png"
+    assert Image.open(png).size == SIZES_PX["posture_scatter"]
+    bad = write_record(tmp_path / "bad.json", "soft_toe", {"points": [{"case": "impact"}]},
+                       command="test")
+    assert kick("plot", str(bad), "--out", str(tmp_path / "fig")) == 2
+
+
+def test_a_repeated_hits_record_is_written_by_the_bench_and_drawn_by_kick_plot(tmp_path):
+    plan = tmp_path / "p.yaml"
+    save_plan(IMPACT_PLANS[0], plan)
+    out = tmp_path / "hits.json"
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "open_questions.py"), "contacts",
+                        str(plan), "--horizon", "0.15", "--rate", "2e5", "--record", str(out)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert "contacts in 0.15 s" in r.stdout
+    doc = read_record(out)
+    assert doc["kind"] == "repeated_hits" and len(doc["contacts"]) >= 1
+    assert doc["last_takeoff"]["v"] == pytest.approx(doc["contacts"][-1]["dG_y_after"], rel=1e-6)
+    assert kick("plot", str(out), "--out", str(tmp_path / "fig")) == 0
+    assert Image.open(tmp_path / "fig" / "hits.png").size == SIZES_PX["posture_scatter"]

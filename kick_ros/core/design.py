@@ -142,6 +142,9 @@ class OptimizerSettings:
         knee_bend_min_rad: optional lower bound in rad on the initial knee bend
             ``phi_3(0) - phi_2(0)`` (0 = a straight knee), keeping the start away from the
             stretched leg; None = none.
+        last_contact: judge each kick after its last contact within ``horizon_s`` instead
+            of at its first take-off (repeated hits; a kick still on the wall at the horizon
+            is a failure), in the DE, the re-check and the reported motion. Off by default.
     """
 
     name: str = "paper"
@@ -163,6 +166,7 @@ class OptimizerSettings:
     distinct_from_target: bool = False
     joint_force_limit_n: float | None = None
     knee_bend_min_rad: float | None = None
+    last_contact: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -212,7 +216,7 @@ class OptimizerSettings:
                     f"(bound (19)), got [{l_}, {h_}]")
         object.__setattr__(self, "phi0_low_rad", low)
         object.__setattr__(self, "phi0_high_rad", high)
-        for key in ("exact_budget", "bound_coefficients", "distinct_from_target"):
+        for key in ("exact_budget", "bound_coefficients", "distinct_from_target", "last_contact"):
             if not isinstance(getattr(self, key), bool):
                 raise OptimizerSettingsError(f"{key}: expected true or false, got {getattr(self, key)!r}")
         for key, top in (("joint_force_limit_n", math.inf), ("knee_bend_min_rad", math.pi)):
@@ -259,12 +263,14 @@ class OptimizerSettings:
 
     def to_mapping(self) -> dict[str, Any]:
         """Plain mapping (YAML/JSON-ready) of every field; the optional constraints
-        (:data:`OPTIONAL_CONSTRAINTS`) only when set, so a run without them maps (and caches)
-        as before they existed."""
+        (:data:`OPTIONAL_CONSTRAINTS`) only when set and ``last_contact`` only when true, so
+        a run without them maps (and caches) as before they existed."""
         out: dict[str, Any] = {}
         for f in fields(self):
             value = getattr(self, f.name)
             if value is None and f.name in OPTIONAL_CONSTRAINTS:
+                continue
+            if f.name == "last_contact" and value is False:  # the default: maps as before
                 continue
             out[f.name] = [float(v) for v in value] if isinstance(value, tuple) else value
         return out

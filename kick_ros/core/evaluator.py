@@ -28,13 +28,14 @@ class KickEvaluator:
     def __init__(self, *, h: int, params: RobotParams | None = None, horizon: float = 0.2,
                  workers: int | None = None, rtol: float = BATCH_RTOL,
                  atol: float = BATCH_ATOL, hmax: float = DEFAULT_HMAX_S,
-                 stop_when_dphi1_positive: bool = False) -> None:
+                 stop_when_dphi1_positive: bool = False, last_contact: bool = False) -> None:
         self.h = int(h)
         self.params = params or RobotParams()
         self.horizon = float(horizon)
         self.workers = workers
         self.rtol, self.atol, self.hmax = float(rtol), float(atol), float(hmax)
         self.stop_when_dphi1_positive = bool(stop_when_dphi1_positive)
+        self.last_contact = bool(last_contact)
         self.n_kicks = 0
         self.n_calls = 0
         self.seconds = 0.0
@@ -51,7 +52,8 @@ class KickEvaluator:
         """The batch itself; a distributed evaluator overrides this (same rows, same results)."""
         return evaluate_batch(X, h=self.h, params=self.params, horizon=self.horizon,
                               workers=self.workers, rtol=self.rtol, atol=self.atol, hmax=self.hmax,
-                              stop_when_dphi1_positive=self.stop_when_dphi1_positive)
+                              stop_when_dphi1_positive=self.stop_when_dphi1_positive,
+                              last_contact=self.last_contact)
 
     @property
     def kicks_per_second(self) -> float:

@@ -36,7 +36,7 @@ __all__ = [
     "ST_CONTACT_START", "ST_PEAK_FN", "ST_MAX_DPHI1", "ST_MIN_DPHI1", "ST_G_Y_TAKEOFF",
     "ST_N_ACCEPTED", "ST_N_REJECTED", "ST_N_EVENTS", "ST_T_FINAL", "ST_IMPULSE_TAKEOFF",
     "ST_H_LAST", "ST_MODE_FINAL", "ST_N_CONTACTS", "ST_T_FIRST_EVENT",
-    "ST_T_DPHI1_POSITIVE",
+    "ST_T_DPHI1_POSITIVE", "ST_T_LAST_TAKEOFF", "ST_V_LAST_TAKEOFF", "ST_G_Y_LAST_TAKEOFF",
 ]
 
 UNDECIDED = -9
@@ -69,7 +69,14 @@ ST_MODE_FINAL = 15
 ST_N_CONTACTS = 16
 ST_T_FIRST_EVENT = 17
 ST_T_DPHI1_POSITIVE = 18
-N_STATS = 19
+#: The latest take-off (time, dG_y/dt, G_y), updated at every take-off, the first included:
+#: after a run to the horizon (not stopped at the first take-off) the kick's last take-off,
+#: so a kick that hits the wall more than once is judged after its last contact. -1 / 0 / 0
+#: until a take-off happens.
+ST_T_LAST_TAKEOFF = 19
+ST_V_LAST_TAKEOFF = 20
+ST_G_Y_LAST_TAKEOFF = 21
+N_STATS = 22
 #: Index of each entry of the statistics vector, by name.
 STAT = {"status": ST_STATUS, "takeoff": ST_TAKEOFF, "takeoff_time": ST_TAKEOFF_TIME,
         "takeoff_velocity": ST_TAKEOFF_VELOCITY, "contact_start": ST_CONTACT_START,
@@ -77,7 +84,9 @@ STAT = {"status": ST_STATUS, "takeoff": ST_TAKEOFF, "takeoff_time": ST_TAKEOFF_T
         "G_y_takeoff": ST_G_Y_TAKEOFF, "n_accepted": ST_N_ACCEPTED, "n_rejected": ST_N_REJECTED,
         "n_events": ST_N_EVENTS, "t_final": ST_T_FINAL, "impulse_takeoff": ST_IMPULSE_TAKEOFF,
         "h_last": ST_H_LAST, "mode_final": ST_MODE_FINAL, "n_contacts": ST_N_CONTACTS,
-        "t_first_event": ST_T_FIRST_EVENT, "t_dphi1_positive": ST_T_DPHI1_POSITIVE}
+        "t_first_event": ST_T_FIRST_EVENT, "t_dphi1_positive": ST_T_DPHI1_POSITIVE,
+        "t_last_takeoff": ST_T_LAST_TAKEOFF, "v_last_takeoff": ST_V_LAST_TAKEOFF,
+        "G_y_last_takeoff": ST_G_Y_LAST_TAKEOFF}
 
 # Dormand-Prince 5(4) tableau and its 4th-order continuous extension (as in scipy's RK45).
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
@@ -479,6 +488,7 @@ def _reset_stats(stats):
     stats[ST_MIN_DPHI1] = np.inf
     stats[ST_T_FIRST_EVENT] = -1.0
     stats[ST_T_DPHI1_POSITIVE] = -1.0
+    stats[ST_T_LAST_TAKEOFF] = -1.0
 
 
 @njit(cache=True)
@@ -492,6 +502,10 @@ def _mode_after_event(kind_ev, mode, x, t, pre, tk, tf, A, tconst, buf, stats, t
             stats[ST_CONTACT_START] = t
         return mode, False
     if kind_ev == 0:
+        if stats[ST_N_CONTACTS] > 0.0:  # every take-off: the latest one
+            stats[ST_T_LAST_TAKEOFF] = t
+            stats[ST_V_LAST_TAKEOFF] = cog_velocity_y(x, pre)
+            stats[ST_G_Y_LAST_TAKEOFF] = cog_y(x, pre)
         if not takeoff_seen and stats[ST_N_CONTACTS] > 0.0:
             stats[ST_TAKEOFF] = 1.0
             stats[ST_TAKEOFF_TIME] = t

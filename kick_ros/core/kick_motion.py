@@ -17,7 +17,7 @@ __all__ = ["kick_motion"]
 
 
 def kick_motion(plan: KickPlan, params: RobotParams | None = None, *, horizon: float = 0.2,
-                samples_to_takeoff: int = 4000) -> dict[str, Any]:
+                samples_to_takeoff: int = 4000, last_contact: bool = False) -> dict[str, Any]:
     """The facts of a kick that say whether it is the paper's motion (one JSON-ready dict).
 
     Keys: ``takeoff``, ``takeoff_time`` (s), ``takeoff_velocity`` (m/s), ``G_y_at_0_2`` (m),
@@ -27,8 +27,10 @@ def kick_motion(plan: KickPlan, params: RobotParams | None = None, *, horizon: f
     ``ankle_turns`` (that over 2 pi), ``phi1_change`` = phi_1(t_to) - phi_1(0) (rad),
     ``contact_throughout`` (the toe pressed on the wall at every sample of [0, t_to)),
     ``first_contact_after_0`` (s, first sample time of a contact after a free start; None).
+    With ``last_contact`` the take-off is the last one within the horizon (repeated hits,
+    :func:`kick_ros.core.simulate.simulate`) and ``n_contacts`` counts the contacts up to it.
     """
-    base = simulate(plan, params, horizon=horizon)
+    base = simulate(plan, params, horizon=horizon, last_contact=last_contact)
     out: dict[str, Any] = base.to_json_dict()
     keep = ("takeoff", "takeoff_time", "takeoff_velocity", "G_y_at_0_2", "J", "contact_start",
             "peak_normal_force", "max_dphi1", "min_dphi1", "status")
@@ -42,6 +44,9 @@ def kick_motion(plan: KickPlan, params: RobotParams | None = None, *, horizon: f
     # sample a little past the take-off only (a take-off at 3 ms would otherwise mean 3e5
     # samples up to the horizon); the scalars above come from the run to the horizon
     full = simulate(plan, params, horizon=min(horizon, 1.05 * t_to + 1e-4), sample_rate_hz=rate)
+    if last_contact:
+        ic = full.trajectory.in_contact.astype(int)
+        out["n_contacts"] = int(ic[0] + np.sum(np.diff(ic) == 1))
     tr = full.trajectory
     assert tr is not None
     i_to = int(np.argmin(np.abs(tr.t - t_to)))

@@ -90,7 +90,8 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
     params = params or RobotParams()
     ev = evaluator if evaluator is not None else KickEvaluator(
         h=settings.harmonics, params=params, horizon=settings.horizon_s, workers=workers,
-        stop_when_dphi1_positive=push_early_stop and case == "push")
+        stop_when_dphi1_positive=push_early_stop and case == "push",
+        last_contact=settings.last_contact)
     from .kick_constraints import KickConstraints
 
     constraints = KickConstraints(settings, params)
@@ -124,7 +125,7 @@ def _outcome(result: OptimizeResult, report: RecheckReport, ev: Any, params: Rob
         x, v_de, vt, valid = result.x, result.velocity, math.nan, result.valid
     J = float(torque_consumption(x, h=s.harmonics)[0])
     bare = s.layout.to_plan(x)
-    motion = kick_motion(bare, params, horizon=s.horizon_s)
+    motion = kick_motion(bare, params, horizon=s.horizon_s, last_contact=s.last_contact)
     v = motion["takeoff_velocity"] if motion["takeoff"] else math.nan
     valid = valid and math.isfinite(v)
     if result.case == "push":  # the reported plan must keep (20) in kick simulate too

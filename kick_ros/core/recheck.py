@@ -108,14 +108,14 @@ def recheck_candidates(X: np.ndarray, loose_velocity: Sequence[float],
                        workers: int | None = None, rtol: float = TIGHT_RTOL,
                        atol: float = TIGHT_ATOL, hmax: float = TIGHT_HMAX_S,
                        agreement: float = RECHECK_AGREEMENT, indices: Sequence[int] | None = None,
-                       ) -> list[RecheckedCandidate]:
+                       last_contact: bool = False) -> list[RecheckedCandidate]:
     """Simulate the rows of ``X`` at tight tolerance and judge each against its loose velocity."""
     X = np.atleast_2d(np.asarray(X, dtype=float))
     n = X.shape[0]
     if n == 0:
         return []
     tight = evaluate_batch(X, h=h, params=params, horizon=horizon, workers=workers, rtol=rtol,
-                           atol=atol, hmax=hmax)
+                           atol=atol, hmax=hmax, last_contact=last_contact)
     cost = kick_cost(tight.takeoff, tight.takeoff_velocity, tight.max_dphi1, case=case)
     J = torque_consumption(X, h=h)
     out = []
@@ -170,7 +170,8 @@ def recheck_result(result: OptimizeResult, *, k: int = RECHECK_TOP, params: Robo
         got = recheck_candidates(result.population[chunk], result.population_velocity[chunk],
                                  tt[chunk], case=result.case, h=s.harmonics, params=params,
                                  horizon=s.horizon_s, workers=workers, rtol=rtol, atol=atol,
-                                 hmax=hmax, agreement=agreement, indices=chunk)
+                                 hmax=hmax, agreement=agreement, indices=chunk,
+                                 last_contact=s.last_contact)
         base = len(candidates)
         candidates += [replace(c, rank=base + c.rank) for c in got]
         if any(c.survived for c in got):

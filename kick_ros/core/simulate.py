@@ -13,8 +13,10 @@ from numba import njit, prange
 
 from . import model
 from .errors import SimulationError
-from .integrator import (N_STATS, STAT, STATUS, TORQUE_CONSTANT, TORQUE_FOURIER, UNDECIDED,
-                         integrate, torque_at)
+from .integrator import (N_STATS, ST_G_Y_LAST_TAKEOFF, ST_G_Y_TAKEOFF, ST_IMPULSE_TAKEOFF,
+                         ST_MODE_FINAL, ST_T_LAST_TAKEOFF, ST_TAKEOFF, ST_TAKEOFF_TIME,
+                         ST_TAKEOFF_VELOCITY, ST_V_LAST_TAKEOFF, STAT, STATUS, TORQUE_CONSTANT,
+                         TORQUE_FOURIER, UNDECIDED, integrate, torque_at)
 from .model import FREE, N_MECH, N_STATE, PRE_L, QUAD, STICK
 from .model import precompute as _precompute
 from .params import RobotParams
@@ -160,7 +162,8 @@ def _full_state(params: RobotParams, phi0) -> np.ndarray:
 def simulate(plan: KickPlan, params: RobotParams | None = None, *,
              horizon: float = DEFAULT_HORIZON_S, sample_rate_hz: float | None = None,
              stop_at_takeoff: bool | None = None, rtol: float = DEFAULT_RTOL,
-             atol: float = DEFAULT_ATOL, hmax: float = DEFAULT_HMAX_S) -> KickResult:
+             atol: float = DEFAULT_ATOL, hmax: float = DEFAULT_HMAX_S,
+             last_contact: bool = False) -> KickResult:
     """Simulate one kick from rest with the toe on the wall.
 
     Args:
@@ -171,6 +174,10 @@ def simulate(plan: KickPlan, params: RobotParams | None = None, *,
             horizon (the integration then runs to the horizon).
         stop_at_takeoff: stop at take-off (default: True without samples, False with).
         rtol, atol, hmax: integrator tolerances and largest step (s).
+        last_contact: judge the kick after its last contact within the horizon instead of
+            at its first take-off (repeated hits): the run goes on to the horizon, and the
+            take-off reported is the last one, a take-off only if the toe is off the wall
+            at the horizon; peak f_N and the impulse are over the whole run.
     """
     params = params or RobotParams()
     if not (horizon > 0.0 and math.isfinite(horizon)):
@@ -191,9 +198,24 @@ def simulate(plan: KickPlan, params: RobotParams | None = None, *,
     stats = np.zeros(N_STATS)
     integrate(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, float(plan.t_f),
               np.ascontiguousarray(plan.a, dtype=float), np.zeros(3), rtol, atol, hmax, 1e-6,
-              stop_at_takeoff, False, ts, xs, ms, stats, _MAX_STEPS)
+              stop_at_takeoff and not last_contact, False, ts, xs, ms, stats, _MAX_STEPS)
+    if last_contact:
+        _last_contact_stats(stats, x)
     traj = _trajectory(params, pre, plan, ts, xs, ms) if ts.shape[0] else None
     return _result(stats, plan.J, horizon, traj)
+
+
+@njit(cache=True)
+def _last_contact_stats(stats, x):
+    """The statistics of a run to the horizon, judged after its last contact: the take-off
+    fields become the last take-off's, and a kick still on the wall at the end has none."""
+    if stats[ST_TAKEOFF] > 0.0 and stats[ST_MODE_FINAL] != FREE:
+        stats[ST_TAKEOFF] = 0.0
+    if stats[ST_TAKEOFF] > 0.0:
+        stats[ST_TAKEOFF_TIME] = stats[ST_T_LAST_TAKEOFF]
+        stats[ST_TAKEOFF_VELOCITY] = stats[ST_V_LAST_TAKEOFF]
+        stats[ST_G_Y_TAKEOFF] = stats[ST_G_Y_LAST_TAKEOFF]
+        stats[ST_IMPULSE_TAKEOFF] = x[11]
 
 
 def _result(stats: np.ndarray, J: float, horizon: float, traj: Trajectory | None) -> KickResult:
@@ -307,7 +329,7 @@ class BatchResult:
 
 
 @njit(parallel=True, cache=True)
-def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, stop_dphi1, out):
+def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, stop_dphi1, out, last_contact=False):
     n = X.shape[0]
     for r in prange(n):
         A = np.ascontiguousarray(X[r, :3 * h].reshape((h, 3)))
@@ -318,8 +340,10 @@ def _batch(X, h, pre, horizon, rtol, atol, hmax, max_steps, stop_dphi1, out):
         x[1] = X[r, 3 * h + 1]; x[2] = X[r, 3 * h + 2]; x[3] = X[r, 3 * h + 3]
         stats = np.zeros(N_STATS)
         integrate(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, tf, A, np.zeros(3), rtol,
-                  atol, hmax, 1e-6, True, stop_dphi1, np.zeros(0), np.zeros((0, N_STATE)),
-                  np.zeros(0, dtype=np.int64), stats, max_steps)
+                  atol, hmax, 1e-6, not last_contact, stop_dphi1, np.zeros(0),
+                  np.zeros((0, N_STATE)), np.zeros(0, dtype=np.int64), stats, max_steps)
+        if last_contact:
+            _last_contact_stats(stats, x)
         for i in range(N_STATS):
             out[r, i] = stats[i]
 
@@ -328,7 +352,8 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
                    horizon: float = DEFAULT_HORIZON_S, workers: int | None = None,
                    rtol: float = BATCH_RTOL, atol: float = BATCH_ATOL,
                    hmax: float = DEFAULT_HMAX_S,
-                   stop_when_dphi1_positive: bool = False) -> BatchResult:
+                   stop_when_dphi1_positive: bool = False,
+                   last_contact: bool = False) -> BatchResult:
     """Simulate every row of ``X`` (n, 3h + 4) to its take-off, in parallel threads.
 
     Rows are independent, so the result is the same bit for bit for any ``workers``.
@@ -336,6 +361,8 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
     dphi_1/dt > 0 is seen before take-off: constraint (20) is broken whatever follows, so
     the row reports no take-off, ``max_dphi1 > 0`` (the largest rate seen up to the stop)
     and ``t_dphi1_positive``, the time of the violation, which can grade a penalty.
+    With ``last_contact`` every row runs to the horizon and is judged after its last
+    contact (see :func:`simulate`).
     """
     X = np.ascontiguousarray(X, dtype=float)
     if X.ndim != 2 or X.shape[1] != 3 * h + 4:
@@ -351,7 +378,12 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
     if workers is not None:
         numba.set_num_threads(max(1, min(int(workers), numba.config.NUMBA_NUM_THREADS)))
     try:
-        _batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS, bool(stop_when_dphi1_positive), out)
+        if last_contact:
+            _batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS,
+                   bool(stop_when_dphi1_positive), out, True)
+        else:
+            _batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS,
+                   bool(stop_when_dphi1_positive), out)
     finally:
         numba.set_num_threads(prev)
     ok = out[:, STAT["status"]] == 0

@@ -10,6 +10,13 @@ made it and the study's own keys:
   (take-off facts);
 * ``posture``: ``points``, one mapping per kick with its ``group`` and the fields of
   :class:`kick_ros.core.leg_inertia.PostureAtImpact`.
+* ``soft_toe``: ``points``, one mapping per optimised kick of a stiffness sweep: ``case``,
+  ``motion`` (hit, pressed push, strike), ``seed``, ``K`` (N/m), ``c_HC`` (s/m),
+  ``velocity`` (m/s), ``peak_f_N`` (N), ``contact_s``.
+* ``repeated_hits``: one kick's contacts within a horizon, ``contacts`` (from_s, to_s,
+  peak_f_N, dG_y_after), ``series`` (t, f_N, dG_y), ``legs`` (t, the five joint points (5, 2)
+  at t = 0, at each contact start and at the last take-off), ``first_takeoff`` and
+  ``last_takeoff`` (t, v).
 
 Units: SI, as in the producing modules.
 """
@@ -25,9 +32,10 @@ from .errors import KickError
 
 __all__ = ["KINDS", "StudyRecordError", "write_record", "read_record", "record_kind"]
 
-KINDS = ("joint_loads", "posture")
+KINDS = ("joint_loads", "posture", "soft_toe", "repeated_hits")
 _VERSION = 1
-_REQUIRED = {"joint_loads": ("series", "zoom", "peaks", "kick"), "posture": ("points",)}
+_REQUIRED = {"joint_loads": ("series", "zoom", "peaks", "kick"), "posture": ("points",),
+             "soft_toe": ("points",), "repeated_hits": ("series", "contacts", "legs")}
 
 
 class StudyRecordError(KickError, ValueError):
