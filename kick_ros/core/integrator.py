@@ -26,9 +26,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .model import (FREE, N_MECH, N_STATE, N_WORK, PRE_K, PRE_L, PRE_MU, SINCOS, SLIDE_NEG,
-                    SLIDE_POS, STICK, WS_JX, WS_UX, cog_velocity_y, cog_y, dynamics, dynamics_ws,
-                    toe, toe_ws)
+from .model import (FREE, N_MECH, N_STATE, N_WORK, PRE_HC, PRE_K, PRE_L, PRE_MU, SINCOS,
+                    SLIDE_NEG, SLIDE_POS, STICK, WS_JX, WS_UX, cog_velocity_y, cog_y, dynamics,
+                    dynamics_ws, toe, toe_ws)
 
 __all__ = [
     "integrate", "UNDECIDED", "TORQUE_FOURIER", "TORQUE_CONSTANT", "STATUS", "STAT",
@@ -692,7 +692,9 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                                tk, tf, A, tconst, buf)
                     gm = _event_value(0, tm, x, h, K, t, mode, pre, tk, tf, A, tconst, buf)
                     stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN], -pre[PRE_K] * gm)
-                stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN], -pre[PRE_K] * g_s)
+                # (with a Hunt-Crossley damping its factor; 1 exactly without: the same bits)
+                stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN],
+                                        -pre[PRE_K] * g_s * (1.0 - pre[PRE_HC] * dg_s))
                 if th_s >= lim:
                     break
                 prev_dg = dg_s

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .errors import SimulationError
+from .model import PRE_C, PRE_D, PRE_I, precompute
 from .params import RobotParams
 from .plan import KickPlan
 from .simulate import simulate
@@ -37,14 +38,10 @@ __all__ = ["mass_matrix", "normal_jacobian", "effective_normal_mass", "toe_joint
 
 
 def _chain_constants(params: RobotParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    l, m, s = params.l, params.m, params.s
-    c = np.zeros((3, 3))
-    for i in range(3):
-        for k in range(3):
-            c[i, k] = l[k] if k > i else (l[i] - s[i] if k == i else 0.0)
-    D = m[:3] @ c
-    C = np.einsum("i,ij,ik->jk", m[:3], c, c)
-    return D, C, params.inertia[:3]
+    """D (3), C (3x3) and the inertias I_1..3 of the simulator's mass matrix."""
+    pre = precompute(params)
+    return (pre[PRE_D:PRE_D + 3].copy(), pre[PRE_C:PRE_C + 9].reshape(3, 3).copy(),
+            pre[PRE_I:PRE_I + 3].copy())
 
 
 def mass_matrix(params: RobotParams, z) -> np.ndarray:

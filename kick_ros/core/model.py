@@ -34,7 +34,7 @@ drop_stale_cache()  # before any kernel function is compiled or loaded from the 
 __all__ = [
     "precompute", "initial_state", "dynamics", "dynamics_ws", "N_WORK", "SINCOS", "WS_JX", "WS_UX",
     "N_PRE", "PRE_MTOT", "PRE_D", "PRE_C", "PRE_L", "PRE_I", "PRE_K", "PRE_MU", "PRE_M4S4", "PRE_CC",
-    "PRE_M", "toe", "toe_ws", "cog_y", "cog_velocity_y",
+    "PRE_M", "PRE_HC", "toe", "toe_ws", "cog_y", "cog_velocity_y",
     "kinetic_energy", "joint_reactions", "body_points", "body_cogs",
     "joint_from_absolute", "absolute_from_joint", "N_STATE", "N_MECH", "QUAD",
     "FREE", "SLIDE_POS", "SLIDE_NEG", "STICK",
@@ -54,10 +54,11 @@ STICK = 2
 
 #: Layout of the precomputed constant vector ``pre`` (:func:`precompute`): total mass,
 #: D (3), C (3x3), link lengths l_1..3 (m), inertias (3), wall stiffness K (N/m), friction
-#: coefficient mu, m_4 s_4, c (3x3), masses m_1..3 (kg). Module constants: numba folds them.
-PRE_MTOT, PRE_D, PRE_C, PRE_L, PRE_I, PRE_K, PRE_MU, PRE_M4S4, PRE_CC, PRE_M = \
-    0, 1, 4, 13, 16, 19, 20, 21, 22, 31
-N_PRE = 34
+#: coefficient mu, m_4 s_4, c (3x3), masses m_1..3 (kg), the Hunt-Crossley damping c_HC
+#: (s/m; 0 = the paper's undamped spring). Module constants: numba folds them.
+PRE_MTOT, PRE_D, PRE_C, PRE_L, PRE_I, PRE_K, PRE_MU, PRE_M4S4, PRE_CC, PRE_M, PRE_HC = \
+    0, 1, 4, 13, 16, 19, 20, 21, 22, 31, 34
+N_PRE = 35
 
 
 def precompute(params: RobotParams) -> np.ndarray:
@@ -80,6 +81,7 @@ def precompute(params: RobotParams) -> np.ndarray:
     pre[PRE_M4S4] = m[3] * s[3]
     pre[PRE_CC:PRE_CC + 9] = c.ravel()
     pre[PRE_M:PRE_M + 3] = m[:3]
+    pre[PRE_HC] = params.contact_damping_s_per_m
     return pre
 
 
@@ -147,7 +149,8 @@ def dynamics(x, tau, mode, pre, acc):
         x: state, at least the 8 mechanical entries ``[y4, phi1..3, dy4, dphi1..3]``.
         tau: joint torques (ankle, knee, hip) in N m.
         mode: contact mode, FREE / SLIDE_POS / SLIDE_NEG / STICK. In every mode but FREE the
-            wall's normal force ``f_N = -K g_N`` acts (the caller keeps ``g_N < 0``).
+            wall's normal force ``f_N = -K g_N`` acts (the caller keeps ``g_N < 0``); with
+            a Hunt-Crossley damping c_HC > 0, ``f_N = max(0, -K g_N (1 - c_HC dg_N/dt))``.
         pre: :func:`precompute` vector.
         acc: output, ``d^2 z / dt^2`` (4,).
 
@@ -204,6 +207,12 @@ def dynamics_ws(x, tau0, tau1, tau2, mode, pre, acc, ws):
     l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
     g = x[0] - (l1 * c1 + l2 * c2 + l3 * c3)
     fN = -pre[PRE_K] * g
+    if pre[PRE_HC] != 0.0:
+        # Hunt-Crossley: K delta (1 + c d delta/dt), delta = -g_N; never pulls the toe
+        dg = x[4] + l1 * s1 * w[0] + l2 * s2 * w[1] + l3 * s3 * w[2]
+        fN *= 1.0 - pre[PRE_HC] * dg
+        if fN < 0.0:
+            fN = 0.0
     ws[R] += fN
     ws[R + 1] += l1 * s1 * fN
     ws[R + 2] += l2 * s2 * fN

@@ -198,6 +198,7 @@ class _Leg:
         self.I = params.inertia.copy()
         self.K = float(params.contact_stiffness_n_per_m)
         self.mu = float(params.friction_coefficient)
+        self.c_hc = float(params.contact_damping_s_per_m)
         self.M_total = float(self.m.sum())
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
@@ -279,6 +280,8 @@ def _solve(leg: _Leg, t: float, x: np.ndarray, mode: _Mode, torque: Callable[[fl
     f_N = f_T = 0.0
     if mode.contact:
         f_N = -leg.K * q[1]
+        if leg.c_hc != 0.0:  # Hunt-Crossley damping, never pulling
+            f_N = max(0.0, f_N * (1.0 - leg.c_hc * qd[1]))
         if mode.kind == KIND_SLIDE:
             f_T = -leg.mu * f_N * mode.s
         rhs_q[1] += f_N          # W_N f_N

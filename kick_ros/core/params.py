@@ -33,6 +33,10 @@ class RobotParams:
             uniform bar (I_i = m_i l_i^2 / 12).
         contact_stiffness_n_per_m: K of the wall's Hooke law (9), N/m.
         friction_coefficient: mu of the Coulomb law (10), dimensionless.
+        contact_damping_s_per_m: Hunt-Crossley damping c of the contact, s/m: f_N = K delta
+            (1 + c d delta/dt) for a penetration delta = -g_N > 0, never below 0 (an elastic
+            toe that dissipates: the coefficient of restitution at impact speed v is about
+            1 - 2 c v / 3 for small c v). 0 (the default) is the paper's undamped spring.
     """
 
     lengths_m: tuple[float, ...] = (0.07, 0.30, 0.30, 0.20)
@@ -41,6 +45,7 @@ class RobotParams:
     inertias_kg_m2: tuple[float, ...] = ()
     contact_stiffness_n_per_m: float = 1.7e7
     friction_coefficient: float = 0.1
+    contact_damping_s_per_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("lengths_m", "masses_kg", "com_offsets_m", "inertias_kg_m2"):
@@ -54,11 +59,12 @@ class RobotParams:
             if any(v <= 0.0 for v in seq):
                 raise ParameterError(f"robot.{name}: every value must be > 0, got {list(seq)}")
             object.__setattr__(self, name, seq)
-        for name in ("contact_stiffness_n_per_m", "friction_coefficient"):
+        for name in ("contact_stiffness_n_per_m", "friction_coefficient",
+                     "contact_damping_s_per_m"):
             value = _float(name, getattr(self, name))
             if name == "contact_stiffness_n_per_m" and value <= 0.0:
                 raise ParameterError(f"robot.{name}: must be > 0, got {value}")
-            if name == "friction_coefficient" and value < 0.0:
+            if name != "contact_stiffness_n_per_m" and value < 0.0:
                 raise ParameterError(f"robot.{name}: must be >= 0, got {value}")
             object.__setattr__(self, name, value)
         s = self.s
@@ -101,9 +107,12 @@ class RobotParams:
                                [self.contact_stiffness_n_per_m, self.friction_coefficient]])
 
     def to_mapping(self) -> dict[str, Any]:
-        """Plain mapping of the declared fields (the ``robot:`` block of config/robot.yaml)."""
+        """Plain mapping of the declared fields (the ``robot:`` block of config/robot.yaml);
+        ``contact_damping_s_per_m`` only when set (> 0), so an undamped leg maps (and caches)
+        as before the option existed."""
         return {f.name: (list(getattr(self, f.name)) if isinstance(getattr(self, f.name), tuple)
-                         else getattr(self, f.name)) for f in fields(self)}
+                         else getattr(self, f.name)) for f in fields(self)
+                if not (f.name == "contact_damping_s_per_m" and getattr(self, f.name) == 0.0)}
 
     def replace(self, **changes: Any) -> "RobotParams":
         """A copy with some fields changed (validated again)."""

@@ -85,10 +85,15 @@ def figure_joint_loads(rec: Mapping[str, Any]):
     return fig
 
 
-def figure_posture(rec: Mapping[str, Any]):
+def _points(rec: Mapping[str, Any]) -> list:
     points = rec["points"]
     if not isinstance(points, list) or not points:
         raise MissingDataError("points: no kick in the record")
+    return points
+
+
+def figure_posture(rec: Mapping[str, Any]):
+    points = _points(rec)
     fig = new_figure("posture_scatter")
     axes = fig.subplots(1, 3, sharey=True)
     keys = (("m_eff_ratio_impact", "effective normal mass at contact start / leg mass"),
@@ -119,9 +124,7 @@ def figure_posture(rec: Mapping[str, Any]):
 
 
 def figure_soft_toe(rec: Mapping[str, Any]):
-    points = rec["points"]
-    if not isinstance(points, list) or not points:
-        raise MissingDataError("points: no kick in the record")
+    points = _points(rec)
     need = ("case", "K", "velocity", "peak_f_N")
     for i, p in enumerate(points):
         if not isinstance(p, Mapping) or any(p.get(k) is None for k in need):
