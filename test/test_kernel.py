@@ -52,7 +52,8 @@ def test_batch_equals_the_frozen_kernel_bit_for_bit(rtol):
                              (pushes, 0.2, False)):
         new = _stats(_batch, X, horizon, stop, rtol)
         old = _stats(frozen_batch._batch, X, horizon, stop, rtol)
-        assert np.array_equal(new, old, equal_nan=True)
+        n = frozen_integrator.N_STATS  # later statistics (the last take-off) are new ones
+        assert np.array_equal(new[:, :n], old[:, :n], equal_nan=True)
         assert new[:, 1].sum() > 5  # take-offs happened: the comparison covers contacts
 
 
@@ -265,3 +266,25 @@ def test_dop853_gap_change_bound_holds_on_its_dense_output():
         assert worst <= bound
         tight = max(tight, worst / bound)
     assert tight > 0.1  # the bound is not vacuous
+
+
+def test_dop853_refuses_the_options_only_the_5_4_kernel_has():
+    """Contact damping and judging after the last contact are in the 5(4) kernel only: the
+    8(5,3) one says so instead of simulating another model."""
+    import dataclasses
+
+    from kick_ros.core.plan import load_plan
+    from kick_ros.core.simulate import evaluate_batch, simulate
+
+    plan = load_plan(BENCH.parent / "results" / "best_case1_J0.120.yaml")
+    damped = dataclasses.replace(RobotParams(), contact_damping_s_per_m=0.25)
+    with pytest.raises(ValueError, match="last_contact needs the dopri5"):
+        simulate(plan, method="dop853", last_contact=True)
+    with pytest.raises(ValueError, match="contact_damping_s_per_m > 0 needs the dopri5"):
+        simulate(plan, damped, method="dop853")
+    X = np.zeros((1, 3 * 5 + 4))
+    X[0, 3 * 5] = 0.05
+    with pytest.raises(ValueError, match="last_contact needs the dopri5"):
+        evaluate_batch(X, h=5, method="dop853", last_contact=True)
+    # both options stay open to the 5(4) kernel
+    assert simulate(plan, damped).takeoff

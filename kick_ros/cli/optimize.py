@@ -207,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
         with open_client(args.scheduler, workers=args.workers if local else None) as client:
             ev = DaskKickEvaluator(client, h=settings.harmonics, params=params,
                                    horizon=settings.horizon_s, chunk=args.chunk,
-                                   stop_when_dphi1_positive=args.case == "push")
+                                   stop_when_dphi1_positive=args.case == "push",
+                                   last_contact=settings.last_contact)
             print(f"population on {'a LocalCluster' if local else args.scheduler}: "
                   f"{ev.threads} worker threads", flush=True)
             outcome = _optimize(args, settings, seed, params, command, evaluator=ev)
@@ -272,6 +273,16 @@ def _report(outcome: Any, paths: dict[str, Path]) -> None:
     gy = s["G_y_at_0_2"]
     print(f"budget    J = {s['J']:.6f} N^2 m^2 s (alpha = {s['alpha']:g}, J - alpha = {s['J_minus_alpha']:+.2e})"
           + (f"; G_y(0.2 s) = {gy:.4f} m" if gy is not None else ""))
+    con = s.get("constraints")
+    if con is not None:
+        parts = []
+        if con.get("joint_force_limit_n") is not None:
+            parts.append(f"largest joint force {con.get('largest_joint_force_tight_n', float('nan')):.1f} N "
+                         f"(bound {con['joint_force_limit_n']:g} N, {con['n_force_checks']} force checks, "
+                         f"{con['force_check_seconds']:.1f} s)")
+        if con.get("knee_bend_min_rad") is not None:
+            parts.append(f"knee bend at t = 0 {con['knee_bend_rad']:.4f} rad (bound {con['knee_bend_min_rad']:g})")
+        print(f"bounds    {'; '.join(parts)}: {'kept' if con['kept'] else 'NOT KEPT'} at tight tolerance")
     kps = s["kicks_per_second"]
     print(f"work      {s['n_simulations']} kick simulations, {s['wall_time_s']:.1f} s wall"
           + (f", {kps:.0f} kicks/s" if kps is not None else ""))

@@ -101,7 +101,9 @@ class OptimizeResult:
 def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, case: str = "impact",
              seed: int | None = None,
              progress: Callable[[GenerationInfo], None] | None = None,
-             screen: tuple[Evaluator, ScreenBounds] | None = None) -> OptimizeResult:
+             screen: tuple[Evaluator, ScreenBounds] | None = None,
+             refine: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
+             ) -> OptimizeResult:
     """Run the paper's DE on the kick problem.
 
     Args:
@@ -116,6 +118,9 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
             are simulated by it, and every decision it could get wrong is re-decided by
             ``evaluate`` (:class:`kick_ros.core.de_solver.Screen`), so the run is
             ``evaluate``'s as long as the bounds hold. None: ``evaluate`` alone.
+        refine: an extra constraint on the kick that may only raise a cost, checked on the
+            trials that would otherwise win (see :func:`.de_solver.de_minimize`;
+            :class:`.kick_constraints.KickConstraints` is the kick's).
 
     Returns an :class:`OptimizeResult`; on Ctrl-C the best of the last complete generation
     with ``interrupted=True``.
@@ -157,7 +162,7 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
         repair=lambda U, base: repair_halfway(U, base, lower, upper, bounded),
         transform=(lambda X: scale_to_budget(X, h=h, alpha=s.alpha)) if s.exact_budget else None,
         distinct_from_target=s.distinct_from_target, n_aux=len(KICK_AUX), on_generation=on_generation,
-        screen=screening)
+        screen=screening, refine=refine)
 
     pop, m = core.population, core.best
     eff = pop.effective_cost(core.beta)

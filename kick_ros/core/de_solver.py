@@ -187,6 +187,14 @@ def _call_evaluate(evaluate: Callable[[np.ndarray], Any], X: np.ndarray,
     return cost, aux
 
 
+def _refined(refine: Callable[..., np.ndarray], X: np.ndarray, cost: np.ndarray, aux: np.ndarray,
+             rival: np.ndarray) -> np.ndarray:
+    out = np.asarray(refine(X, cost, aux, rival), dtype=float)
+    if out.shape != cost.shape or not np.all(np.isfinite(out)) or np.any(out < cost):
+        raise EvaluatorError("refine: must return a finite cost per row, never below the cost given")
+    return out
+
+
 def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, generations: int,
                 scale_factor: float, crossover_rate: float, rng: np.random.Generator,
                 violation: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -195,7 +203,9 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
                 transform: Callable[[np.ndarray], np.ndarray] | None = None,
                 distinct_from_target: bool = False, n_aux: int = 0,
                 on_generation: Callable[[GenerationState], None] | None = None,
-                screen: Screen | None = None) -> DECoreResult:
+                screen: Screen | None = None,
+                refine: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
+                ) -> DECoreResult:
     """Minimise a cost with the paper's best/1/bin DE and tolerance-scheduled constraint.
 
     Args:
@@ -214,6 +224,12 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
         on_generation: called after each generation's selection.
         screen: ``evaluate`` is a screening evaluation re-decided on ``screen.refine``
             (:class:`Screen`); None: ``evaluate`` decides alone.
+        refine: ``(X, cost, aux, rival) -> cost``, an extra constraint that may only raise a
+            cost (a dearer check, e.g. one more simulation): called on evaluated rows with the
+            effective cost of the individual each must beat (``rival``; inf for a row that has
+            none, as in step a). A trial whose cost is above its rival's loses whatever the
+            check says, so ``refine`` may skip it; every individual that enters the population
+            has been refined, so the rival's cost already holds its constraint.
 
     A KeyboardInterrupt inside the loop (evaluator or callback) stops it and returns the last
     complete population with ``interrupted=True``; raised before the initial population is
@@ -222,6 +238,9 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
     X0 = np.array(initial, dtype=float, copy=True)
     if X0.ndim != 2 or X0.shape[0] < (4 if distinct_from_target else 3):
         raise OptimizerSettingsError(f"initial: expected a population of shape (N >= 3, D), got {X0.shape}")
+    if screen is not None and refine is not None:
+        # a screened cost is not yet the cost a constraint check may raise; not combined
+        raise OptimizerSettingsError("screen and refine: use one or the other, not both")
     if transform is not None:
         X0 = transform(X0)
     n, d = X0.shape
@@ -264,6 +283,8 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
             need = (pop.jc <= beta) & ~pop.simulated
             if need.any():
                 c, a = _call_evaluate(evaluate, pop.X[need], n_aux)
+                if refine is not None:
+                    c = _refined(refine, pop.X[need], c, a, np.full(c.shape, np.inf))
                 n_eval += int(need.sum())
                 cost, aux, sim = pop.cost.copy(), pop.aux.copy(), pop.simulated.copy()
                 cost[need], aux[need], sim[need] = c, a, True
@@ -290,6 +311,8 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
             err_u = np.zeros(n)
             if feas_u.any():
                 c, a = _call_evaluate(evaluate, trial[feas_u], n_aux)
+                if refine is not None:
+                    c = _refined(refine, trial[feas_u], c, a, eff[feas_u])
                 n_eval += int(feas_u.sum())
                 cost_u[feas_u], aux_u[feas_u] = c, a
                 if screen is not None:

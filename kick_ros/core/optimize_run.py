@@ -93,9 +93,14 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
     params = params or RobotParams()
     ev = evaluator if evaluator is not None else KickEvaluator(
         h=settings.harmonics, params=params, horizon=settings.horizon_s, workers=workers,
-        stop_when_dphi1_positive=push_early_stop and case == "push")
+        stop_when_dphi1_positive=push_early_stop and case == "push",
+        last_contact=settings.last_contact)
+    from .kick_constraints import KickConstraints
+
+    constraints = KickConstraints(settings, params)
     t0 = time.perf_counter()
-    result = optimize(ev, settings, case=case, seed=seed, progress=progress, screen=screen)
+    result = optimize(ev, settings, case=case, seed=seed, progress=progress, screen=screen,
+                      refine=constraints if constraints.active else None)
     t_de = time.perf_counter() - t0
     try:
         report = recheck_result(result, k=recheck_top, params=params, workers=workers)
@@ -104,6 +109,10 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
                                skipped="interrupted")
     wall = time.perf_counter() - t0
     outcome = _outcome(result, report, ev, params, wall, t_de, command)
+    if constraints.active:  # the reported kick's bounds, at tight tolerance
+        x = report.chosen.x if report.chosen is not None else result.x
+        outcome.summary["constraints"] = constraints.recheck(
+            x, takeoff_time=outcome.motion.get("takeoff_time"))
     if out_dir is not None:
         write_run(outcome, out_dir)
     return outcome
@@ -119,7 +128,7 @@ def _outcome(result: OptimizeResult, report: RecheckReport, ev: Any, params: Rob
         x, v_de, vt, valid = result.x, result.velocity, math.nan, result.valid
     J = float(torque_consumption(x, h=s.harmonics)[0])
     bare = s.layout.to_plan(x)
-    motion = kick_motion(bare, params, horizon=s.horizon_s)
+    motion = kick_motion(bare, params, horizon=s.horizon_s, last_contact=s.last_contact)
     v = motion["takeoff_velocity"] if motion["takeoff"] else math.nan
     valid = valid and math.isfinite(v)
     if result.case == "push":  # the reported plan must keep (20) in kick simulate too
