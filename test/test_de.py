@@ -628,7 +628,7 @@ def test_screened_run_is_the_exact_run_bit_for_bit(seed):
 
     width = 1e-3
     runs = []
-    for screen in (None, Screen(refine=exact, uncertainty=lambda c, a: np.full(c.shape, 1.01 * width))):
+    for screen in (None, Screen(exact=exact, uncertainty=lambda c, a: np.full(c.shape, 1.01 * width))):
         rng = np.random.default_rng(seed)
         snaps = []
         r = de_minimize(exact if screen is None else _noisy(exact, width, seed),
@@ -656,5 +656,5 @@ def test_a_screen_whose_bound_is_broken_is_counted():
     rng = np.random.default_rng(0)
     r = de_minimize(_noisy(exact, 1e-2, 0), rng.uniform(-3, 3, (20, 4)), generations=60,
                     scale_factor=0.6, crossover_rate=0.9, rng=rng,
-                    screen=Screen(refine=exact, uncertainty=lambda c, a: np.full(c.shape, 1e-3)))
+                    screen=Screen(exact=exact, uncertainty=lambda c, a: np.full(c.shape, 1e-3)))
     assert r.n_screen_misses > 0

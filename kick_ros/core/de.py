@@ -151,7 +151,7 @@ def optimize(evaluate: Evaluator, settings: OptimizerSettings | None = None, *, 
     screening = None
     if screen is not None:
         screen_ev, bounds = screen
-        screening = Screen(refine=cost_fn, uncertainty=lambda c, a: screen_uncertainty(
+        screening = Screen(exact=cost_fn, uncertainty=lambda c, a: screen_uncertainty(
             c, a, case=case, horizon=s.horizon_s, bounds=bounds))
         cost_fn = kick_batch_cost(screen_ev, case, s.horizon_s)
     core = de_minimize(

@@ -152,22 +152,22 @@ class DECoreResult:
 @dataclass(frozen=True)
 class Screen:
     """A screening evaluation for :func:`de_minimize`: ``evaluate`` (its cost function) is a
-    cheap approximation, and every decision it could get wrong is re-decided on ``refine``.
+    cheap approximation, and every decision it could get wrong is re-decided on ``exact``.
 
     Attributes:
-        refine: X (m, D) -> (cost, aux) of the exact cost function (the run's decisions are
+        exact: X (m, D) -> (cost, aux) of the exact cost function (the run's decisions are
             those it would make alone).
         uncertainty: (cost, aux) of ``evaluate`` -> half-width (m,) >= 0 (inf allowed) of an
             interval around each screened cost that holds the exact one.
 
-    Where a trial's and its target's intervals overlap, both are refined before (17) decides;
-    the best of a population is refined together with every individual whose interval
-    reaches below the best's upper end; the final population is refined. So as long as the
+    Where a trial's and its target's intervals overlap, both are re-evaluated exactly before (17) decides;
+    the best of a population is re-evaluated together with every individual whose interval
+    reaches below the best's upper end; the final population is re-evaluated. So as long as the
     intervals hold, every selection, every best and every reported cost are the exact cost
-    function's, and the run is the same as with ``refine`` alone, bit for bit.
+    function's, and the run is the same as with ``exact`` alone, bit for bit.
     """
 
-    refine: Callable[[np.ndarray], Any]
+    exact: Callable[[np.ndarray], Any]
     uncertainty: Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
@@ -222,7 +222,7 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
         distinct_from_target: also require r1, r2 != k.
         n_aux: number of aux columns ``evaluate`` returns.
         on_generation: called after each generation's selection.
-        screen: ``evaluate`` is a screening evaluation re-decided on ``screen.refine``
+        screen: ``evaluate`` is a screening evaluation re-decided on ``screen.exact``
             (:class:`Screen`); None: ``evaluate`` decides alone.
         refine: ``(X, cost, aux, rival) -> cost``, an extra constraint that may only raise a
             cost (a dearer check, e.g. one more simulation): called on evaluated rows with the
@@ -252,18 +252,19 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
     err = np.zeros(n)
     refined = [0, 0]  # rows refined, of them outside their interval (the screen's bound broken)
 
-    def refine_rows(X: np.ndarray, rows: np.ndarray, cost: np.ndarray, aux: np.ndarray,
+    def exact_rows(X: np.ndarray, rows: np.ndarray, cost: np.ndarray, aux: np.ndarray,
                     e: np.ndarray) -> None:
         """The exact cost of X[rows] into cost, aux (in place), e[rows] = 0."""
         rows = rows[e[rows] > 0.0]
         if rows.size:
-            c, a = _call_evaluate(screen.refine, X[rows], n_aux)  # type: ignore[union-attr]
+            c, a = _call_evaluate(screen.exact, X[rows], n_aux)  # type: ignore[union-attr]
             refined[1] += int(np.sum(np.abs(c - cost[rows]) > e[rows]))
             cost[rows], aux[rows], e[rows] = c, a, 0.0
             refined[0] += int(rows.size)
 
     def certain_best(p: DEPopulation, b: float) -> tuple[DEPopulation, int]:
-        """best_index on exact costs: refine the best and every rival whose interval reaches it."""
+        """best_index on exact costs (the best and every rival whose interval reaches it
+        re-evaluated exactly)."""
         eff = p.effective_cost(b)
         if screen is None or not np.isfinite(eff).any():
             return p, best_index(eff, p.jc)
@@ -271,7 +272,7 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
         top = float(np.min(eff + e))
         rows = np.flatnonzero(np.isfinite(eff) & (eff - e <= top))
         cost, aux = p.cost.copy(), p.aux.copy()
-        refine_rows(p.X, rows, cost, aux, err)
+        exact_rows(p.X, rows, cost, aux, err)
         p = DEPopulation(X=p.X, jc=p.jc, simulated=p.simulated, cost=cost, aux=aux)
         return p, best_index(p.effective_cost(b), p.jc)
 
@@ -324,9 +325,9 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
                 gap = np.abs(np.where(both, eff_u, 0.0) - np.where(both, eff, 0.0))
                 close = np.flatnonzero(both & (gap <= err_u + np.where(both, err, 0.0)))
                 if close.size:
-                    refine_rows(trial, close, cost_u, aux_u, err_u)
+                    exact_rows(trial, close, cost_u, aux_u, err_u)
                     cost_x, aux_x = pop.cost.copy(), pop.aux.copy()
-                    refine_rows(pop.X, close, cost_x, aux_x, err)
+                    exact_rows(pop.X, close, cost_x, aux_x, err)
                     pop = DEPopulation(X=pop.X, jc=pop.jc, simulated=pop.simulated, cost=cost_x,
                                        aux=aux_x)
                     eff = pop.effective_cost(beta)
@@ -340,7 +341,7 @@ def de_minimize(evaluate: Callable[[np.ndarray], Any], initial: np.ndarray, *, g
             if screen is not None and gen == generations:
                 # the final population with exact costs (the re-check ranks it)
                 cost, aux = pop.cost.copy(), pop.aux.copy()
-                refine_rows(pop.X, np.flatnonzero(pop.simulated), cost, aux, err)
+                exact_rows(pop.X, np.flatnonzero(pop.simulated), cost, aux, err)
                 pop = DEPopulation(X=pop.X, jc=pop.jc, simulated=pop.simulated, cost=cost, aux=aux)
             pop, m = certain_best(pop, beta)
             snapshot = (pop, beta, m, gen)
