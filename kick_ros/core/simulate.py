@@ -425,12 +425,10 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
     if workers is not None:
         numba.set_num_threads(max(1, min(int(workers), numba.config.NUMBA_NUM_THREADS)))
     try:
-        if last_contact:
-            _batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS,
-                   bool(stop_when_dphi1_positive), out, True)
-        else:
-            batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS,
-                  bool(stop_when_dphi1_positive), out)
+        # last_contact only reaches _batch (the 8(5,3) kernel refuses it above); without it
+        # the call keeps the compiled signature it always had
+        batch(X, h, pre, float(horizon), rtol, atol, hmax, _MAX_STEPS,
+              bool(stop_when_dphi1_positive), out, *((True,) if last_contact else ()))
     finally:
         numba.set_num_threads(prev)
     ok = out[:, STAT["status"]] == 0

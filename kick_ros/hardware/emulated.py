@@ -18,7 +18,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -30,8 +29,8 @@ from typing import Any, Mapping, Sequence
 from ..core.errors import HardwareError
 from .canbus import LOOPBACK_INTERFACE as EMULATED_INTERFACE
 
-__all__ = ["EMULATED_INTERFACE", "EmulatedHardware", "free_udp_port", "new_bus_channel",
-           "remove_bus_channel", "start_emulated_hardware"]
+__all__ = ["EMULATED_INTERFACE", "EmulatedHardware", "new_bus_channel", "remove_bus_channel",
+           "start_emulated_hardware"]
 
 
 def new_bus_channel() -> Path:
@@ -42,13 +41,6 @@ def new_bus_channel() -> Path:
 def remove_bus_channel(channel: str | Path) -> None:
     """Remove a bus directory made by :func:`new_bus_channel` (its buses shut or gone)."""
     shutil.rmtree(channel, ignore_errors=True)
-
-
-def free_udp_port() -> int:
-    """A UDP port nobody on this machine has bound just now (a private multicast bus)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("", 0))
-        return int(s.getsockname()[1])
 
 
 def _ros_args(params: Mapping[str, Any]) -> list[str]:
