@@ -189,7 +189,9 @@ def test_monitor_refusal_is_a_one_line_error(tmp_path, monkeypatch):
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     over = save_plan(PLAN.scaled_to_budget(0.2), tmp_path / "over.yaml")
     with pytest.raises(RunError, match="did not arm .* plan over budget: J = 0.2") as info:
-        run_kick(tmp_path / "run", plan_file=over, arm_timeout_s=1.0, log=lambda line: None)
+        # 3 s: the optimiser asks again until then, and the first reply of a monitor just
+        # started in this process took more than 1 s in a fresh clone's full suite
+        run_kick(tmp_path / "run", plan_file=over, arm_timeout_s=3.0, log=lambda line: None)
     assert "\n" not in str(info.value)
 
 
