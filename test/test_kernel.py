@@ -288,3 +288,62 @@ def test_dop853_refuses_the_options_only_the_5_4_kernel_has():
         evaluate_batch(X, h=5, method="dop853", last_contact=True)
     # both options stay open to the 5(4) kernel
     assert simulate(plan, damped).takeoff
+
+
+def test_dop853_quiet_contact_steps_hide_no_event():
+    """A contact step the DOP853 kernel takes without its dense output and scan (its 13
+    stage samples show f_N clear of 0 and following dg_N/dt, the slip speed or the stick
+    margin clear of 0) has no event and no deeper penetration on its dense output either:
+    at 401 points of the step, g_N < 0 and monotonic, the slip speed or the stick margin of
+    one sign. Steps of 20 us to 0.5 ms from the contacts of pushes and random kicks, each
+    accepted at rtol 1e-8 as the kernel would; the quiet ones must be most of them (else
+    the test would check little)."""
+    from kick_ros.core.integrator import _BUF, _F_LAST, _WS, TORQUE_FOURIER
+    from kick_ros.core.model import SLIDE_POS, STICK, toe
+    from kick_ros.core.simulate import plan_from_design
+    pushes = np.load(BENCH / "data" / "push_trials.npz")["X"][:6]
+    rows = list(pushes) + list(_random_kicks(12, 3))
+    K = np.empty((dop853._NK, N_STATE))
+    F = np.empty((dop853._N_F, N_STATE))
+    xs, xnew, buf = np.empty(N_STATE), np.empty(N_STATE), np.empty(_BUF)
+    ws = buf[_WS:_WS + N_WORK]
+    fs, q, sc0 = np.zeros((2, dop853._NS + 1)), np.empty(dop853._NS + 1), np.empty(6)
+    probe = np.empty(_BUF)
+    quiet = checked = 0
+    thetas = np.linspace(0.0, 1.0, 401)
+    for row in rows:
+        plan = plan_from_design(row, H)
+        A = np.ascontiguousarray(plan.a, dtype=float)
+        tr = simulate(plan, horizon=0.1, sample_rate_hz=5000, method="dop853").trajectory
+        for k in np.flatnonzero(tr.mode != 0)[::3]:
+            x = np.zeros(N_STATE)
+            x[0], x[1:4], x[4], x[5:8] = tr.y4[k], tr.phi[k], tr.dy4[k], tr.dphi[k]
+            mode, t = int(tr.mode[k]), float(tr.t[k])
+            for h in (2e-5, 1e-4, 5e-4):
+                fs[0, 0], fs[1, 0] = dop853.rhs(t, x, mode, PRE, TORQUE_FOURIER, plan.t_f, A,
+                                                 np.zeros(3), K[0], ws)
+                err = dop853._rk_step(t, x, h, mode, PRE, TORQUE_FOURIER, plan.t_f, A,
+                                      np.zeros(3), K, xs, xnew, 1e-8, 1e-10, ws, fs, sc0)
+                if err > 1.0:
+                    continue
+                checked += 1
+                dg0, dg1 = toe(x, PRE)[3], toe(xnew, PRE)[3]
+                if not dop853._quiet_contact(mode, fs, K, PRE, dg0, dg1, False, q):
+                    continue
+                quiet += 1
+                dop853._dense(t, x, xnew, h, mode, PRE, TORQUE_FOURIER, plan.t_f, A,
+                              np.zeros(3), K, F, xs, ws, sc0)
+                g, slip = np.empty(thetas.size), np.empty(thetas.size)
+                for i, th in enumerate(thetas):
+                    dop853._interp(x, h, F, th, probe, N_STATE)
+                    _, g[i], dgT, _ = toe(probe, PRE)
+                    slip[i] = (dop853._event_value(3, th, x, h, F, t, mode, PRE, TORQUE_FOURIER,
+                                                   plan.t_f, A, np.zeros(3), probe)
+                               if mode == STICK else dgT if mode == SLIDE_POS else -dgT)
+                assert np.all(g < 0.0)
+                steps = np.diff(g) * np.sign(dg0)
+                assert np.all(steps >= -1e-15), "g_N turns inside a quiet step"
+                assert np.all(slip > 0.0)
+                assert ws[_F_LAST] > 0.0
+    assert checked > 300
+    assert quiet > 0.5 * checked

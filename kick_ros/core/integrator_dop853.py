@@ -76,8 +76,32 @@ def _dynamics(x, tau0, tau1, tau2, mode, pre, acc, ws):
     right-hand side this kernel evaluates 15 times a step. Returns (f_N, f_T, f_stick) in N,
     accelerations into ``acc`` (4,); leaves sin phi_1..3, cos phi_1..3 in ws[SINCOS:SINCOS+6]
     as the model's does (for :func:`kick_ros.core.model.toe_ws`)."""
-    s1 = math.sin(x[1]); s2 = math.sin(x[2]); s3 = math.sin(x[3])
-    c1 = math.cos(x[1]); c2 = math.cos(x[2]); c3 = math.cos(x[3])
+    return _dynamics_sc(x, math.sin(x[1]), math.sin(x[2]), math.sin(x[3]), math.cos(x[1]),
+                        math.cos(x[2]), math.cos(x[3]), tau0, tau1, tau2, mode, pre, acc, ws)
+
+
+# |d| in rad up to which sin and cos of phi_0 + d come from those of phi_0 and the Taylor
+# series of d (the terms left out are below 1e-17 there)
+_NEAR = 0.125
+
+
+@njit(inline="always")
+def _sincos_near(phi, phi0, s0, c0):
+    """(sin phi, cos phi) from s0, c0 = sin phi0, cos phi0 when phi is near phi0 (the
+    angle-sum formulas on the Taylor series of d = phi - phi0; a few ulp from libm's),
+    else from libm: a stage's angles are within h |dphi/dt| of the step's start."""
+    d = phi - phi0
+    if abs(d) > _NEAR:
+        return math.sin(phi), math.cos(phi)
+    d2 = d * d
+    sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))))
+    cm1 = -0.5 * d2 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))))
+    return s0 + (s0 * cm1 + c0 * sd), c0 + (c0 * cm1 - s0 * sd)
+
+
+@njit(inline="always")
+def _dynamics_sc(x, s1, s2, s3, c1, c2, c3, tau0, tau1, tau2, mode, pre, acc, ws):
+    """:func:`_dynamics` with the sines and cosines of phi_1..3 given."""
     ws[SINCOS] = s1; ws[SINCOS + 1] = s2; ws[SINCOS + 2] = s3
     ws[SINCOS + 3] = c1; ws[SINCOS + 4] = c2; ws[SINCOS + 5] = c3
     w1 = x[5]; w2 = x[6]; w3 = x[7]
@@ -152,8 +176,26 @@ def _dynamics(x, tau0, tau1, tau2, mode, pre, acc, ws):
 def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
     """Time derivative of the 12-entry state (as :func:`kick_ros.core.integrator.rhs`, on
     :func:`_dynamics`); returns (f_N, f_T) in N."""
+    return _rhs_sc(t, x, math.sin(x[1]), math.sin(x[2]), math.sin(x[3]), math.cos(x[1]),
+                   math.cos(x[2]), math.cos(x[3]), mode, pre, tk, tf, A, tconst, dx, ws)
+
+
+@njit(cache=True)
+def _rhs_stage(t, x, x0, sc0, mode, pre, tk, tf, A, tconst, dx, ws):
+    """:func:`rhs` at a stage state x of the step from x0, whose sines and cosines of
+    phi_1..3 are sc0 (6,): the stage's from them (:func:`_sincos_near`)."""
+    s1, c1 = _sincos_near(x[1], x0[1], sc0[0], sc0[3])
+    s2, c2 = _sincos_near(x[2], x0[2], sc0[1], sc0[4])
+    s3, c3 = _sincos_near(x[3], x0[3], sc0[2], sc0[5])
+    return _rhs_sc(t, x, s1, s2, s3, c1, c2, c3, mode, pre, tk, tf, A, tconst, dx, ws)
+
+
+@njit(inline="always")
+def _rhs_sc(t, x, s1, s2, s3, c1, c2, c3, mode, pre, tk, tf, A, tconst, dx, ws):
+    """:func:`rhs` with the sines and cosines of phi_1..3 given."""
     tau0, tau1, tau2 = torque3(t, tk, tf, A, tconst)
-    fN, fT, _ = _dynamics(x, tau0, tau1, tau2, mode, pre, dx[4:8], ws)
+    fN, fT, _ = _dynamics_sc(x, s1, s2, s3, c1, c2, c3, tau0, tau1, tau2, mode, pre, dx[4:8],
+                             ws)
     for i in range(4):
         dx[i] = x[4 + i]
     dx[8] = tau0 * (x[5] - x[6]) + tau1 * (x[6] - x[7]) + tau2 * x[7]
@@ -169,31 +211,39 @@ def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
 
 
 @njit(cache=True)
-def _stage_state(x, h, K, a, s, xs):
-    """xs = x + h sum_{j < s} a_j K_j (the zero coefficients skipped; rows of K are
-    contiguous, so the inner loop vectorises)."""
-    for i in range(N_STATE):
+def _stage_state(x, h, K, a, s, xs, n):
+    """xs[:n] = x[:n] + h sum_{j < s} a_j K_j[:n] (the zero coefficients skipped; rows of K
+    are contiguous, so the inner loop vectorises). A stage's state needs only the N_MECH
+    mechanical entries: the right-hand side never reads the quadratures."""
+    for i in range(n):
         xs[i] = 0.0
     for j in range(s):
         c = a[j]
         if c != 0.0:
-            for i in range(N_STATE):
+            for i in range(n):
                 xs[i] += c * K[j, i]
-    for i in range(N_STATE):
+    for i in range(n):
         xs[i] = x[i] + h * xs[i]
 
 
 @njit(cache=True)
-def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws):
-    """One DOP853 step from (t, x) with K[0] = f(t, x) given; K[12] = f(t + h, xnew) after.
+def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws, fs, sc0):
+    """One DOP853 step from (t, x) with K[0] = f(t, x) given; K[12] = f(t + h, xnew) after,
+    each stage's (f_N, f_T) in N into fs[:, 1..12], sin and cos of x's phi_1..3 into sc0 (6,).
 
     Returns the error norm (the 5th- and 3rd-order estimates combined as in Hairer's code).
     """
+    for i in range(3):
+        sc0[i] = math.sin(x[1 + i])
+        sc0[3 + i] = math.cos(x[1 + i])
     for s in range(1, _NS):
-        _stage_state(x, h, K, _A[s], s, xs)
-        rhs(t + _C[s] * h, xs, mode, pre, tk, tf, A, tconst, K[s], ws)
-    _stage_state(x, h, K, _B, _NS, xnew)
-    fN, fT = rhs(t + h, xnew, mode, pre, tk, tf, A, tconst, K[_NS], ws)
+        _stage_state(x, h, K, _A[s], s, xs, N_MECH)
+        fs[0, s], fs[1, s] = _rhs_stage(t + _C[s] * h, xs, x, sc0, mode, pre, tk, tf, A,
+                                        tconst, K[s], ws)
+    _stage_state(x, h, K, _B, _NS, xnew, N_STATE)
+    fN, fT = _rhs_stage(t + h, xnew, x, sc0, mode, pre, tk, tf, A, tconst, K[_NS], ws)
+    fs[0, _NS] = fN
+    fs[1, _NS] = fT
     ws[_F_LAST] = fN
     ws[_F_LAST + 1] = fT
     e5 = 0.0
@@ -215,12 +265,13 @@ def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws)
 
 
 @njit(cache=True)
-def _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs, ws):
-    """The 7th-order dense output of an accepted step into F (7, N_STATE): 3 more stages."""
+def _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs, ws, sc0):
+    """The 7th-order dense output of an accepted step into F (7, N_STATE): 3 more stages
+    (sc0: sin and cos of x's phi_1..3, as :func:`_rk_step` left them)."""
     for e in range(_NK - _NS - 1):
         s = _NS + 1 + e
-        _stage_state(x, h, K, _A_EXTRA[e], s, xs)
-        rhs(t + _C_EXTRA[e] * h, xs, mode, pre, tk, tf, A, tconst, K[s], ws)
+        _stage_state(x, h, K, _A_EXTRA[e], s, xs, N_MECH)
+        _rhs_stage(t + _C_EXTRA[e] * h, xs, x, sc0, mode, pre, tk, tf, A, tconst, K[s], ws)
     for i in range(N_STATE):
         dy = xnew[i] - x[i]
         F[0, i] = dy
@@ -274,6 +325,81 @@ def _gap_change_bound(h, F, pre):
         d0 += b * abs(F[k, 0]); d1 += b * abs(F[k, 1])
         d2 += b * abs(F[k, 2]); d3 += b * abs(F[k, 3])
     return d0 + pre[PRE_L] * d1 + pre[PRE_L + 1] * d2 + pre[PRE_L + 2] * d3
+
+
+@njit(cache=True)
+def _hermite_one(x, xnew, h, K, theta, i):
+    """Entry i at fraction theta of an accepted step on the cubic Hermite interpolant (the
+    dense output's first three rows: the step's ends and slopes)."""
+    dy = xnew[i] - x[i]
+    f1 = h * K[0, i] - dy
+    f2 = 2.0 * dy - h * (K[_NS, i] + K[0, i])
+    return x[i] + ((f2 * theta + f1) * (1.0 - theta) + dy) * theta
+
+
+# the stages in the order of their abscissae c (the 13th at c = 1 is the step's end)
+_ORDER = np.argsort(np.append(_C, 1.0), kind="stable")
+# a sampled quantity must stay this share of its variation over the step away from 0
+_QUIET_MARGIN = 0.1
+
+
+@njit(cache=True)
+def _clear_of_zero(vals, n):
+    """All n samples positive by at least _QUIET_MARGIN of their spread."""
+    lo = vals[0]
+    hi = vals[0]
+    for i in range(1, n):
+        lo = min(lo, vals[i])
+        hi = max(hi, vals[i])
+    return lo > _QUIET_MARGIN * (hi - lo)
+
+
+@njit(cache=True)
+def _quiet_contact(mode, fs, K, pre, dg0, dg1, watch_dphi1, q):
+    """True when a contact step's 13 stage samples show that nothing can happen in it, so
+    that it needs neither its dense output nor the scan: f_N clear of 0 and monotonic in
+    time (no take-off, no lift, no deeper penetration inside the step than at its ends),
+    the stick margin mu f_N - |f_T| or the slip speed clear of 0, and with
+    ``watch_dphi1`` dphi_1/dt < 0 at every stage. Clear of 0 means by _QUIET_MARGIN of the
+    quantity's spread over the step, far above the stage states' own error; a step that
+    fails any of these goes through the dense output and the scan as before. fs[:, 0]
+    holds the start's (f_N, f_T); q (13,) is scratch."""
+    for j in range(_NS + 1):
+        q[j] = fs[0, j]
+    if not _clear_of_zero(q, _NS + 1):
+        return False
+    # no extremum of g_N inside: dg_N/dt has one sign at both ends, and the samples follow
+    # it up to _QUIET_MARGIN of their spread (two extrema in one step would turn them back
+    # by about their whole spread)
+    if not (dg0 * dg1 > 0.0):
+        return False
+    tol = _QUIET_MARGIN * (fs[0, _ORDER[_NS]] - fs[0, _ORDER[0]])
+    if dg0 > 0.0:  # g_N rising: f_N falling
+        tol = -tol
+        for j in range(1, _NS + 1):
+            if fs[0, _ORDER[j]] - fs[0, _ORDER[j - 1]] > tol:
+                return False
+    else:
+        for j in range(1, _NS + 1):
+            if fs[0, _ORDER[j]] - fs[0, _ORDER[j - 1]] < -tol:
+                return False
+    mu = pre[PRE_MU]
+    if mode == STICK:
+        for j in range(_NS + 1):
+            q[j] = mu * fs[0, j] - abs(fs[1, j])
+    else:
+        if mu <= 0.0:
+            return False
+        for j in range(_NS + 1):
+            # the friction power f_T dg_T/dt = -mu f_N v (K[:, 9]) gives the slip speed v
+            q[j] = -K[j, 9] / (mu * fs[0, j])
+    if not _clear_of_zero(q, _NS + 1):
+        return False
+    if watch_dphi1:
+        for j in range(_NS + 1):
+            if K[j, 1] >= 0.0:
+                return False
+    return True
 
 
 # Event functions, all evaluated on the dense output. kind:
@@ -425,6 +551,9 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     dgv = np.empty(4)
     ev = np.empty(4)
     dp = np.empty(4)  # dphi_1/dt at the scan points
+    fs = np.zeros((2, _NS + 1))  # (f_N, f_T) at the stages of the last step
+    qbuf = np.empty(_NS + 1)
+    sc0 = np.empty(6)  # sin, cos of phi_1..3 at the last step's start
     t = t0
     if mode == UNDECIDED:
         mode = _initial_mode(x, t, pre, tk, tf, A, tconst)
@@ -466,7 +595,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         if t + h >= stop:
             h = stop - t
             at_stop = True
-        err = _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws)
+        err = _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws,
+                       fs, sc0)
         n_steps += 1
         # K[12] is f(t + h, xnew): keep its toe kinematics and forces for the next step
         _, g1, dgT1, dg1 = toe_ws(xnew, pre, ws)
@@ -483,21 +613,37 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 break
             continue
         stats[ST_N_ACCEPTED] += 1.0
-        _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs_buf, ws)
         # ---- the accepted step's first event (theta th_ev of kind kind_ev), if any ----
         th_ev = 2.0
         kind_ev = -1
-        bound = _gap_change_bound(h, F, pre) if mode == FREE else 0.0
-        far = mode == FREE and g0 > bound + _GAP_MARGIN
-        if h > hmax and not far:
-            # a step longer than hmax is kept only where the toe provably stays off the
-            # wall: redo it at hmax, where the scan resolves a dip inside one step
-            stats[ST_N_REJECTED] += 1.0
-            h = hmax
-            free_rate = 0.0
-            continue
-        free_rate = bound / h if far else 0.0
-        if far:
+        # a contact step in which nothing can happen by its stage samples needs neither
+        # its dense output nor the scan (unless a sample time falls in the step)
+        quiet = False
+        if mode != FREE and not (ip < ts.shape[0] and ts[ip] <= t + h):
+            fs[0, 0] = fN0
+            fs[1, 0] = fT0
+            quiet = _quiet_contact(mode, fs, K, pre, dg0, dg1,
+                                   stop_dphi1_positive and not takeoff_seen, qbuf)
+        if quiet:
+            far = False
+        else:
+            _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs_buf, ws, sc0)
+            bound = _gap_change_bound(h, F, pre) if mode == FREE else 0.0
+            far = mode == FREE and g0 > bound + _GAP_MARGIN
+            if h > hmax and not far:
+                # a step longer than hmax is kept only where the toe provably stays off the
+                # wall: redo it at hmax, where the scan resolves a dip inside one step
+                stats[ST_N_REJECTED] += 1.0
+                h = hmax
+                free_rate = 0.0
+                continue
+            free_rate = bound / h if far else 0.0
+        if quiet:
+            # nothing happens in this contact step: the deepest penetration is at an end
+            stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN], fN1)
+            for s in range(4):
+                dp[s] = _hermite_one(x, xnew, h, K, _THETAS[s], 5)
+        elif far:
             # the toe cannot reach the wall on this step's dense output: no event, and
             # only dphi_1/dt is needed at the scan points
             for s in range(4):
@@ -534,7 +680,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             if th <= 1.0:
                 th_ev = th
                 kind_ev = 0
-        if not far and mode != FREE:
+        if not far and not quiet and mode != FREE:
             # the friction event: the stick margin or the slip speed reaching 0
             if mode == STICK:
                 if t_k0 == t:
@@ -618,7 +764,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         # ---- an event at theta = th_ev: recompute the state there by a shorter step ----
         he = th_ev * h
         if he > 0.0:
-            _rk_step(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws)
+            _rk_step(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws, fs,
+                     sc0)
             for i in range(N_STATE):
                 x[i] = xnew[i]
         te = t + he
