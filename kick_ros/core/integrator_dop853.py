@@ -580,6 +580,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     # last far step's g_N change per second of step; 0 when there is none to go by
     free_rate = 0.0
     long_ok = not stop_dphi1_positive
+    err_prev = 0.0  # the error norm of the last accepted step
     while t < t_end:
         if n_steps >= max_steps:
             status = 1
@@ -756,7 +757,12 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             if not takeoff_seen:
                 stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], x[5])
                 stats[ST_MIN_DPHI1] = min(stats[ST_MIN_DPHI1], x[5])
-            fac = 0.9 * err ** -0.125 if err > 0.0 else 5.0
+            # grow by the larger of this step's error and the last one's: the estimate of
+            # one step can be small by chance (the wall spring's ring passing a node),
+            # and a step grown on it alone is rejected (4 in 10 of a push's steps were)
+            e = max(err, err_prev)
+            err_prev = err
+            fac = 0.9 * e ** -0.125 if e > 0.0 else 5.0
             h_next = h * max(0.2, min(5.0, fac))
             if not at_stop or h_next > h:
                 h = h_next
