@@ -292,14 +292,15 @@ def test_dop853_refuses_the_options_only_the_5_4_kernel_has():
 
 def test_dop853_quiet_contact_steps_hide_no_event():
     """A contact step the DOP853 kernel takes without its dense output and scan (its 13
-    stage samples show f_N clear of 0 and following dg_N/dt, the slip speed or the stick
-    margin clear of 0) has no event and no deeper penetration on its dense output either:
-    at 401 points of the step, g_N < 0 and monotonic, the slip speed or the stick margin of
-    one sign. Steps of 20 us to 0.5 ms from the contacts of pushes and random kicks, each
+    stage samples show f_N clear of 0 and either following dg_N/dt or below the running
+    peak, the slip speed or the stick margin clear of 0) has no event on its dense output
+    either and no penetration the peak misses: at 401 points of the step, g_N < 0, the slip
+    speed or the stick margin of one sign, and g_N monotonic or f_N below the running peak
+    (the trajectory's largest f_N so far). Steps of 20 us to 0.5 ms from the contacts of pushes and random kicks, each
     accepted at rtol 1e-8 as the kernel would; the quiet ones must be most of them (else
     the test would check little)."""
     from kick_ros.core.integrator import _BUF, _F_LAST, _WS, TORQUE_FOURIER
-    from kick_ros.core.model import SLIDE_POS, STICK, toe
+    from kick_ros.core.model import PRE_K, SLIDE_POS, STICK, toe
     from kick_ros.core.simulate import plan_from_design
     pushes = np.load(BENCH / "data" / "push_trials.npz")["X"][:6]
     rows = list(pushes) + list(_random_kicks(12, 3))
@@ -309,7 +310,7 @@ def test_dop853_quiet_contact_steps_hide_no_event():
     ws = buf[_WS:_WS + N_WORK]
     fs, q, sc0 = np.zeros((2, dop853._NS + 1)), np.empty(dop853._NS + 1), np.empty(6)
     probe = np.empty(_BUF)
-    quiet = checked = 0
+    quiet = checked = turns = 0
     thetas = np.linspace(0.0, 1.0, 401)
     for row in rows:
         plan = plan_from_design(row, H)
@@ -328,7 +329,8 @@ def test_dop853_quiet_contact_steps_hide_no_event():
                     continue
                 checked += 1
                 dg0, dg1 = toe(x, PRE)[3], toe(xnew, PRE)[3]
-                if not dop853._quiet_contact(mode, fs, K, PRE, dg0, dg1, False, q):
+                peak = float(np.max(tr.f_N[:k + 1]))
+                if not dop853._quiet_contact(mode, fs, K, PRE, dg0, dg1, False, q, peak):
                     continue
                 quiet += 1
                 dop853._dense(t, x, xnew, h, mode, PRE, TORQUE_FOURIER, plan.t_f, A,
@@ -342,8 +344,11 @@ def test_dop853_quiet_contact_steps_hide_no_event():
                                if mode == STICK else dgT if mode == SLIDE_POS else -dgT)
                 assert np.all(g < 0.0)
                 steps = np.diff(g) * np.sign(dg0)
-                assert np.all(steps >= -1e-15), "g_N turns inside a quiet step"
+                monotonic = dg0 * dg1 > 0.0 and np.all(steps >= -1e-15)
+                turns += not monotonic
+                assert monotonic or np.max(-PRE[PRE_K] * g) < peak, "a peak missed"
                 assert np.all(slip > 0.0)
                 assert ws[_F_LAST] > 0.0
     assert checked > 300
     assert quiet > 0.5 * checked
+    assert turns > 0  # steps with a turn below the peak were among them

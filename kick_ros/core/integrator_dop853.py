@@ -355,22 +355,10 @@ def _clear_of_zero(vals, n):
 
 
 @njit(cache=True)
-def _quiet_contact(mode, fs, K, pre, dg0, dg1, watch_dphi1, q):
-    """True when a contact step's 13 stage samples show that nothing can happen in it, so
-    that it needs neither its dense output nor the scan: f_N clear of 0 and monotonic in
-    time (no take-off, no lift, no deeper penetration inside the step than at its ends),
-    the stick margin mu f_N - |f_T| or the slip speed clear of 0, and with
-    ``watch_dphi1`` dphi_1/dt < 0 at every stage. Clear of 0 means by _QUIET_MARGIN of the
-    quantity's spread over the step, far above the stage states' own error; a step that
-    fails any of these goes through the dense output and the scan as before. fs[:, 0]
-    holds the start's (f_N, f_T); q (13,) is scratch."""
-    for j in range(_NS + 1):
-        q[j] = fs[0, j]
-    if not _clear_of_zero(q, _NS + 1):
-        return False
-    # no extremum of g_N inside: dg_N/dt has one sign at both ends, and the samples follow
-    # it up to _QUIET_MARGIN of their spread (two extrema in one step would turn them back
-    # by about their whole spread)
+def _monotonic(fs, dg0, dg1):
+    """No extremum of g_N inside the step by its samples: dg_N/dt has one sign at both ends,
+    and the stage samples of f_N follow it up to _QUIET_MARGIN of their spread (two extrema
+    in one step would turn them back by about their whole spread)."""
     if not (dg0 * dg1 > 0.0):
         return False
     tol = _QUIET_MARGIN * (fs[0, _ORDER[_NS]] - fs[0, _ORDER[0]])
@@ -383,6 +371,33 @@ def _quiet_contact(mode, fs, K, pre, dg0, dg1, watch_dphi1, q):
         for j in range(1, _NS + 1):
             if fs[0, _ORDER[j]] - fs[0, _ORDER[j - 1]] < -tol:
                 return False
+    return True
+
+
+@njit(cache=True)
+def _quiet_contact(mode, fs, K, pre, dg0, dg1, watch_dphi1, q, peak):
+    """True when a contact step's 13 stage samples show that nothing can happen in it, so
+    that it needs neither its dense output nor the scan: f_N clear of 0 (no take-off, no
+    lift) and either monotonic in time (no deeper penetration inside the step than at its
+    ends) or, with its largest sample, clear below the running peak ``peak`` (N), the stick margin mu f_N - |f_T| or the slip speed clear of 0, and with
+    ``watch_dphi1`` dphi_1/dt < 0 at every stage. Clear of 0 means by _QUIET_MARGIN of the
+    quantity's spread over the step, far above the stage states' own error; a step that
+    fails any of these goes through the dense output and the scan as before. fs[:, 0]
+    holds the start's (f_N, f_T); q (13,) is scratch."""
+    for j in range(_NS + 1):
+        q[j] = fs[0, j]
+    if not _clear_of_zero(q, _NS + 1):
+        return False
+    if not _monotonic(fs, dg0, dg1):
+        # an extremum inside: a maximum of f_N needs no locating when even the largest
+        # sample plus the margin stays below the running peak
+        lo = fs[0, 0]
+        hi = fs[0, 0]
+        for j in range(1, _NS + 1):
+            lo = min(lo, fs[0, j])
+            hi = max(hi, fs[0, j])
+        if hi + _QUIET_MARGIN * (hi - lo) >= peak:
+            return False
     mu = pre[PRE_MU]
     if mode == STICK:
         for j in range(_NS + 1):
@@ -624,7 +639,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             fs[0, 0] = fN0
             fs[1, 0] = fT0
             quiet = _quiet_contact(mode, fs, K, pre, dg0, dg1,
-                                   stop_dphi1_positive and not takeoff_seen, qbuf)
+                                   stop_dphi1_positive and not takeoff_seen, qbuf,
+                                   stats[ST_PEAK_FN])
         if quiet:
             far = False
         else:
