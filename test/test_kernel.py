@@ -257,7 +257,7 @@ def test_dop853_gap_change_bound_holds_on_its_dense_output():
         x[0] = float(np.sum(PRE[13:16] * np.cos(x[1:4]))) + rng.uniform(0.0, 0.01)
         F = rng.normal(0.0, 1.0, (7, N_STATE)) * rng.choice([1e-5, 1e-3, 0.1])
         g0 = x[0] - float(np.sum(PRE[13:16] * np.cos(x[1:4])))
-        bound = dop853._gap_change_bound(1.0, F, PRE)
+        bound = dop853._gap_change_bound(1.0, F, PRE, np.sin(x[1:4]))
         worst = 0.0
         for th in thetas:
             dop853._interp(x, 1.0, F, th, buf, 4)

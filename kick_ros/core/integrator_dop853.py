@@ -312,19 +312,28 @@ def _interp(x, h, F, theta, out, n):
 
 
 @njit(cache=True)
-def _gap_change_bound(h, F, pre):
+def _gap_change_bound(h, F, pre, sc0):
     """Upper bound in m of |g_N(theta) - g_N(0)| on the dense output of a step, theta in [0, 1].
 
-    Position entry i moves by at most sum_k max|theta^a (1-theta)^b| |F_k,i| on the
-    interpolant, and g_N = y4 - sum l_k cos phi_k by at most |dy4| + sum l_k |dphi_k|
-    (cos is 1-Lipschitz). ``h`` unused (the rows of F carry it).
+    Entry i of the interpolant moves by at most d_i = sum_k max|theta^a (1-theta)^b| |F_k,i|.
+    With cos(phi + d) - cos phi = -sin(phi) d + r, |r| <= d^2 / 2, the change of
+    g_N = y4 - sum l_k cos phi_k is P(theta) + R, P = dy4 + sum l_k sin phi_k(0) dphi_k (the
+    toe's normal motion to first order, a combination of the interpolant's entries, so
+    bounded row by row after combining: the leg's and the foot's motions that cancel at the
+    toe cancel in the bound) and |R| <= sum l_k d_k^2 / 2; the cruder d_0 + sum l_k d_k
+    (cos is 1-Lipschitz) when that is smaller. ``h`` unused (the rows of F carry it);
+    sc0 holds sin phi_1..3 at the step's start.
     """
-    d0 = 0.0; d1 = 0.0; d2 = 0.0; d3 = 0.0
+    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
+    a1 = l1 * sc0[0]; a2 = l2 * sc0[1]; a3 = l3 * sc0[2]
+    lin = 0.0; d0 = 0.0; d1 = 0.0; d2 = 0.0; d3 = 0.0
     for k in range(_N_F):
         b = _F_MAX[k]
+        lin += b * abs(F[k, 0] + a1 * F[k, 1] + a2 * F[k, 2] + a3 * F[k, 3])
         d0 += b * abs(F[k, 0]); d1 += b * abs(F[k, 1])
         d2 += b * abs(F[k, 2]); d3 += b * abs(F[k, 3])
-    return d0 + pre[PRE_L] * d1 + pre[PRE_L + 1] * d2 + pre[PRE_L + 2] * d3
+    crude = d0 + l1 * d1 + l2 * d2 + l3 * d3
+    return min(crude, lin + 0.5 * (l1 * d1 * d1 + l2 * d2 * d2 + l3 * d3 * d3))
 
 
 @njit(cache=True)
@@ -645,7 +654,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             far = False
         else:
             _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs_buf, ws, sc0)
-            bound = _gap_change_bound(h, F, pre) if mode == FREE else 0.0
+            bound = _gap_change_bound(h, F, pre, sc0) if mode == FREE else 0.0
             far = mode == FREE and g0 > bound + _GAP_MARGIN
             if h > hmax and not far:
                 # a step longer than hmax is kept only where the toe provably stays off the
