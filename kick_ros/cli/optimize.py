@@ -208,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
             ev = DaskKickEvaluator(client, h=settings.harmonics, params=params,
                                    horizon=settings.horizon_s, chunk=args.chunk,
                                    stop_when_dphi1_positive=args.case == "push",
-                                   last_contact=settings.last_contact)
+                                   last_contact=settings.last_contact, method=settings.kernel)
             print(f"population on {'a LocalCluster' if local else args.scheduler}: "
                   f"{ev.threads} worker threads", flush=True)
             outcome = _optimize(args, settings, seed, params, command, evaluator=ev)

@@ -110,6 +110,9 @@ class DesignLayout:
 
 #: Settings that switch on an optional constraint of the kick (None = off).
 OPTIONAL_CONSTRAINTS = ("joint_force_limit_n", "knee_bend_min_rad")
+#: the DE's kick kernels (the setting ``kernel``): kick_ros.core.simulate.METHODS, named here
+#: without importing the compiled kernels
+KERNELS = ("dopri5", "dop853")
 
 
 @dataclass(frozen=True)
@@ -145,6 +148,11 @@ class OptimizerSettings:
         last_contact: judge each kick after its last contact within ``horizon_s`` instead
             of at its first take-off (repeated hits; a kick still on the wall at the horizon
             is a failure), in the DE, the re-check and the reported motion. Off by default.
+        kernel: the DE's kick kernel (:data:`kick_ros.core.simulate.METHODS`): "dopri5"
+            (the default, the Dormand-Prince 5(4) kernel every committed run used) or
+            "dop853" (the 8(5,3) kernel: about 1.8-2x faster per kick and more accurate at the
+            same rtol 1e-8, README "Speed"; its DE takes other decisions where two trials
+            are within the kernels' difference). The re-check is the same either way.
     """
 
     name: str = "paper"
@@ -167,6 +175,7 @@ class OptimizerSettings:
     joint_force_limit_n: float | None = None
     knee_bend_min_rad: float | None = None
     last_contact: bool = False
+    kernel: str = "dopri5"
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -216,6 +225,11 @@ class OptimizerSettings:
                     f"(bound (19)), got [{l_}, {h_}]")
         object.__setattr__(self, "phi0_low_rad", low)
         object.__setattr__(self, "phi0_high_rad", high)
+        if self.kernel not in KERNELS:
+            raise OptimizerSettingsError(f"kernel: must be one of {', '.join(KERNELS)}, got {self.kernel!r}")
+        if self.kernel == "dop853" and self.last_contact is True:
+            raise OptimizerSettingsError("kernel: dop853 does not judge kicks after their last contact "
+                                         "(last_contact: true needs kernel dopri5)")
         for key in ("exact_budget", "bound_coefficients", "distinct_from_target", "last_contact"):
             if not isinstance(getattr(self, key), bool):
                 raise OptimizerSettingsError(f"{key}: expected true or false, got {getattr(self, key)!r}")
@@ -263,7 +277,8 @@ class OptimizerSettings:
 
     def to_mapping(self) -> dict[str, Any]:
         """Plain mapping (YAML/JSON-ready) of every field; the optional constraints
-        (:data:`OPTIONAL_CONSTRAINTS`) only when set and ``last_contact`` only when true, so
+        (:data:`OPTIONAL_CONSTRAINTS`) only when set, ``last_contact`` only when true and
+        ``kernel`` only when not "dopri5", so
         a run without them maps (and caches) as before they existed."""
         out: dict[str, Any] = {}
         for f in fields(self):
@@ -271,6 +286,8 @@ class OptimizerSettings:
             if value is None and f.name in OPTIONAL_CONSTRAINTS:
                 continue
             if f.name == "last_contact" and value is False:  # the default: maps as before
+                continue
+            if f.name == "kernel" and value == "dopri5":  # the default: maps as before
                 continue
             out[f.name] = [float(v) for v in value] if isinstance(value, tuple) else value
         return out

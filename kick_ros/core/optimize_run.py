@@ -94,7 +94,7 @@ def run_optimize(case: str, settings: OptimizerSettings, *, seed: int | None,
     ev = evaluator if evaluator is not None else KickEvaluator(
         h=settings.harmonics, params=params, horizon=settings.horizon_s, workers=workers,
         stop_when_dphi1_positive=push_early_stop and case == "push",
-        last_contact=settings.last_contact)
+        last_contact=settings.last_contact, method=settings.kernel)
     from .kick_constraints import KickConstraints
 
     constraints = KickConstraints(settings, params)

@@ -73,7 +73,7 @@ class DaskKickEvaluator(KickEvaluator):
         kwargs = dict(h=self.h, horizon=self.horizon, workers=self.workers, rtol=self.rtol,
                       atol=self.atol, hmax=self.hmax,
                       stop_when_dphi1_positive=self.stop_when_dphi1_positive,
-                      last_contact=self.last_contact)
+                      last_contact=self.last_contact, method=self.method)
         futs = [self.client.submit(_evaluate_with, X[i:i + size], self._params, kwargs, pure=False)
                 for i in range(0, n, size)]
         self.n_tasks += len(futs)
