@@ -82,7 +82,8 @@ from plain_dopri import plain_batch  # noqa: E402
 from kick_ros.core.plan_budget import scale_to_budget  # noqa: E402
 from kick_ros.core.plan import PHI0_BOUNDS  # noqa: E402
 from reference import reference_simulate  # noqa: E402  (bench/)
-from kick_ros.core.simulate import evaluate_batch, plan_from_design, precompute  # noqa: E402
+from kick_ros.core.simulate import (evaluate_batch, plan_from_design, precompute,  # noqa: E402
+                                    simulate)
 from kick_ros.core.evaluator import KickEvaluator  # noqa: E402
 from kick_ros.core.params import RobotParams  # noqa: E402
 from kick_ros.core.kick_objective import ScreenBounds  # noqa: E402
@@ -401,6 +402,14 @@ def whole_runs(args) -> dict[str, Any]:
     return res
 
 
+def tight_velocity(x: np.ndarray, settings) -> float:
+    """Take-off velocity in m/s of design vector x by the 5(4) kernel at rtol 1e-11 (nan
+    without a take-off within the horizon)."""
+    r = simulate(plan_from_design(np.asarray(x, dtype=float), H), horizon=settings.horizon_s,
+                 rtol=1e-11, atol=1e-13)
+    return float(r.takeoff_velocity) if r.takeoff else math.nan
+
+
 def seeds(args) -> dict[str, Any]:
     """The DE (kick optimize's evaluator, no re-check) per seed with both kernels; compare."""
     from kick_ros.core.de import optimize
@@ -441,23 +450,38 @@ def seeds(args) -> dict[str, Any]:
                 x_before = (np.concatenate([np.ravel(doc["plan"]["a"]), [doc["t_f"]], doc["phi0"]])
                             if "plan" in doc else None)
             same_x = None if x_before is None else bool(np.array_equal(x_before, rp.x))
+            # both DE bests re-simulated alike (the 5(4) kernel at rtol 1e-11): the kernels'
+            # own errors (~1e-8) out of the comparison
+            vt_before = math.nan if x_before is None else tight_velocity(x_before, settings)
+            vt_project = tight_velocity(rp.x, settings)
             row = {"case": case, "seed": seed, "v_before": v_before, "v_project": rp.velocity,
+                   "v_tight_before": vt_before, "v_tight_project": vt_project,
                    "v_committed_de": v_c, "same_design": same_x,
                    "same_velocity": bool(v_before == rp.velocity),
                    "rel_diff": abs(v_before - rp.velocity) / abs(v_before),
                    "de_s_frozen": tf_, "de_s_project": tp, "n_refined": rp.n_refined,
                    "n_screen_misses": rp.n_screen_misses}
             res["rows"].append(row)
-            vf.append(v_before)
-            vp.append(rp.velocity)
+            vf.append(vt_before)
+            vp.append(vt_project)
             print(f"{case} seed {seed}: before {v_before:.12f} ({tf_:.1f} s), project "
                   f"{rp.velocity:.12f} ({tp:.1f} s), bit-identical velocity {row['same_velocity']}, "
-                  f"same design vector: {same_x}, committed DE best {v_c}"
+                  f"same design vector: {same_x}, committed DE best {v_c}; re-simulated at "
+                  f"rtol 1e-11: before {vt_before:.12f}, project {vt_project:.12f}"
                   + (f", {rp.n_refined} refined, {rp.n_screen_misses} outside the screen's bound"
                      if args.screen else ""), flush=True)
-        print(f"{case}: median / min / max best velocity over seeds {lo}-{hi}: before "
+        from scipy.stats import mannwhitneyu
+        rows_c = [r for r in res["rows"] if r["case"] == case]
+        same = sum(1 for r in rows_c if r["same_design"])
+        p = float(mannwhitneyu(vf, vp).pvalue) if len(vf) > 1 else math.nan
+        res.setdefault("summary", {})[case] = {
+            "same_design": same, "seeds": len(rows_c), "mannwhitney_p": p,
+            "median_before": float(np.median(vf)), "median_project": float(np.median(vp))}
+        print(f"{case}: the same DE best design in {same} of {len(rows_c)} seeds; median / min / "
+              f"max best velocity (re-simulated at rtol 1e-11) over seeds {lo}-{hi}: before "
               f"{np.median(vf):.9f} / {np.min(vf):.9f} / {np.max(vf):.9f}, project "
-              f"{np.median(vp):.9f} / {np.min(vp):.9f} / {np.max(vp):.9f}")
+              f"{np.median(vp):.9f} / {np.min(vp):.9f} / {np.max(vp):.9f}; Mann-Whitney U "
+              f"p = {p:.2f} (the two sets of 20 from one distribution unless p is small)")
     res["load_after"] = load()
     print(f"load average before {res['load_before']}, after {res['load_after']}")
     return res
