@@ -11,11 +11,14 @@ error estimate and a 7th-order dense output: at the tolerances a take-off veloci
 ~1e-9 it takes a fraction of the 5th-order method's steps, most of all through the wall
 spring's ringing in contact.
 
-Every accepted step builds its dense output (3 more stages) and is scanned on it at
+An accepted step builds its dense output (3 more stages) and is scanned on it at
 theta = 1/4, 1/2, 3/4, 1 exactly as the 5(4) kernel scans: g_N for a crossing and for an
 extremum past the wall (a dip or lift inside one step), the slip speed or the stick margin,
 and dphi_1/dt; in free flight the scan is skipped when a bound on the dense output's motion
-shows that the toe cannot reach the wall within the step. An event is located on the dense
+shows that the toe cannot reach the wall within the step. A contact step whose 13 stage
+samples show that nothing can happen in it (:func:`_quiet_contact`: f_N and the slip speed
+or stick margin clear of 0, no turn of g_N inside or none that can raise the peak f_N)
+needs neither the dense output nor the scan. An event is located on the dense
 output (Illinois) and the state there recomputed by a DOP853 step of the shortened length.
 
 The step limit ``hmax`` (1 ms by default: the scan's resolution for a dip inside one step)
@@ -388,8 +391,9 @@ def _quiet_contact(mode, fs, K, pre, dg0, dg1, watch_dphi1, q, peak):
     """True when a contact step's 13 stage samples show that nothing can happen in it, so
     that it needs neither its dense output nor the scan: f_N clear of 0 (no take-off, no
     lift) and either monotonic in time (no deeper penetration inside the step than at its
-    ends) or, with its largest sample, clear below the running peak ``peak`` (N), the stick margin mu f_N - |f_T| or the slip speed clear of 0, and with
-    ``watch_dphi1`` dphi_1/dt < 0 at every stage. Clear of 0 means by _QUIET_MARGIN of the
+    ends) or, with its largest sample, clear below the running peak ``peak`` (N); the stick
+    margin mu f_N - |f_T| or the slip speed clear of 0; with ``watch_dphi1``, dphi_1/dt < 0
+    at every stage. Clear of 0 means by _QUIET_MARGIN of the
     quantity's spread over the step, far above the stage states' own error; a step that
     fails any of these goes through the dense output and the scan as before. fs[:, 0]
     holds the start's (f_N, f_T); q (13,) is scratch."""
