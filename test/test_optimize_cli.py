@@ -130,13 +130,21 @@ def test_progress_bar_when_asked(tmp_path, capsys):
 
 # --- Ctrl-C ----------------------------------------------------------------------------------
 
+def _sigint_as_in_a_terminal() -> None:
+    """The child gets SIGINT as a shell's foreground job does (default action, unblocked):
+    a disposition of SIG_IGN or a blocked SIGINT in the test process (some libraries leave
+    one behind) would pass to the child across exec and the Ctrl-C would never arrive."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def test_ctrl_c_stops_cleanly_and_keeps_the_best_plan(tmp_path, capsys):
     out = tmp_path / "interrupted"
     proc = subprocess.Popen(
         KICK + ["optimize", "--case", "impact", "--preset", "paper", "--exact-budget", "--seed", "5",
                 "--out", str(out), "--progress", "lines"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        env={**os.environ, "PYTHONUNBUFFERED": "1"}, preexec_fn=_sigint_as_in_a_terminal)
     watchdog = threading.Timer(300.0, proc.kill)  # never hang the suite
     watchdog.start()
     try:
@@ -151,7 +159,7 @@ def test_ctrl_c_stops_cleanly_and_keeps_the_best_plan(tmp_path, capsys):
     finally:
         watchdog.cancel()
     assert seen == 2, err
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, f"exit {proc.returncode}; stdout after the signal:\n{rest[-3000:]}\n{err}"
     assert "interrupted after" in rest
     plan = load_plan(out / "plan.yaml")  # exists and is a valid plan
     ex = plan.extra
