@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import KickError
+from .json_values import read_json
 
 __all__ = ["KINDS", "StudyRecordError", "write_record", "read_record", "record_kind"]
 
@@ -92,12 +93,7 @@ def record_kind(path: str | os.PathLike[str]) -> str | None:
 def read_record(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The record at ``path``; :class:`StudyRecordError` (one line) when it is not a valid one."""
     p = Path(path)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise StudyRecordError(f"{p}: cannot read ({exc.strerror})") from None
-    except ValueError as exc:
-        raise StudyRecordError(f"{p}: not valid JSON ({exc})") from None
+    doc = read_json(p, StudyRecordError, "study record")
     if not isinstance(doc, dict) or doc.get("kind") not in KINDS:
         raise StudyRecordError(f"{p}: kind: expected one of {', '.join(KINDS)}")
     for key in _REQUIRED[doc["kind"]]:

@@ -16,7 +16,6 @@ impact (an impact lasts well under a millisecond), so Fig. 8 resolves it.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from kick_ros.core.json_values import read_json
 from kick_ros.core.plan_source import PlanSource
 from kick_ros.core.params import RobotParams
 from kick_ros.core.plan import KickPlan, load_plan
@@ -140,12 +140,7 @@ def simulate_series(plan: KickPlan, params: RobotParams, *, horizon: float = 0.2
 
 
 def _read_summary(path: Path) -> dict[str, Any]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise SourceError(f"{path}: cannot read run summary ({exc.strerror})") from None
-    except ValueError as exc:
-        raise SourceError(f"{path}: run summary is not valid JSON ({exc})") from None
+    doc = read_json(path, SourceError, "run summary")
     if not isinstance(doc, dict):
         raise SourceError(f"{path}: run summary must be a JSON object, got {type(doc).__name__}")
     return doc
