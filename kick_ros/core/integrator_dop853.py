@@ -356,13 +356,19 @@ _QUIET_MARGIN = 0.1
 
 
 @njit(cache=True)
-def _clear_of_zero(vals, n):
-    """All n samples positive by at least _QUIET_MARGIN of their spread."""
+def _span(vals, n):
+    """(smallest, largest) of the first n samples."""
     lo = vals[0]
     hi = vals[0]
     for i in range(1, n):
         lo = min(lo, vals[i])
         hi = max(hi, vals[i])
+    return lo, hi
+
+
+@njit(cache=True)
+def _clear_of_zero(lo, hi):
+    """Samples spanning [lo, hi] are positive by at least _QUIET_MARGIN of their spread."""
     return lo > _QUIET_MARGIN * (hi - lo)
 
 
@@ -393,24 +399,17 @@ def _quiet_contact(mode, fs, K, pre, dg0, dg1, watch_dphi1, q, peak):
     lift) and either monotonic in time (no deeper penetration inside the step than at its
     ends) or, with its largest sample, clear below the running peak ``peak`` (N); the stick
     margin mu f_N - |f_T| or the slip speed clear of 0; with ``watch_dphi1``, dphi_1/dt < 0
-    at every stage. Clear of 0 means by _QUIET_MARGIN of the
-    quantity's spread over the step, far above the stage states' own error; a step that
+    at every stage. Clear of 0 means by _QUIET_MARGIN of the quantity's spread over the
+    step, far above the stage states' own error; a step that
     fails any of these goes through the dense output and the scan as before. fs[:, 0]
     holds the start's (f_N, f_T); q (13,) is scratch."""
-    for j in range(_NS + 1):
-        q[j] = fs[0, j]
-    if not _clear_of_zero(q, _NS + 1):
+    lo, hi = _span(fs[0], _NS + 1)
+    if not _clear_of_zero(lo, hi):
         return False
-    if not _monotonic(fs, dg0, dg1):
-        # an extremum inside: a maximum of f_N needs no locating when even the largest
-        # sample plus the margin stays below the running peak
-        lo = fs[0, 0]
-        hi = fs[0, 0]
-        for j in range(1, _NS + 1):
-            lo = min(lo, fs[0, j])
-            hi = max(hi, fs[0, j])
-        if hi + _QUIET_MARGIN * (hi - lo) >= peak:
-            return False
+    # an extremum inside: a maximum of f_N needs no locating when even the largest sample
+    # plus the margin stays below the running peak
+    if not _monotonic(fs, dg0, dg1) and hi + _QUIET_MARGIN * (hi - lo) >= peak:
+        return False
     mu = pre[PRE_MU]
     if mode == STICK:
         for j in range(_NS + 1):
@@ -421,7 +420,8 @@ def _quiet_contact(mode, fs, K, pre, dg0, dg1, watch_dphi1, q, peak):
         for j in range(_NS + 1):
             # the friction power f_T dg_T/dt = -mu f_N v (K[:, 9]) gives the slip speed v
             q[j] = -K[j, 9] / (mu * fs[0, j])
-    if not _clear_of_zero(q, _NS + 1):
+    lo, hi = _span(q, _NS + 1)
+    if not _clear_of_zero(lo, hi):
         return False
     if watch_dphi1:
         for j in range(_NS + 1):
