@@ -18,6 +18,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 
 from kick_ros.nodes import process  # noqa: E402
@@ -110,6 +111,66 @@ def test_start_ros_asks_for_udp_and_turns_sigterm_into_keyboard_interrupt(monkey
     assert not context.ok()
     assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
     ros.close()  # idempotent
+
+
+def test_a_signal_inside_rclpys_take_is_the_interrupt_not_a_runtime_error(monkeypatch):
+    """A signal whose handler runs while rclpy's C++ builds a taken message in Python: pybind11
+    turns the KeyboardInterrupt into ``RuntimeError: Unable to convert call argument '0'``
+    (real rclpy, checked here first); spin_once gives the KeyboardInterrupt back, with the
+    RuntimeError as its cause. Without a signal the same error propagates as it is."""
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context = Context()
+    ros = start_ros(["test_process"], context=context)
+    nodes: list = []
+    built = String.__init__
+
+    def signal_while_built(self, *args, **kwargs):
+        signal.raise_signal(signal.SIGTERM)
+
+    def take_one(topic: str, spin) -> None:
+        """A new node (rclpy never takes again on a subscription whose take failed), matched,
+        then one message taken while its class raises the signal."""
+        node = rclpy.create_node(f"signal_in_take_{len(nodes)}", context=context)
+        nodes.append(node)
+        got: list = []
+        node.create_subscription(String, topic, got.append, 10)
+        pub = node.create_publisher(String, topic, 10)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 30.0
+        while not got and time.monotonic() < deadline:
+            pub.publish(String(data="a"))
+            process.spin_once(executor, 0.05)
+        assert got, f"{topic}: nothing delivered within 30 s"
+        executor.spin_once(timeout_sec=0.2)             # the rest of the burst
+        pub.publish(String(data="b"))
+        monkeypatch.setattr(String, "__init__", signal_while_built)
+        try:
+            while time.monotonic() < deadline:
+                spin(executor, 0.05)
+        finally:
+            monkeypatch.setattr(String, "__init__", built)
+            executor.shutdown(timeout_sec=2.0)
+
+    try:
+        with pytest.raises(RuntimeError, match="Unable to convert call argument"):
+            take_one("/signal_in_take_a", lambda ex, t: ex.spin_once(timeout_sec=t))
+        assert ros.interrupted
+        with pytest.raises(KeyboardInterrupt) as info:
+            take_one("/signal_in_take_b", process.spin_once)
+        assert isinstance(info.value.__cause__, RuntimeError)
+        process._received.clear()                                   # no signal: as it is
+        with pytest.raises(ZeroDivisionError):
+            process.spin_once(type("Failing", (), {"spin_once": lambda self, timeout_sec: 1 / 0})(),
+                              0.05)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        ros.close()
 
 
 def test_bad_ros_arguments_are_one_line_and_leave_nothing_started():

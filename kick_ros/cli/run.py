@@ -217,7 +217,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
         from ..nodes.bringup import Stack, isolate_ros_environment
-        from ..nodes.process import start_ros
+        from ..nodes.process import spin_once, start_ros
         from ..simulator.schedule import SimMode
         from ..streaming.torque_stream import StreamState
     except ImportError as exc:
@@ -284,7 +284,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
         deadline = t_kick + timeout_s
         opt, sim_node = stack.optimizer, stack.sim
         while True:
-            executor.spin_once(timeout_sec=0.02)
+            spin_once(executor, 0.02)
             if ros.interrupted:
                 raise KeyboardInterrupt("signal")
             stream_over = opt.stream.state in (StreamState.DONE, StreamState.ABORTED)
@@ -301,7 +301,7 @@ def run_kick(out: str | Path, *, plan_file: str | Path | None = None, preset: st
                            f"reply: {opt.last_arm_reply or 'none'})")
         settle = time.perf_counter() + 0.3  # let the last messages reach the recorder
         while time.perf_counter() < settle:
-            executor.spin_once(timeout_sec=0.02)
+            spin_once(executor, 0.02)
         parts = {"optimizer": opt.summary(), "sim": sim_node.summary(),
                  "monitor": stack.monitor.summary()}
         parts["monitor"]["watchdog_timeout_s"] = stack.monitor.get_parameter(

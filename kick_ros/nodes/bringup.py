@@ -132,7 +132,7 @@ def main(args: Sequence[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
     from ..core.errors import KickError
-    from .process import start_ros
+    from .process import spin_once, start_ros
 
     argv = list(sys.argv[1:] if args is None else args)
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
@@ -161,7 +161,7 @@ def main(args: Sequence[str] | None = None) -> int:
         for node in stack.nodes:
             executor.add_node(node)
         while context.ok() and not ros.interrupted:
-            executor.spin_once(timeout_sec=0.1)
+            spin_once(executor, 0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except KickError as exc:

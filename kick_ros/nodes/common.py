@@ -141,7 +141,7 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
     ``--ros-args`` that rcl cannot parse (e.g. ``-p name:=`` or a params file with a key
     and no value) are one line on stderr (:func:`ros_arguments_error`) and exit code 1.
     """
-    from .process import RosArgumentsError, start_ros
+    from .process import RosArgumentsError, spin_once, start_ros
 
     try:
         ros = start_ros(args)
@@ -171,7 +171,7 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: Sequence[str] |
         gc.collect()
         gc.freeze()
         while rclpy.ok() and not ros.interrupted:
-            executor.spin_once(timeout_sec=0.1)
+            spin_once(executor, 0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as exc:  # raised by a factory that checks before building a node

@@ -194,7 +194,7 @@ def main(args: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from .process import start_ros
+    from .process import spin_once, start_ros
 
     try:
         ros = start_ros(args)
@@ -209,11 +209,11 @@ def main(args: Sequence[str] | None = None) -> int:
         executor.add_node(node)
         while (rclpy.ok() and not ros.interrupted
                and not (node.finished and node.values["exit_when_done"])):
-            executor.spin_once(timeout_sec=0.1)
+            spin_once(executor, 0.1)
         if node.finished:  # let reliable subscribers take the last messages
             end = time.monotonic() + 0.5
             while rclpy.ok() and not ros.interrupted and time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
+                spin_once(executor, 0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except KickError as exc:

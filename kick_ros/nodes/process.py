@@ -29,7 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 from ..core.errors import KickError
 from .transport import prefer_udp
 
-__all__ = ["RosArgumentsError", "RosProcess", "start_ros"]
+__all__ = ["RosArgumentsError", "RosProcess", "spin_once", "start_ros"]
 
 #: Signals seen since the last :func:`start_ros`: the ``KeyboardInterrupt`` a handler raises
 #: is swallowed where it lands in code whose exceptions Python ignores (a gc callback, a
@@ -84,6 +84,23 @@ class RosProcess:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def spin_once(executor: Any, timeout_sec: float) -> None:
+    """``executor.spin_once(timeout_sec=timeout_sec)``, with a signal that lands inside
+    rclpy's C++ raised as ``KeyboardInterrupt``: there the handler's exception fails the
+    Python call pybind11 is making (taking a message builds it in Python), and pybind11
+    raises ``RuntimeError: Unable to convert call argument ...`` in its place (seen on
+    SIGINT at shutdown on a loaded machine; also ros/joint_state_publisher#117). An error
+    while no signal has been received propagates unchanged."""
+    try:
+        executor.spin_once(timeout_sec=timeout_sec)
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:
+        if not _received:
+            raise
+        raise KeyboardInterrupt(f"signal {_received[0]} (inside rclpy: {exc})") from exc
 
 
 def start_ros(args: Sequence[str] | None = None, *,
