@@ -34,6 +34,8 @@ def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
     from rclpy.node import Node
 
     from kick_ros.hardware.emulated import _ros_args, start_emulated_hardware
+    from kick_ros.hardware.motors import load_motors
+    from kick_ros.hardware.resolution import monitor_parameters
     from kick_ros.nodes.common import DIAGNOSTICS_QOS, status_values
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID),
@@ -70,8 +72,12 @@ def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
                                                     "thread_priority": 0},
                                      start_timeout_s=180.0, rig_priority=0)
         for name, module, params in (
+            # the leg seen through the motors, as kick run --hardware and hardware.launch.py
+            # configure it (the simulator's 1e-5 N s took a stale zero force beside the
+            # kick's first rate code step for a take-off: 0.020 m/s against 0.206, in CI)
             ("monitor", "kick_ros.nodes.monitor_node",
-             {"use_sim_time": False, "watchdog_timeout_s": 0.5, "arm_timeout_s": 5.0}),
+             {"use_sim_time": False, "watchdog_timeout_s": 0.5, "arm_timeout_s": 5.0,
+              **monitor_parameters(load_motors(ROOT / "config" / "motors.yaml"))}),
             ("optimizer", "kick_ros.nodes.optimizer_node",
              {"plan_file": str(PLAN), "use_sim_time": False, "use_cache": False}),
         ):
@@ -127,8 +133,11 @@ def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
     # (truncated: at most one step, 2 v_max / 4095) times the joint's lever on dG_y/dt,
     # at most (mass below the joint) x (chain length below it) / total mass, plus the
     # rail encoder's 1 um/s.
-    assert measured == pytest.approx(rig["takeoff_velocity"], abs=_quantisation_bound()), \
-        (monitor, rig)
+    assert measured == pytest.approx(rig["takeoff_velocity"], abs=_quantisation_bound()), (
+        f"monitor: take-off {monitor.get('takeoff_realised_mps')} m/s at "
+        f"{monitor.get('takeoff_time_s')} s (node clock); rig: "
+        f"{rig['takeoff_velocity']} m/s at {rig['takeoff_time']} s of the kick, "
+        f"{rig.get('contacts')} contacts; {logs_text[-1500:]}")
 
 
 def _quantisation_bound() -> float:

@@ -108,6 +108,18 @@ def test_launch_node_list_ros2_control():
         dicts = [p for p in node.parameters if isinstance(p, dict)]
         assert all(d.get("use_sim_time", False) is False for d in dicts)
     assert any(isinstance(p, str) and p.endswith("monitor.yaml") for p in nodes[5].parameters)
+    _assert_monitor_sees_the_motors(nodes[5])
+
+
+def _assert_monitor_sees_the_motors(monitor) -> None:
+    """The monitor's take-off threshold is the leg's seen through config/motors.yaml's
+    12-bit rates (M x 0.077 m/s), not the simulator's 1e-5 N s."""
+    from kick_ros.hardware.motors import load_motors
+    from kick_ros.hardware.resolution import takeoff_impulse_threshold_ns
+
+    threshold = takeoff_impulse_threshold_ns(load_motors(ROOT / "config" / "motors.yaml"))
+    assert monitor.name == "monitor" and threshold > 0.1
+    assert monitor.parameters[-1]["takeoff_impulse_threshold_ns"] == threshold
 
 
 def test_launch_node_list_motor_bridge():
@@ -116,6 +128,7 @@ def test_launch_node_list_motor_bridge():
                                        "optimizer"]
     assert nodes[0].parameters[0]["publish_robot_description"] is False
     assert nodes[-1].parameters[-1]["plan_file"] == "p.yaml"
+    _assert_monitor_sees_the_motors(nodes[2])
     with pytest.raises(ValueError, match="driver"):
         hardware_nodes(str(ROOT), urdf="", driver="ethercat")
 

@@ -124,9 +124,24 @@ def test_cog_velocity_from_joints_matches_stepper():
     assert v == pytest.approx(step.cog_velocity_y, rel=1e-12, abs=1e-15)
 
 
+@pytest.mark.parametrize("i", range(len(ALL_PLANS)), ids=IDS)
+def test_a_force_that_may_lag_gives_the_same_takeoff_on_aligned_samples(sampled, i):
+    """The confirmation by the next interval changes nothing where the force is the joint
+    state's own (the simulator's samples): free flight has no momentum change."""
+    _plan, _exact, traj = sampled[i]
+    plain = detect_takeoff_trajectory(traj)
+    confirmed = detect_takeoff_trajectory(traj, force_may_lag=True)
+    # the same take-off, decided one sample later
+    assert confirmed is not None and confirmed.to_json_dict() == {
+        **plain.to_json_dict(), "n_samples": plain.n_samples + 1}
+    assert TakeoffDetector(force_may_lag=True).force_may_lag
+
+
 def test_bad_inputs():
     with pytest.raises(SimulationError, match="impulse_threshold_ns"):
         TakeoffDetector(impulse_threshold_ns=-1.0)
+    with pytest.raises(SimulationError, match="force_may_lag: expected true or false"):
+        TakeoffDetector(force_may_lag="yes")
     with pytest.raises(SimulationError, match="positions/velocities"):
         detect_takeoff(np.zeros(3), np.zeros((3, 3)), np.zeros((3, 4)), None)
     with pytest.raises(PlanError, match="rate_hz"):

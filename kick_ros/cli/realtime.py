@@ -317,7 +317,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
              HARDWARE_NODES_PLAN_GIVEN if plan_file is not None else HARDWARE_NODES)
     rig_plan = out / PLAN_FILE if plan_file is None else Path(plan_file).resolve()
     channel: Path | None = None
-    impulse_threshold_ns: float | None = None  # None: the detector's, for simulated states
+    seen_through: dict[str, Any] | None = None  # None: the detector's, for simulated states
     if hardware is not None:
         from ..hardware.emulated import EMULATED_INTERFACE, new_bus_channel, remove_bus_channel
 
@@ -330,14 +330,12 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         optimizer["arm_timeout_s"] = float(arm_timeout_s) + RIG_START_TIMEOUT_S
         from ..hardware.files import package_file
         from ..hardware.motors import load_motors
-        from ..hardware.resolution import takeoff_impulse_threshold_ns
+        from ..hardware.resolution import monitor_parameters
 
         # the monitor sees the leg through the replies' 12-bit rates, not the exact state
-        impulse_threshold_ns = takeoff_impulse_threshold_ns(
-            load_motors(package_file("config/motors.yaml")))
+        seen_through = monitor_parameters(load_motors(package_file("config/motors.yaml")))
         overrides["monitor"] = {"use_sim_time": False, "hold_time_scale": 1.0,
-                                "execute_lead_s": HARDWARE_EXECUTE_LEAD_S,
-                                "takeoff_impulse_threshold_ns": impulse_threshold_ns}
+                                "execute_lead_s": HARDWARE_EXECUTE_LEAD_S, **seen_through}
         overrides["motor_bridge"] = {"can_interface": EMULATED_INTERFACE,
                                      "can_channel": str(channel),
                                      "control_rate_hz": float(control_rate_hz),
@@ -440,7 +438,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
     summary = summarise(out, bag_path, parts, wall_kick_s=t_done - t_kick,
                         wall_total_s=time.perf_counter() - t_wall, env=env,
                         control_rate_hz=control_rate_hz, real_time_factor=rtf,
-                        impulse_threshold_ns=impulse_threshold_ns)
+                        seen_through=seen_through)
     summary["faults"] = list(dict.fromkeys(summary["faults"] + _actuator_faults(parts["sim"])))
     if hardware is None:
         summary["mode"] = "realtime (separate processes, timed execution)"

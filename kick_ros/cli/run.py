@@ -45,7 +45,7 @@ import sys
 import time
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 from ..core.errors import RunError
 from ..core.plan_source import PlanSource
@@ -339,18 +339,24 @@ def _copy_history(out: Path, source: PlanSource | None) -> None:
 
 
 def read_takeoff_from_bag(bag: str | Path, params: Any = None, *,
-                          impulse_threshold_ns: float | None = None
+                          seen_through: Mapping[str, Any] | None = None
                           ) -> tuple[Any, dict[str, Any]]:
     """The take-off in a recorded bag (joint states + toe wrenches through
-    :class:`kick_ros.core.takeoff_detector.TakeoffDetector`, ``impulse_threshold_ns`` in
-    N s: None = the detector's default, for simulated states) and facts about the stamps."""
+    :class:`kick_ros.core.takeoff_detector.TakeoffDetector`) and facts about the stamps.
+
+    ``seen_through``: the monitor's take-off parameters of a leg seen through motor drivers
+    (:func:`kick_ros.hardware.resolution.monitor_parameters`: the impulse threshold in N s,
+    whether the force may lag the joint states); None = the detector's defaults, for
+    simulated states."""
     from ..bag import read_bag
     from ..contract import JOINT_STATES, STATE_JOINTS, TOE_WRENCH
     from ..core.takeoff_detector import TakeoffDetector
     from ..nodes.messages import stamp_ns
 
-    det = (TakeoffDetector(params) if impulse_threshold_ns is None else
-           TakeoffDetector(params, impulse_threshold_ns=float(impulse_threshold_ns)))
+    det = (TakeoffDetector(params) if seen_through is None else
+           TakeoffDetector(params,
+                           impulse_threshold_ns=float(seen_through["takeoff_impulse_threshold_ns"]),
+                           force_may_lag=bool(seen_through["takeoff_force_may_lag"])))
     topics = (JOINT_STATES.name, TOE_WRENCH.name)
     last = dict.fromkeys(topics, -1)
     decreasing = dict.fromkeys(topics, 0)
@@ -376,12 +382,12 @@ def read_takeoff_from_bag(bag: str | Path, params: Any = None, *,
 def summarise(out: Path, bag_path: Path, parts: dict[str, dict[str, Any]], *,
                wall_kick_s: float, wall_total_s: float, env: dict[str, str],
                control_rate_hz: float, real_time_factor: float,
-               impulse_threshold_ns: float | None = None) -> dict[str, Any]:
+               seen_through: Mapping[str, Any] | None = None) -> dict[str, Any]:
     from ..bag import count_messages
 
     opt, mon = parts["optimizer"], parts["monitor"]
     counts = count_messages(bag_path)
-    takeoff, stamps = read_takeoff_from_bag(bag_path, impulse_threshold_ns=impulse_threshold_ns)
+    takeoff, stamps = read_takeoff_from_bag(bag_path, seen_through=seen_through)
     bag_v = None if takeoff is None else takeoff.velocity
     mon_v = mon.get("realised_velocity")
     realised = mon_v if mon_v is not None else bag_v

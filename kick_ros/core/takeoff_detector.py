@@ -24,6 +24,14 @@ having been in contact, leaves the wall):
 * Without force samples (``f_N`` unknown at a sample), take-off is declared at a sample
   after contact whose following interval shows no momentum change (decided one sample
   later).
+* With ``force_may_lag`` (a leg seen through hardware: the force sensor and the motors are
+  not sampled together, so the force paired with a joint state may be a period or more
+  older), a sample with ``f_N == 0`` after contact is a take-off only once the following
+  interval shows no momentum change (decided one sample later, as without force): a zero
+  read before an impact's momentum arrived, or the first code step of a push beside a
+  force not yet risen, is not taken for a take-off. The time is then that of the sample
+  the force confirmed, up to the lag later than the true take-off; the velocity is still
+  exact (constant after take-off).
 * Samples must come in increasing time; a sample not after the last one processed (the
   simulator republishes ``t = 0`` while it holds) is ignored and counted.
 
@@ -118,10 +126,13 @@ class TakeoffDetector:
         params: the leg (its masses and lengths give dG_y/dt from joint states).
         impulse_threshold_ns: least momentum change over an interval that counts as a
             contact, N s (>= 0).
+        force_may_lag: a zero force is a take-off only once the next interval confirms it
+            (see the module docstring); for forces not sampled with the joint states.
     """
 
     def __init__(self, params: RobotParams | None = None, *,
-                 impulse_threshold_ns: float = DEFAULT_IMPULSE_THRESHOLD_NS) -> None:
+                 impulse_threshold_ns: float = DEFAULT_IMPULSE_THRESHOLD_NS,
+                 force_may_lag: bool = False) -> None:
         if isinstance(impulse_threshold_ns, bool) or not isinstance(impulse_threshold_ns,
                                                                     (int, float)) \
                 or not (math.isfinite(impulse_threshold_ns) and impulse_threshold_ns >= 0.0):
@@ -130,7 +141,10 @@ class TakeoffDetector:
         self.params = params or RobotParams()
         self._pre = model.precompute(self.params)
         self._mass = float(self.params.total_mass)
+        if not isinstance(force_may_lag, bool):
+            raise SimulationError(f"force_may_lag: expected true or false, got {force_may_lag!r}")
         self.impulse_threshold_ns = float(impulse_threshold_ns)
+        self.force_may_lag = force_may_lag
         self.reset()
 
     def reset(self) -> None:
@@ -224,7 +238,7 @@ class TakeoffDetector:
             return self.result
         impulse = 0.0 if self._v_prev is None else self._mass * (v - self._v_prev)
         interval_contact = impulse > self.impulse_threshold_ns
-        if self._candidate is not None:  # no-force mode: decided one sample later
+        if self._candidate is not None:  # decided one sample later
             if interval_contact:
                 self._candidate = None
             else:
@@ -237,7 +251,10 @@ class TakeoffDetector:
             self.contact_seen = True
             self.contact_start = t
         if self.contact_seen and (f_n_n is not None and not f_n_n > 0.0):
-            self._finish(t, v, t if self._t_prev is None else self._t_prev)
+            if self.force_may_lag:
+                self._candidate = (t, v, t if self._t_prev is None else self._t_prev)
+            else:
+                self._finish(t, v, t if self._t_prev is None else self._t_prev)
         elif self.contact_seen and f_n_n is None and interval_contact:
             self._candidate = (t, v, t if self._t_prev is None else self._t_prev)
         self._v_prev = v
@@ -269,14 +286,15 @@ def _to_ns(t_s: float) -> int:
 
 def detect_takeoff(t: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
                    f_N: np.ndarray | None, params: RobotParams | None = None, *,
-                   impulse_threshold_ns: float = DEFAULT_IMPULSE_THRESHOLD_NS
-                   ) -> TakeoffEstimate | None:
+                   impulse_threshold_ns: float = DEFAULT_IMPULSE_THRESHOLD_NS,
+                   force_may_lag: bool = False) -> TakeoffEstimate | None:
     """Run :class:`TakeoffDetector` over arrays of samples; None without take-off.
 
     Args:
         t: sample times in s, shape (n,), increasing.
         positions, velocities: (n, 4) ankle, knee, hip (rad, rad/s) and rail (m, m/s).
         f_N: (n,) normal force in N, or None if unknown.
+        impulse_threshold_ns, force_may_lag: :class:`TakeoffDetector`'s.
     """
     t = np.asarray(t, dtype=float)
     positions = np.asarray(positions, dtype=float)
@@ -287,7 +305,8 @@ def detect_takeoff(t: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
                               f"{positions.shape} and {velocities.shape}")
     if f_N is not None and np.shape(f_N) != (n,):
         raise SimulationError(f"f_N: expected shape ({n},), got {np.shape(f_N)}")
-    det = TakeoffDetector(params, impulse_threshold_ns=impulse_threshold_ns)
+    det = TakeoffDetector(params, impulse_threshold_ns=impulse_threshold_ns,
+                          force_may_lag=force_may_lag)
     for k in range(n):
         if det.add_sample(t[k], positions[k], velocities[k],
                           None if f_N is None else float(f_N[k])) is not None:
@@ -297,11 +316,12 @@ def detect_takeoff(t: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
 
 def detect_takeoff_trajectory(traj, params: RobotParams | None = None, *,
                               use_force: bool = True,
-                              impulse_threshold_ns: float = DEFAULT_IMPULSE_THRESHOLD_NS
-                              ) -> TakeoffEstimate | None:
+                              impulse_threshold_ns: float = DEFAULT_IMPULSE_THRESHOLD_NS,
+                              force_may_lag: bool = False) -> TakeoffEstimate | None:
     """:func:`detect_takeoff` on a :class:`~kick_ros.core.simulate.Trajectory`'s samples
     (what encoders and the force sensor would have reported at those times)."""
     positions = np.column_stack([traj.theta, traj.y4])
     velocities = np.column_stack([traj.dtheta, traj.dy4])
     return detect_takeoff(traj.t, positions, velocities, traj.f_N if use_force else None,
-                          params, impulse_threshold_ns=impulse_threshold_ns)
+                          params, impulse_threshold_ns=impulse_threshold_ns,
+                          force_may_lag=force_may_lag)

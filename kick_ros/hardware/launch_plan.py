@@ -11,8 +11,10 @@ Two ways to drive the leg, both on the wall clock (no ``use_sim_time``; nothing 
   manager and the spawners, plus ``robot_state_publisher`` (TF and ``/robot_description``;
   the bridge's own ``/robot_description`` is switched off).
 
-Both start the monitor (``config/monitor.yaml``) and the optimizer
-(``config/robot.yaml``, ``config/optimizer_node.yaml``).
+Both start the monitor (``config/monitor.yaml``, and the take-off threshold of a leg seen
+through the motors of ``config/motors.yaml``: :func:`kick_ros.hardware.resolution.monitor_parameters`;
+a ros2_control plugin reports the same motors) and the optimizer (``config/robot.yaml``,
+``config/optimizer_node.yaml``).
 """
 from __future__ import annotations
 
@@ -84,8 +86,13 @@ def hardware_nodes(share: str, *, urdf: str, driver: str = "ros2_control",
         nodes.append(NodeSpec("robot_state_publisher", "robot_state_publisher",
                               "robot_state_publisher",
                               parameters=[{"robot_description": urdf, **wall}]))
+    from .motors import load_motors
+    from .resolution import monitor_parameters
+
+    seen_through = monitor_parameters(load_motors(os.path.join(config, "motors.yaml")))
     nodes.append(NodeSpec("kick_ros", "monitor", "monitor",
-                          parameters=[os.path.join(config, "monitor.yaml"), wall]))
+                          parameters=[os.path.join(config, "monitor.yaml"),
+                                      {**wall, **seen_through}]))
     nodes.append(NodeSpec("kick_ros", "optimizer", "optimizer",
                           parameters=[os.path.join(config, "robot.yaml"),
                                       os.path.join(config, "optimizer_node.yaml"),

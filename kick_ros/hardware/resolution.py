@@ -14,7 +14,7 @@ from ..core.params import RobotParams
 from .motors import HardwareConfig
 from .sensors import RAIL_UNIT_M
 
-__all__ = ["cog_velocity_resolution_mps", "takeoff_impulse_threshold_ns"]
+__all__ = ["cog_velocity_resolution_mps", "monitor_parameters", "takeoff_impulse_threshold_ns"]
 
 
 def cog_velocity_resolution_mps(config: HardwareConfig,
@@ -38,3 +38,18 @@ def takeoff_impulse_threshold_ns(config: HardwareConfig,
     motors: the total mass times :func:`cog_velocity_resolution_mps`."""
     p = params or RobotParams()
     return sum(p.masses_kg) * cog_velocity_resolution_mps(config, p)
+
+
+def monitor_parameters(config: HardwareConfig,
+                       params: RobotParams | None = None) -> dict[str, float | bool]:
+    """The monitor's take-off parameters for a leg seen through these motors (every entry
+    point that runs the monitor against motor drivers passes them: ``kick run --hardware``,
+    ``hardware.launch.py``): the impulse threshold of :func:`takeoff_impulse_threshold_ns`,
+    and ``takeoff_force_may_lag`` (the force sensor is not sampled with the motors).
+
+    With the simulator's settings instead, a force one period older than the replies reads
+    f_N = 0 beside the first rate code step of a push, and the report "takes off" at a few
+    mm/s the moment the kick starts; an impact's momentum arriving beside a force still
+    reading 0 is taken off mid-impact (test/test_quantised_takeoff.py)."""
+    return {"takeoff_impulse_threshold_ns": takeoff_impulse_threshold_ns(config, params),
+            "takeoff_force_may_lag": True}

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Any
+from typing import Any, Callable
 
 from ..core.params import RobotParams
 from ..core.plan import KickPlan
@@ -30,7 +30,9 @@ _channels = itertools.count()
 def virtual_kick(plan: KickPlan, config: HardwareConfig, *, can_latency_s: float = 0.0,
                  can_jitter_s: float = 0.0, seed: int = 1, rate_hz: float = 1000.0,
                  horizon_s: float = 0.2, substep_s: float = 1e-4,
-                 params: RobotParams | None = None) -> dict[str, Any]:
+                 params: RobotParams | None = None,
+                 on_period: Callable[[float, BridgeCore], None] | None = None
+                 ) -> dict[str, Any]:
     """Run one kick (see the module docstring); returns the rig's summary plus the
     bridge's counters (``bridge_fault``, ``frames_rejected``, ``periods``).
 
@@ -40,6 +42,9 @@ def virtual_kick(plan: KickPlan, config: HardwareConfig, *, can_latency_s: float
         rate_hz: control periods per second; horizon_s: streamed kick time, s.
         substep_s: resolution at which the rig serves its events, s.
         params: the leg (default: the paper's).
+        on_period: called after each control period with the clock (s) and the bridge's
+            core: what the bridge would publish then (``core.joint_state()``, the latest
+            ``core.rail`` and ``core.toe_force`` frames) is there to read.
     """
     import can
 
@@ -85,6 +90,8 @@ def virtual_kick(plan: KickPlan, config: HardwareConfig, *, can_latency_s: float
             source.on_command(tau, t_k)
             core.step(t_k)
             serve_rig(t_k + period)
+            if on_period is not None:
+                on_period(clock[0], core)
         out = rig.summary()
         out.update(bridge_fault=None if core.fault is None else
                    f"{core.fault[0].value}: {core.fault[1]}",

@@ -116,7 +116,11 @@ PARAMS: tuple[ParamSpec, ...] = (
               "change over one joint-state interval that the take-off report counts as a "
               "contact (the simulator's states: the default; a leg seen through quantised "
               "encoders needs the total mass times their dG_y/dt resolution, which kick run "
-              "--hardware sets)", "N s", (0.0, 1000.0)),
+              "--hardware and hardware.launch.py set)", "N s", (0.0, 1000.0)),
+    ParamSpec("takeoff_force_may_lag", False, "a zero toe force after contact is a take-off only "
+              "once the next joint-state interval shows no momentum change (for a force sensor "
+              "not sampled with the motors, whose reading beside a joint state may be a period "
+              "older; kick run --hardware and hardware.launch.py set it)"),
     ParamSpec("thread_priority", 50, "SCHED_FIFO priority (1-99) of the thread that takes "
               f"{TORQUE_REQUEST.name} and runs the 1 kHz check, as ros2_control's "
               "controller_manager gives its update loop (under the monitor executable, the "
@@ -204,8 +208,10 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
         budget_clock = time.monotonic if limits.budget_clock == "steady" else self._ros_seconds
         self.logic = MonitorLogic(limits, steady_clock=time.monotonic, budget_clock=budget_clock)
         self.takeoff = TakeoffObserver(TakeoffDetector(
-            impulse_threshold_ns=float(values["takeoff_impulse_threshold_ns"])))
+            impulse_threshold_ns=float(values["takeoff_impulse_threshold_ns"]),
+            force_may_lag=bool(values["takeoff_force_may_lag"])))
         self._plan_key = None
+        self._takeoff_logged = False
         self._diag_period = 1.0 / float(values["diagnostics_rate_hz"])
         self._cmd_pub = self.create_lifecycle_publisher(Float64MultiArray, EFFORT_COMMANDS.name,
                                                         qos_profile(EFFORT_COMMANDS))
@@ -438,6 +444,7 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
             if key != self._plan_key:
                 self._plan_key = key
                 self.takeoff.reset()
+                self._takeoff_logged = False
             self.get_logger().info(f"{PLAN.name}: plan accepted ({action.detail})")
         else:
             self._report(action, PLAN.name, "arm will be refused")
@@ -502,6 +509,7 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
         velocity = [msg.velocity[i] for i in index] if len(msg.velocity) else []
         self.takeoff.on_joint_state(_stamp_seconds(msg), [msg.position[i] for i in index],
                                     velocity)
+        self._log_takeoff()
 
     @serialized
     def _on_wrench(self, msg: WrenchStamped) -> None:
@@ -512,6 +520,19 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
             self._report(action, TOE_WRENCH.name)
             return
         self.takeoff.on_wrench(_stamp_seconds(msg), f.x, f.y)
+        self._log_takeoff()
+
+    def _log_takeoff(self) -> None:
+        """One line when the take-off is first seen (a lab reads it beside the kick)."""
+        if self._takeoff_logged or self.takeoff.detector.result is None:
+            return
+        self._takeoff_logged = True
+        r = self.takeoff.detector.result
+        predicted = self.takeoff.report().predicted_velocity_mps
+        self.get_logger().info(
+            f"take-off at {r.takeoff_time:.4f} s (contact from {r.contact_start:.4f} s, peak "
+            f"f_N {r.peak_normal_force:.1f} N): realised {r.velocity:.4f} m/s"
+            + ("" if predicted is None else f", predicted {predicted:.4f} m/s"))
 
     @serialized
     def _on_check(self) -> None:
