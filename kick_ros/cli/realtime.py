@@ -62,8 +62,10 @@ HARDWARE_NODES_PLAN_GIVEN = ("monitor", "emulated_rig", "motor_bridge", "optimiz
 #: The values of ``--hardware``.
 HARDWARE = ("emulated",)
 #: With hardware, how long after ``/monitor/execute`` the plan starts on the node clock, s:
-#: the plan's trip to the bridge (a few ms here, more on a loaded machine) fits well inside.
-HARDWARE_EXECUTE_LEAD_S = 0.1
+#: the plan's trip to the bridge (a few ms here) fits well inside, also on a loaded 2-core
+#: machine where the emulated rig and the bridge's loop hold a core under SCHED_FIFO (seen:
+#: 273 ms, with 0.1 s of lead the whole plan had passed when the bridge got it).
+HARDWARE_EXECUTE_LEAD_S = 0.5
 #: The bridge's reply timeout against the emulated rig, s (the leg's default is 20 ms): the
 #: rig is a Python process on cores shared with the other nodes, and a stall of it (50 ms
 #: seen on a loaded 2-core machine) is the emulator's, not a motor gone silent; it applies
