@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -115,3 +116,29 @@ def waiter(default_timeout_s: float, *, poll_s: float = 0.002) -> Callable[..., 
             time.sleep(poll_s)
         pytest.fail(f"timed out after {timeout} s waiting for {what}")
     return wait_for
+
+
+class SpinThread(threading.Thread):
+    """An executor spun in a daemon thread and stopped cleanly: :meth:`stop` ends the loop
+    (``spin_once`` with a short timeout, then a flag), joins the thread, and only then shuts
+    the executor down. ``Executor.shutdown()`` from another thread while ``spin()`` waits
+    destroys the executor's guard condition under it (``AttributeError: 'NoneType' object
+    has no attribute 'handle'``, ``InvalidHandle``: seen in the suite's spin threads)."""
+
+    def __init__(self, executor: Any, *, poll_s: float = 0.05) -> None:
+        super().__init__(daemon=True)
+        self.executor = executor
+        self._poll_s = poll_s
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            self.executor.spin_once(timeout_sec=self._poll_s)
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """End the loop, join, shut the executor down (idempotent)."""
+        self._halt.set()
+        self.executor.wake()
+        if self.is_alive():
+            self.join(timeout=timeout_s)
+        self.executor.shutdown(timeout_sec=2.0)

@@ -27,6 +27,8 @@ from kick_ros.hardware.rig import EmulatedRig
 from kick_ros.nodes.common import COMMAND_QOS
 from kick_ros.nodes.motor_bridge import MotorBridgeNode
 
+from conftest import SpinThread
+
 #: The shipped motor table (ids, gear ratios, CAN field ranges).
 CFG = load_motors(Path(__file__).resolve().parents[1] / "config" / "motors.yaml")
 #: The rig's initial joint angles (rad): a crouch away from the wall.
@@ -70,12 +72,13 @@ class BridgeStand:
                                                  daemon=True))
         self.wire()
         self.executors: list[SingleThreadedExecutor] = []
+        self.spinners: list[SpinThread] = []
         for n in (self.bridge, self.node):
             ex = SingleThreadedExecutor(context=self.ctx)
             ex.add_node(n)
             self.executors.append(ex)
-            self.threads.append(threading.Thread(target=ex.spin, daemon=True))
-        for th in self.threads:
+            self.spinners.append(SpinThread(ex))
+        for th in [*self.threads, *self.spinners]:
             th.start()
 
     def wire(self) -> None:
@@ -87,8 +90,8 @@ class BridgeStand:
 
     def close(self) -> None:
         self.stop.set()
-        for ex in self.executors:
-            ex.shutdown(timeout_sec=2.0)
+        for th in self.spinners:
+            th.stop()
         for th in self.threads:
             th.join(timeout=5.0)
         self.bridge.destroy_node()

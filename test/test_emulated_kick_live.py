@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -20,7 +19,7 @@ import pytest
 pytest.importorskip("can")
 pytest.importorskip("rclpy")
 
-from conftest import domain_id  # noqa: E402
+from conftest import SpinThread, domain_id  # noqa: E402
 DOMAIN_ID = domain_id("emulated_kick_live")
 ROOT = Path(__file__).resolve().parents[1]
 PLAN = ROOT / "results" / "best" / "push_J0.12" / "seed1" / "plan.yaml"
@@ -55,7 +54,7 @@ def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, DIAGNOSTICS_QOS)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    th = threading.Thread(target=ex.spin, daemon=True)
+    th = SpinThread(ex)
     th.start()
     procs, logs, hw = [], [], None
     try:
@@ -115,8 +114,7 @@ def test_emulated_kick_through_the_bridge_in_four_processes(tmp_path):
         rig = hw.stop() if hw is not None else {}
         for fh in logs:
             fh.close()
-        ex.shutdown(timeout_sec=2.0)
-        th.join(timeout=5.0)
+        th.stop()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
     logs_text = "\n".join((tmp_path / f).read_text()[-1500:] for f in

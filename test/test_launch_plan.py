@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from conftest import domain_id  # noqa: E402
+from conftest import SpinThread, domain_id  # noqa: E402
 DOMAIN_ID = domain_id("launch_plan")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
@@ -123,8 +123,6 @@ def _get_parameters(node, remote: str, names: list[str]) -> dict:
 
 
 def test_every_launch_argument_reaches_its_node(tmp_path):
-    import threading
-
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -146,7 +144,7 @@ def test_every_launch_argument_reaches_its_node(tmp_path):
     probe = Node("launch_probe", context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(probe)
-    spin = threading.Thread(target=executor.spin, daemon=True)
+    spin = SpinThread(executor)
     spin.start()
     try:
         for node in nodes:
@@ -168,7 +166,6 @@ def test_every_launch_argument_reaches_its_node(tmp_path):
                 proc.kill()
                 proc.wait()
             log.close()
-        executor.shutdown(timeout_sec=2.0)
-        spin.join(timeout=2.0)
+        spin.stop()
         probe.destroy_node()
         rclpy.try_shutdown(context=ctx)

@@ -17,7 +17,7 @@ import threading
 import time
 from typing import Any, Callable
 
-from conftest import domain_id, plan_message, waiter  # noqa: E402
+from conftest import SpinThread, domain_id, plan_message, waiter  # noqa: E402
 DOMAIN_ID = domain_id("monitor_node")
 os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -78,7 +78,7 @@ class Rig:
         for node in (self.monitor, self.node):
             ex = SingleThreadedExecutor(context=self.ctx)
             ex.add_node(node)
-            th = threading.Thread(target=ex.spin, daemon=True)
+            th = SpinThread(ex)
             self.executors.append(ex)
             self.threads.append(th)
 
@@ -96,10 +96,8 @@ class Rig:
         return self
 
     def close(self) -> None:
-        for ex in self.executors:
-            ex.shutdown(timeout_sec=2.0)
         for th in self.threads:
-            th.join(timeout=2.0)
+            th.stop()
         self.monitor.destroy_node()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
@@ -554,7 +552,7 @@ def test_executable_sends_zeros_on_sigterm_and_sigint(sig, preexec):
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, DIAGNOSTICS_QOS)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    th = threading.Thread(target=ex.spin, daemon=True)
+    th = SpinThread(ex)
     th.start()
     proc = subprocess.Popen([MONITOR_EXE],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -572,8 +570,7 @@ def test_executable_sends_zeros_on_sigterm_and_sigint(sig, preexec):
     finally:
         if proc.poll() is None:
             proc.kill()
-        ex.shutdown(timeout_sec=2.0)
-        th.join(timeout=2.0)
+        th.stop()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import domain_id, waiter  # noqa: E402
+from conftest import SpinThread, domain_id, waiter  # noqa: E402
 DOMAIN_ID = domain_id("optimizer_node")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
@@ -167,15 +167,13 @@ class Rig:
             ex = SingleThreadedExecutor(context=self.ctx)
             ex.add_node(node)
             self.executors.append(ex)
-            self.threads.append(threading.Thread(target=ex.spin, daemon=True))
+            self.threads.append(SpinThread(ex))
         for th in self.threads:
             th.start()
 
     def close(self) -> None:
-        for ex in self.executors:
-            ex.shutdown(timeout_sec=2.0)
         for th in self.threads:
-            th.join(timeout=5.0)
+            th.stop()
         self.opt.destroy_node()
         self.fake.node.destroy_node()
         rclpy.shutdown(context=self.ctx)

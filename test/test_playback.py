@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from conftest import domain_id, waiter  # noqa: E402
+from conftest import SpinThread, domain_id, waiter  # noqa: E402
 DOMAIN_ID = domain_id("playback")
 
 import rclpy  # noqa: E402
@@ -97,16 +97,14 @@ class Spinner:
         for node in nodes:
             ex = SingleThreadedExecutor(context=ctx)
             ex.add_node(node)
-            th = threading.Thread(target=ex.spin, daemon=True)
+            th = SpinThread(ex)
             th.start()
             self.executors.append(ex)
             self.threads.append(th)
 
     def close(self) -> None:
-        for ex in self.executors:
-            ex.shutdown(timeout_sec=2.0)
         for th in self.threads:
-            th.join(timeout=5.0)
+            th.stop()
         for node in self.nodes:
             node.destroy_node()
         rclpy.shutdown(context=self.ctx)

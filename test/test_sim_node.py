@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import domain_id, waiter  # noqa: E402
+from conftest import SpinThread, domain_id, waiter  # noqa: E402
 DOMAIN_ID = domain_id("sim_node")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
@@ -234,7 +234,7 @@ class Rig:
             ex = SingleThreadedExecutor(context=self.ctx)
             ex.add_node(node)
             self.executors.append(ex)
-            self.threads.append(threading.Thread(target=ex.spin, daemon=True))
+            self.threads.append(SpinThread(ex))
 
     def _append(self, key: str, value: Any) -> None:
         with self.lock:
@@ -262,10 +262,8 @@ class Rig:
         return self
 
     def close(self) -> None:
-        for ex in self.executors:
-            ex.shutdown(timeout_sec=2.0)
         for th in self.threads:
-            th.join(timeout=5.0)
+            th.stop()
         self.sim.destroy_node()
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
