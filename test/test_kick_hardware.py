@@ -84,6 +84,15 @@ def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):
     assert {s["optimizer"]["exit_code"], s["monitor"]["exit_code"], b["exit_code"]} <= {0}
     for name in ("emulated_rig", "motor_bridge", "monitor", "optimizer"):
         assert (out / "logs" / f"{name}.log").is_file()
+    # kick plot's view of the bag: on the kick's time (from the timed plan's stamp), and the
+    # take-off seen through the motors with the monitor's settings
+    from kick_ros.core.params import RobotParams
+    from kick_ros.plots.bag_source import load_recording
+
+    rec, _warnings = load_recording(s["bag"], params=RobotParams())
+    assert "timed plan's start" in rec.time_base
+    assert rec.series.takeoff_velocity == pytest.approx(v_rig, abs=_quantisation_bound())
+    assert rec.series.takeoff_time == pytest.approx(s["realised_takeoff_time"], abs=1e-6)
 
 
 @pytest.mark.parametrize("args, text", [

@@ -8,8 +8,13 @@ simulator's clock went back during the recording (a reset, a second kick), the r
 continued the log time (:mod:`kick_ros.bag.logtime`), and each stamp is put on the log
 timeline with its segment's offset, found from the ``/clock`` messages;
 otherwise (a recorder on the wall clock) they are mapped to sim time through the
-``/clock`` messages (median offset), or, without ``/clock``, counted from the first
-nonzero command on ``/effort_controller/commands``.
+``/clock`` messages (median offset), or, without ``/clock``, counted from the start of the
+first timed plan on ``/kick/timed_trajectory`` (its stamp: the kick's t = 0 on the leg), or
+from the first nonzero command on ``/effort_controller/commands``.
+
+Take-off: the core's detector, with the monitor's settings for a leg seen through motor
+drivers (:func:`kick_ros.hardware.resolution.monitor_parameters` of the package's
+``config/motors.yaml``) when the bag holds the motor bridge's diagnostics.
 """
 from __future__ import annotations
 
@@ -20,8 +25,9 @@ from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 
-from kick_ros.contract import (CLOCK, DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLAN,
-                               PLAN_JOINTS, RAIL_JOINT, TOE_WRENCH, TORQUE_REQUEST)
+from kick_ros.contract import (CLOCK, DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES,
+                               MOTOR_BRIDGE_STATUS, PLAN, PLAN_JOINTS, RAIL_JOINT,
+                               TIMED_TRAJECTORY, TOE_WRENCH, TORQUE_REQUEST)
 from kick_ros.core import model
 from kick_ros.core.params import RobotParams
 
@@ -34,11 +40,13 @@ if TYPE_CHECKING:
 __all__ = ["CONTRACT_TOPICS", "KICK_TOPICS", "load_recording", "detect_takeoff"]
 
 _FIGURE_TOPICS = (JOINT_STATES, TOE_WRENCH, EFFORT_COMMANDS, TORQUE_REQUEST, PLAN, DIAGNOSTICS,
-                  CLOCK)
+                  CLOCK, TIMED_TRAJECTORY)
 #: Topic -> ROS type of the wire contract that figures use.
 CONTRACT_TOPICS: dict[str, str] = {t.name: t.type for t in _FIGURE_TOPICS}
 #: A bag must hold at least one of these to make any kick figure.
 KICK_TOPICS = (JOINT_STATES.name, TOE_WRENCH.name, EFFORT_COMMANDS.name)
+#: Topics only some runs have (a timed plan: kick run --realtime and --hardware): not "lacking".
+_ONLY_SOME_RUNS = frozenset({TIMED_TRAJECTORY.name})
 _SIM_TIME_LIMIT_NS = 10**15  # 1e6 s: stamps below this are sim time (kick time)
 _ERROR_LEVEL = 2  # diagnostic_msgs/DiagnosticStatus.ERROR
 
@@ -94,8 +102,8 @@ def detect_takeoff(force: Signal, *, after: float = 0.0) -> tuple[float, float] 
 
 
 def _takeoff(params: RobotParams, angles: Signal | None, rates: Signal | None,
-             normal: Signal | None) -> tuple[float | None, float | None,
-                                             tuple[float, float] | None]:
+             normal: Signal | None, *, seen_through: dict[str, Any] | None = None
+             ) -> tuple[float | None, float | None, tuple[float, float] | None]:
     """Take-off time, velocity and contact window of the recorded kick.
 
     With joint states: the core's :class:`kick_ros.core.takeoff_detector.TakeoffDetector` (the code
@@ -111,7 +119,9 @@ def _takeoff(params: RobotParams, angles: Signal | None, rates: Signal | None,
             return None, None, None
         window = detect_takeoff(normal)
         return (window[1] if window else None), None, window
-    det = TakeoffDetector(params)
+    det = (TakeoffDetector(params) if seen_through is None else TakeoffDetector(
+        params, impulse_threshold_ns=float(seen_through["takeoff_impulse_threshold_ns"]),
+        force_may_lag=bool(seen_through["takeoff_force_may_lag"])))
     f_at = [None] * len(angles)
     if normal is not None and len(normal):
         idx = np.clip(np.searchsorted(normal.t, angles.t), 0, len(normal) - 1)
@@ -143,7 +153,8 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
     counts = count_messages(path)
     warnings: list[str] = []
     present = [t for t in CONTRACT_TOPICS if counts.get(t, 0) > 0]
-    missing = tuple(t for t in CONTRACT_TOPICS if counts.get(t, 0) == 0)
+    missing = tuple(t for t in CONTRACT_TOPICS
+                    if counts.get(t, 0) == 0 and t not in _ONLY_SOME_RUNS)
     if not any(t in present for t in KICK_TOPICS):
         held = ", ".join(f"{t} ({n})" for t, n in sorted(counts.items())) or "no topics"
         raise MissingDataError(f"{path}: bag holds none of the topics a kick figure needs "
@@ -223,7 +234,8 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
         posture = Signal(joint_angles.t, z)
         cog = Signal(joint_angles.t, _cog(params, joint_angles, joint_rates))
     normal = Signal(force.t, force.y[:, 0]) if force is not None else None
-    takeoff_time, takeoff_velocity, window = _takeoff(params, joint_angles, joint_rates, normal)
+    takeoff_time, takeoff_velocity, window = _takeoff(
+        params, joint_angles, joint_rates, normal, seen_through=_seen_through(raw, params))
     if commands is not None:
         torque, step = commands, True
     else:
@@ -244,6 +256,20 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
                     requests=requests, plan_points=plan_points, faults=faults,
                     budget_used=budget_used, diagnostics=diagnostics, time_base=time_base)
     return rec, warnings
+
+
+def _seen_through(raw: dict[str, list[tuple[int, Any]]],
+                  params: RobotParams) -> dict[str, Any] | None:
+    """The monitor's take-off settings of a leg seen through the motor bridge's drivers
+    (12-bit rates, a force sensor not sampled with them), if the bag holds its status."""
+    if not any(str(st.name) == MOTOR_BRIDGE_STATUS
+               for _, arr in raw.get(DIAGNOSTICS.name, []) for st in arr.status):
+        return None
+    from kick_ros.hardware.files import package_file
+    from kick_ros.hardware.motors import load_motors
+    from kick_ros.hardware.resolution import monitor_parameters
+
+    return monitor_parameters(load_motors(package_file("config/motors.yaml")), params)
 
 
 def _segments(raw: dict[str, list[tuple[int, Any]]]) -> list["ClockSegment"]:
@@ -270,6 +296,13 @@ def _time_base(raw: dict[str, list[tuple[int, Any]]]):
         return (lambda ns: (ns - offset) * 1e-9), \
             (f"wall-clock log times mapped to sim time by {CLOCK.name} (offset "
              f"{offset * 1e-9:.6f} s)")
+    timed = [_stamp_ns(m.header.stamp) for _, m in raw.get(TIMED_TRAJECTORY.name, [])
+             if len(m.points) and _stamp_ns(m.header.stamp)]
+    if timed:
+        origin = timed[0]
+        return (lambda ns: (ns - origin) * 1e-9), \
+            (f"wall-clock log times counted from the timed plan's start on "
+             f"{TIMED_TRAJECTORY.name} (its stamp)")
     cmds = raw.get(EFFORT_COMMANDS.name, [])
     nonzero = [ns for ns, m in cmds if np.any(np.asarray(m.data, dtype=float) != 0.0)]
     origin = min(nonzero) if nonzero else min(stamps)
