@@ -93,6 +93,9 @@ def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):
     assert "timed plan's start" in rec.time_base
     assert rec.series.takeoff_velocity == pytest.approx(v_rig, abs=_quantisation_bound())
     assert rec.series.takeoff_time == pytest.approx(s["realised_takeoff_time"], abs=1e-6)
+    # the kick's torques are the drivers' (its commands topic holds only the disarm zeros)
+    assert rec.series.torque is rec.joint_effort and not rec.series.torque_is_step
+    assert abs(rec.series.torque.y).max() > 0.5
 
 
 @pytest.mark.parametrize("args, text", [

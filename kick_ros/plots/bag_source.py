@@ -236,7 +236,9 @@ def load_recording(path: str | os.PathLike[str], *, params: RobotParams) -> tupl
     normal = Signal(force.t, force.y[:, 0]) if force is not None else None
     takeoff_time, takeoff_velocity, window = _takeoff(
         params, joint_angles, joint_rates, normal, seen_through=_seen_through(raw, params))
-    if commands is not None:
+    # a timed plan reaches the actuators on /kick/timed_trajectory: its commands topic holds
+    # only the disarm zeros, and the drivers' own torques (joint states) are the kick's
+    if commands is not None and (joint_effort is None or np.any(commands.y != 0.0)):
         torque, step = commands, True
     else:
         torque, step = joint_effort, False
