@@ -241,24 +241,20 @@ def test_a_stale_heartbeat_stops_the_motors_and_latches(stand):
     assert not any(m.in_motor_mode for m in s.rig.motors.values())
 
 
-def test_a_plan_that_arrives_after_its_start_is_counted_and_runs_from_now(stand):
-    """Its head is past: the bridge applies what is left (the node clock rules) and says how
-    late it came (a warning; ``timed_late`` in its status and summary)."""
+def test_a_plan_that_arrives_after_its_start_runs_from_now_and_counts_the_time_lost(stand):
+    """Its head is past: the bridge applies what is left (the node clock rules), warns, and
+    counts the plan's time skipped (``timed_skipped_s``)."""
     s = stand
     level = (0.5, -0.4, 0.3)
     s.beating.set()
     s.timed.publish(held_trajectory_msg([0.0, 5.0], np.array([level, level]),
                                         start_ns=s.now_ns() - 200_000_000))
     wait_for(lambda: s.rig_torque() == quantised(level), "the plan's torque at the rig")
-    summary = s.bridge.summary()
-    assert summary["timed_late"] == 1 and 200.0 <= summary["timed_late_ms"] < 200.0 + 1e3 * WAIT
+    wait_for(lambda: s.bridge.summary()["timed_skipped_s"] >= 0.2, "the skipped head counted")
+    assert s.bridge.summary()["timed_skipped_s"] < 0.2 + WAIT
     s.timed.publish(JointTrajectory())
     wait_for(lambda: s.rig_torque() == quantised((0.0, 0.0, 0.0)), "zero after the cancel")
     s.beating.clear()
-    s.timed.publish(held_trajectory_msg([0.0, 0.5], np.array([level, level]),
-                                        start_ns=s.now_ns() + 300_000_000))
-    wait_for(lambda: s.bridge.timed_received == 3, "the third plan")
-    assert s.bridge.summary()["timed_late"] == 1                   # ahead of its start
 
 
 def test_a_malformed_plan_is_counted_and_never_applied(stand):

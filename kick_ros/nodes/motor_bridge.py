@@ -174,9 +174,6 @@ class MotorBridgeNode(ThreadPriority, ReleasingLifecycleNode):
         self.commands_rejected: dict[str, int] = {}
         self.timed_received = 0
         self.timed_rejected: dict[str, int] = {}
-        #: timed plans that arrived after their start (their head skipped), and the worst, ms
-        self.timed_late = 0
-        self.timed_late_ms = 0.0
         self.sensor_rejected: dict[str, int] = {}
         self.states_published = 0
         self.stale_periods = 0
@@ -454,11 +451,8 @@ class MotorBridgeNode(ThreadPriority, ReleasingLifecycleNode):
         except KickError as exc:
             self._reject(self.timed_rejected, "bad plan", f"{TIMED_TRAJECTORY.name}: rejected: {exc}")
             return
-        lead_ms = 1e3 * (profile.start_s - now_act)
-        if lead_ms < 0.0:
-            self.timed_late += 1
-            self.timed_late_ms = max(self.timed_late_ms, -lead_ms)
         self.source.load(profile, time.monotonic())
+        lead_ms = 1e3 * (profile.start_s - now_act)
         self.get_logger().info(
             f"{TIMED_TRAJECTORY.name}: executing {len(msg.points)} points from {profile.start_s:.6f} s "
             f"to {profile.end_s:.6f} s of the node clock (now {now_act:.6f} s, "
@@ -467,7 +461,7 @@ class MotorBridgeNode(ThreadPriority, ReleasingLifecycleNode):
             self.get_logger().warning(
                 f"{TIMED_TRAJECTORY.name}: the plan arrived {-lead_ms:.1f} ms after its start: "
                 f"{min(-lead_ms, 1e3 * (profile.end_s - profile.start_s)):.1f} ms of it skipped "
-                "(raise the monitor's execute_lead_s)")
+                "(timed_skipped_s; raise the monitor's execute_lead_s)")
         self.publish_diagnostics()
 
     def _on_heartbeat(self, msg: Header) -> None:
@@ -562,7 +556,6 @@ class MotorBridgeNode(ThreadPriority, ReleasingLifecycleNode):
             "commands_rejected": sum(self.commands_rejected.values()),
             "timed_received": self.timed_received,
             "timed_rejected": sum(self.timed_rejected.values()),
-            "timed_late": self.timed_late,
             **(self.source.status() if self.source else {}),
             "frames_rejected": sum(core.counters.rejected.values()),
             "own_command_echoes": core.counters.echoes,
@@ -618,7 +611,6 @@ class MotorBridgeNode(ThreadPriority, ReleasingLifecycleNode):
                 "commands_received": self.commands_received,
                 "timed_received": self.timed_received,
                 "timed_rejected": dict(self.timed_rejected),
-                "timed_late": self.timed_late, "timed_late_ms": self.timed_late_ms,
                 **({} if self.source is None else self.source.status()),
                 "frames_rejected": {} if core is None else dict(core.counters.rejected),
                 "states_published": self.states_published}
