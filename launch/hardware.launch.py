@@ -6,7 +6,8 @@
 driver:=ros2_control (default): controller_manager with config/controllers.yaml and the
 URDF's <ros2_control> block (its hardware plugin is the lab's own C++ class), spawners for
 joint_state_broadcaster, effort_controller and toe_force, robot_state_publisher.
-driver:=motor_bridge: kick_ros's Python motor_bridge (config/motors.yaml) instead.
+driver:=motor_bridge: kick_ros's Python motor_bridge (config/motors.yaml) instead, the plan
+executed by the bridge's clock (timed, as kick run --hardware).
 Both: monitor and optimizer, use_sim_time false. The node list is computed by
 kick_ros.hardware.launch_plan.hardware_nodes (tested without launch).
 """

@@ -109,6 +109,9 @@ def test_launch_node_list_ros2_control():
         assert all(d.get("use_sim_time", False) is False for d in dicts)
     assert any(isinstance(p, str) and p.endswith("monitor.yaml") for p in nodes[5].parameters)
     _assert_monitor_sees_the_motors(nodes[5])
+    # ros2_control's effort controller takes one command per period: streamed
+    assert "execution" not in nodes[6].parameters[-1]
+    assert "execute_lead_s" not in nodes[5].parameters[-1]
 
 
 def _assert_monitor_sees_the_motors(monitor) -> None:
@@ -129,6 +132,12 @@ def test_launch_node_list_motor_bridge():
     assert nodes[0].parameters[0]["publish_robot_description"] is False
     assert nodes[-1].parameters[-1]["plan_file"] == "p.yaml"
     _assert_monitor_sees_the_motors(nodes[2])
+    # the bridge executes the plan by its clock, as kick run --hardware runs it (timed)
+    from kick_ros.hardware.launch_plan import EXECUTE_LEAD_S
+
+    assert nodes[2].parameters[-1]["execute_lead_s"] == EXECUTE_LEAD_S > 0.0
+    assert nodes[-1].parameters[-1]["execution"] == "timed"
+    assert nodes[-1].parameters[-1]["stream_tail_s"] > EXECUTE_LEAD_S
     with pytest.raises(ValueError, match="driver"):
         hardware_nodes(str(ROOT), urdf="", driver="ethercat")
 

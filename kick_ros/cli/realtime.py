@@ -45,6 +45,7 @@ import yaml
 
 from ..contract import CLOCK, EFFORT_COMMANDS, JOINT_STATES, TOE_WRENCH
 from ..core.errors import RunError
+from ..hardware.launch_plan import EXECUTE_LEAD_S, timed_execution
 
 __all__ = ["HARDWARE", "HARDWARE_NODES", "NODES", "STOP_TIMEOUT_S", "node_command",
            "run_realtime"]
@@ -61,11 +62,9 @@ HARDWARE_NODES = ("monitor", "optimizer", "emulated_rig", "motor_bridge")
 HARDWARE_NODES_PLAN_GIVEN = ("monitor", "emulated_rig", "motor_bridge", "optimizer")
 #: The values of ``--hardware``.
 HARDWARE = ("emulated",)
-#: With hardware, how long after ``/monitor/execute`` the plan starts on the node clock, s:
-#: the plan's trip to the bridge (a few ms here) fits well inside, also on a loaded 2-core
-#: machine where the emulated rig and the bridge's loop hold a core under SCHED_FIFO (seen:
-#: 273 ms, with 0.1 s of lead the whole plan had passed when the bridge got it).
-HARDWARE_EXECUTE_LEAD_S = 0.5
+#: With hardware, how long after ``/monitor/execute`` the plan starts on the node clock, s
+#: (:data:`kick_ros.hardware.launch_plan.EXECUTE_LEAD_S`, hardware.launch.py's too).
+HARDWARE_EXECUTE_LEAD_S = EXECUTE_LEAD_S
 #: The bridge's reply timeout against the emulated rig, s (the leg's default is 20 ms): the
 #: rig is a Python process on cores shared with the other nodes, and a stall of it (50 ms
 #: seen on a loaded 2-core machine) is the emulator's, not a motor gone silent; it applies
@@ -327,7 +326,8 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         optimizer["use_sim_time"] = False
         # it follows the plan's time from its execute reply, the plan starts the lead later:
         # its tail covers the lead, so that it disarms (zeros) after the plan's end
-        optimizer["stream_tail_s"] = HARDWARE_EXECUTE_LEAD_S + 0.05
+        monitor_timed, optimizer_timed = timed_execution()
+        optimizer.update(optimizer_timed)
         # the rig and the bridge start after the plan is written: the optimiser waits
         optimizer["arm_timeout_s"] = float(arm_timeout_s) + RIG_START_TIMEOUT_S
         from ..hardware.files import package_file
@@ -336,8 +336,7 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
 
         # the monitor sees the leg through the replies' 12-bit rates, not the exact state
         seen_through = monitor_parameters(load_motors(package_file("config/motors.yaml")))
-        overrides["monitor"] = {"use_sim_time": False, "hold_time_scale": 1.0,
-                                "execute_lead_s": HARDWARE_EXECUTE_LEAD_S, **seen_through}
+        overrides["monitor"] = {"use_sim_time": False, **monitor_timed, **seen_through}
         overrides["motor_bridge"] = {"can_interface": EMULATED_INTERFACE,
                                      "can_channel": str(channel),
                                      "control_rate_hz": float(control_rate_hz),

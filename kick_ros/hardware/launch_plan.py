@@ -9,7 +9,8 @@ Two ways to drive the leg, both on the wall clock (no ``use_sim_time``; nothing 
   ``controller_manager/spawner`` per controller of ``controllers.yaml``;
 * ``driver="motor_bridge"``: kick_ros's Python ``motor_bridge`` instead of the controller
   manager and the spawners, plus ``robot_state_publisher`` (TF and ``/robot_description``;
-  the bridge's own ``/robot_description`` is switched off).
+  the bridge's own ``/robot_description`` is switched off); the plan is executed by the
+  bridge's clock (:func:`timed_execution`, as ``kick run --hardware``), not streamed.
 
 Both start the monitor (``config/monitor.yaml``, and the take-off threshold of a leg seen
 through the motors of ``config/motors.yaml``: :func:`kick_ros.hardware.resolution.monitor_parameters`;
@@ -26,9 +27,25 @@ import yaml
 
 from ..contract import ROBOT_DESCRIPTION
 
-__all__ = ["DRIVERS", "NodeSpec", "controller_names", "hardware_nodes"]
+__all__ = ["DRIVERS", "EXECUTE_LEAD_S", "NodeSpec", "controller_names", "hardware_nodes",
+           "timed_execution"]
 
 DRIVERS = ("ros2_control", "motor_bridge")
+#: How long after ``/monitor/execute`` a timed plan starts on the node clock, s: its trip to
+#: the motor bridge (a few ms) fits well inside, also on a loaded 2-core machine where the
+#: emulated rig and the bridge's loop hold a core under SCHED_FIFO (seen: 273 ms; with 0.1 s
+#: of lead the whole plan had passed when the bridge got it).
+EXECUTE_LEAD_S = 0.5
+
+
+def timed_execution() -> tuple[dict[str, Any], dict[str, Any]]:
+    """The monitor's and the optimizer's parameters for a plan executed by the motor bridge's
+    clock (``execution: timed``), as ``kick run --hardware`` and ``hardware.launch.py
+    driver:=motor_bridge`` run it: the plan starts :data:`EXECUTE_LEAD_S` after the execute
+    call; the optimizer follows the plan's time from its execute reply and disarms (zeros)
+    after the plan's end and the lead."""
+    return ({"hold_time_scale": 1.0, "execute_lead_s": EXECUTE_LEAD_S},
+            {"execution": "timed", "stream_tail_s": EXECUTE_LEAD_S + 0.05})
 
 
 @dataclass(frozen=True)
@@ -90,12 +107,15 @@ def hardware_nodes(share: str, *, urdf: str, driver: str = "ros2_control",
     from .resolution import monitor_parameters
 
     seen_through = monitor_parameters(load_motors(os.path.join(config, "motors.yaml")))
+    # the bridge executes a whole plan by its clock; ros2_control's effort controller takes
+    # one command per period (streamed)
+    monitor_timed, optimizer_timed = timed_execution() if driver == "motor_bridge" else ({}, {})
     nodes.append(NodeSpec("kick_ros", "monitor", "monitor",
                           parameters=[os.path.join(config, "monitor.yaml"),
-                                      {**wall, **seen_through}]))
+                                      {**wall, **seen_through, **monitor_timed}]))
     nodes.append(NodeSpec("kick_ros", "optimizer", "optimizer",
                           parameters=[os.path.join(config, "robot.yaml"),
                                       os.path.join(config, "optimizer_node.yaml"),
                                       {**wall, "plan_file": plan_file, "case": case,
-                                       "preset": preset}]))
+                                       "preset": preset, **optimizer_timed}]))
     return nodes
