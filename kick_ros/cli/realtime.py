@@ -20,8 +20,8 @@ CAN bus (:func:`kick_ros.hardware.emulated.new_bus_channel`), the monitor and th
 wall clock (no ``use_sim_time``, nothing publishes ``/clock``), four processes. The rig
 takes its initial posture from the plan, so it starts once the optimiser has written it;
 the bridge once the rig serves. The monitor starts the approved plan
-:data:`HARDWARE_EXECUTE_LEAD_S` after ``/monitor/execute`` on the node clock, so that the
-bridge has it before its start and applies it from its first period (it puts its period
+:data:`kick_ros.hardware.launch_plan.EXECUTE_LEAD_S` after ``/monitor/execute`` on the
+node clock, so that the bridge has it before its start and applies it from its first period (it puts its period
 grid on the plan's start). The summary adds the rig's own take-off velocity
 (``realised_velocity_rig``, its truth), the bridge's and the rig's counters, and
 ``applied`` from the drivers' decoded commands
@@ -45,7 +45,7 @@ import yaml
 
 from ..contract import CLOCK, EFFORT_COMMANDS, JOINT_STATES, TOE_WRENCH
 from ..core.errors import RunError
-from ..hardware.launch_plan import EXECUTE_LEAD_S, timed_execution
+from ..hardware.launch_plan import timed_execution
 
 __all__ = ["HARDWARE", "HARDWARE_NODES", "NODES", "STOP_TIMEOUT_S", "node_command",
            "run_realtime"]
@@ -62,9 +62,6 @@ HARDWARE_NODES = ("monitor", "optimizer", "emulated_rig", "motor_bridge")
 HARDWARE_NODES_PLAN_GIVEN = ("monitor", "emulated_rig", "motor_bridge", "optimizer")
 #: The values of ``--hardware``.
 HARDWARE = ("emulated",)
-#: With hardware, how long after ``/monitor/execute`` the plan starts on the node clock, s
-#: (:data:`kick_ros.hardware.launch_plan.EXECUTE_LEAD_S`, hardware.launch.py's too).
-HARDWARE_EXECUTE_LEAD_S = EXECUTE_LEAD_S
 #: The bridge's reply timeout against the emulated rig, s (the leg's default is 20 ms): the
 #: rig is a Python process on cores shared with the other nodes, and a stall of it (50 ms
 #: seen on a loaded 2-core machine) is the emulator's, not a motor gone silent; it applies

@@ -350,13 +350,10 @@ def read_takeoff_from_bag(bag: str | Path, params: Any = None, *,
     simulated states."""
     from ..bag import read_bag
     from ..contract import JOINT_STATES, STATE_JOINTS, TOE_WRENCH
-    from ..core.takeoff_detector import TakeoffDetector
+    from ..core.takeoff_detector import detector_from_parameters
     from ..nodes.messages import stamp_ns
 
-    det = (TakeoffDetector(params) if seen_through is None else
-           TakeoffDetector(params,
-                           impulse_threshold_ns=float(seen_through["takeoff_impulse_threshold_ns"]),
-                           force_may_lag=bool(seen_through["takeoff_force_may_lag"])))
+    det = detector_from_parameters(seen_through, params)
     topics = (JOINT_STATES.name, TOE_WRENCH.name)
     last = dict.fromkeys(topics, -1)
     decreasing = dict.fromkeys(topics, 0)

@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -52,7 +52,8 @@ from .errors import SimulationError
 from .params import RobotParams
 
 __all__ = ["TakeoffDetector", "TakeoffEstimate", "detect_takeoff", "detect_takeoff_trajectory",
-           "DEFAULT_IMPULSE_THRESHOLD_NS", "cog_velocity_from_joints"]
+           "detector_from_parameters", "DEFAULT_IMPULSE_THRESHOLD_NS",
+           "cog_velocity_from_joints"]
 
 #: Least y-momentum change over one sample interval (N s) that counts as a contact. The
 #: integrator conserves the leg's free-flight momentum to ~1e-9 N s; a real leg's encoder
@@ -278,6 +279,19 @@ class TakeoffDetector:
             takeoff_time=t, velocity=v, last_contact_time=t_prev,
             contact_start=self.contact_start, peak_normal_force=self.peak_normal_force,
             impulse=self._mass * (v - self._v0), n_samples=self.n_samples)
+
+
+def detector_from_parameters(values: Mapping[str, Any] | None,
+                             params: RobotParams | None = None) -> TakeoffDetector:
+    """A detector with the monitor's take-off parameters ``values`` (its parameter names:
+    ``takeoff_impulse_threshold_ns`` in N s, ``takeoff_force_may_lag``; the monitor's own
+    values, or :func:`kick_ros.hardware.resolution.monitor_parameters` of a leg seen through
+    motor drivers); None = the defaults, for simulated states."""
+    if values is None:
+        return TakeoffDetector(params)
+    return TakeoffDetector(params,
+                           impulse_threshold_ns=float(values["takeoff_impulse_threshold_ns"]),
+                           force_may_lag=bool(values["takeoff_force_may_lag"]))
 
 
 def _to_ns(t_s: float) -> int:

@@ -52,7 +52,7 @@ from ..contract import (CLOCK, DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, MONIT
                         MONITOR_NODE, MONITOR_STATUS, PLAN, STATE_JOINTS, TIMED_TRAJECTORY,
                         TOE_WRENCH, TORQUE_REQUEST, TRAJECTORY_REQUEST)
 from ..core.errors import ParameterError
-from ..core.takeoff_detector import DEFAULT_IMPULSE_THRESHOLD_NS, TakeoffDetector
+from ..core.takeoff_detector import DEFAULT_IMPULSE_THRESHOLD_NS, detector_from_parameters
 from ..safety import Action, MonitorLimits, MonitorLogic, MonitorState, Reason, TakeoffObserver
 from . import gc_policy
 from .common import (ParamSpec, ReleasingLifecycleNode, ThrottledLog, declare_parameters,
@@ -207,9 +207,7 @@ class MonitorNode(ThreadPriority, ReleasingLifecycleNode):
             return TransitionCallbackReturn.FAILURE
         budget_clock = time.monotonic if limits.budget_clock == "steady" else self._ros_seconds
         self.logic = MonitorLogic(limits, steady_clock=time.monotonic, budget_clock=budget_clock)
-        self.takeoff = TakeoffObserver(TakeoffDetector(
-            impulse_threshold_ns=float(values["takeoff_impulse_threshold_ns"]),
-            force_may_lag=bool(values["takeoff_force_may_lag"])))
+        self.takeoff = TakeoffObserver(detector_from_parameters(values))
         self._plan_key = None
         self._takeoff_logged = False
         self._diag_period = 1.0 / float(values["diagnostics_rate_hz"])

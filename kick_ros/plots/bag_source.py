@@ -110,7 +110,7 @@ def _takeoff(params: RobotParams, angles: Signal | None, rates: Signal | None,
     the monitor runs), each joint state paired with the wrench of the same stamp (within
     0.1 ms; unknown otherwise). With only wrenches: :func:`detect_takeoff` (no velocity).
     """
-    from kick_ros.core.takeoff_detector import TakeoffDetector
+    from kick_ros.core.takeoff_detector import detector_from_parameters
 
     usable = angles is not None and rates is not None and np.isfinite(angles.y).all() \
         and np.isfinite(rates.y).all()
@@ -119,9 +119,7 @@ def _takeoff(params: RobotParams, angles: Signal | None, rates: Signal | None,
             return None, None, None
         window = detect_takeoff(normal)
         return (window[1] if window else None), None, window
-    det = (TakeoffDetector(params) if seen_through is None else TakeoffDetector(
-        params, impulse_threshold_ns=float(seen_through["takeoff_impulse_threshold_ns"]),
-        force_may_lag=bool(seen_through["takeoff_force_may_lag"])))
+    det = detector_from_parameters(seen_through, params)
     f_at = [None] * len(angles)
     if normal is not None and len(normal):
         idx = np.clip(np.searchsorted(normal.t, angles.t), 0, len(normal) - 1)
