@@ -93,6 +93,7 @@ H = 10
 #: leave the wall at nearly 0 m/s, where a relative error means nothing)
 V_SCALE = 0.01
 PUSH_FILE = ROOT / "bench" / "data" / "push_trials.npz"
+IMPACT_FILE = ROOT / "bench" / "data" / "impact_trials.npz"
 
 
 def load() -> str:
@@ -140,21 +141,29 @@ def random_population(n: int, seed: int) -> np.ndarray:
     return scale_to_budget(X, h=H, alpha=0.12)
 
 
-def make_pushes(path: Path, seed: int = 1) -> None:
-    """Record the trials of a Case 2 paper-preset DE run (generations 101-200) into ``path``."""
+def make_trials(case: str, path: Path, *, seed: int = 1, exact_budget: bool = False,
+                crossover_rate: float | None = None) -> None:
+    """Record 1,000 (seeded) of the trials of a paper-preset DE run of ``case`` (generations
+    101-200) into ``path``."""
+    import dataclasses
+
     from kick_ros.core.design import load_preset
     from kick_ros.core.optimize_run import run_optimize
 
     class Recorder(KickEvaluator):
-        rows: list = []
-
         def __call__(self, X):
             self.rows.append(np.array(X, copy=True))
             return super().__call__(X)
 
-    ev = Recorder(h=H, workers=2, stop_when_dphi1_positive=True)
+    settings = load_preset("paper")
+    if exact_budget:
+        settings = dataclasses.replace(settings, exact_budget=True)
+    if crossover_rate is not None:
+        settings = dataclasses.replace(settings, crossover_rate=crossover_rate)
+    ev = Recorder(h=H, workers=2, stop_when_dphi1_positive=case == "push")
+    ev.rows = []
     gens: list[int] = []
-    out = run_optimize("push", load_preset("paper"), seed=seed, evaluator=ev,
+    out = run_optimize(case, settings, seed=seed, evaluator=ev,
                        progress=lambda info: gens.append(len(ev.rows)))
     # calls after generation 100's last one belong to generations 101-200
     late = np.concatenate(ev.rows[gens[99]:], axis=0)
@@ -166,12 +175,31 @@ def make_pushes(path: Path, seed: int = 1) -> None:
           f"{out.velocity:.6f} m/s, {out.result.n_simulations} kicks)")
 
 
-def push_population(n: int, seed: int) -> np.ndarray:
-    if not PUSH_FILE.exists():
-        make_pushes(PUSH_FILE)
-    X = np.load(PUSH_FILE)["X"]
+def make_pushes(path: Path, seed: int = 1) -> None:
+    """Record the trials of a Case 2 paper-preset DE run (generations 101-200) into ``path``."""
+    make_trials("push", path, seed=seed)
+
+
+def make_impacts(path: Path, seed: int = 1) -> None:
+    """Record the trials of a Case 1 paper-preset DE run with every trial simulated (exact
+    budget, C 0.5: the whole-run benchmark's conditions; generations 101-200) into ``path``."""
+    make_trials("impact", path, seed=seed, exact_budget=True, crossover_rate=0.5)
+
+
+def _population(path: Path, make: Callable[[Path], None], n: int, seed: int) -> np.ndarray:
+    if not path.exists():
+        make(path)
+    X = np.load(path)["X"]
     rng = np.random.default_rng(seed)
     return X[np.sort(rng.choice(X.shape[0], size=min(n, X.shape[0]), replace=False))]
+
+
+def push_population(n: int, seed: int) -> np.ndarray:
+    return _population(PUSH_FILE, make_pushes, n, seed)
+
+
+def impact_population(n: int, seed: int) -> np.ndarray:
+    return _population(IMPACT_FILE, make_impacts, n, seed)
 
 
 def project(X, horizon, stop, rtol, atol=None, method="dopri5", hmax=1e-3):
@@ -321,8 +349,10 @@ def kicks(args) -> dict[str, Any]:
             X, horizon, stop = random_population(args.n, args.seed), 0.15, False
         elif pop == "push":
             X, horizon, stop = push_population(args.n, args.seed), 0.2, True
+        elif pop == "impact":
+            X, horizon, stop = impact_population(args.n, args.seed), 0.2, False
         else:
-            raise SystemExit(f"--populations: unknown population {pop!r} (random, push)")
+            raise SystemExit(f"--populations: unknown population {pop!r} (random, push, impact)")
         out[pop] = bench_population(pop, X, horizon, stop, args.rounds, args.rtols,
                                     args.dop853_rtols, args.scipy_n, args.seed)
     out["load_after"] = load()

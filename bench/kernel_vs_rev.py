@@ -9,7 +9,11 @@ extracted the same way; ``--tree R --rev R`` times one kernel against itself: th
 
 * ``random``: ``--n`` DE-like impact kicks (bench_kernel.random_population), horizon 0.15 s;
 * ``push``: ``--n`` trials of the Case 2 DE (bench/data/push_trials.npz), horizon 0.2 s, the
-  DE's early stop at dphi_1/dt > 0 on.
+  DE's early stop at dphi_1/dt > 0 on;
+* ``impact``: ``--n`` trials of the Case 1 DE with every trial simulated
+  (bench/data/impact_trials.npz), horizon 0.2 s.
+
+``--method dop853`` times the 8(5,3) kernel (``_batch_dop853``) instead of the 5(4) one.
 
 Prints, per population, the CPU time per kick of each (median of the rounds), the ratio
 time(rev) / time(tree) on the CPU clock and on the wall clock (medians over rounds: above 1
@@ -17,7 +21,8 @@ the tree is faster), and whether the two give the same statistics bit for bit. T
 shared: the load is printed with them (the CPU-time ratio is the steadier one under load).
 
     .venv/bin/python bench/kernel_vs_rev.py [--rev HEAD] [--tree REV] [--n 200] [--rounds 7]
-        [--rtol 1e-8] [--populations random,push] [--cache-dir DIR] [--out FILE.json]
+        [--rtol 1e-8] [--populations random,push,impact] [--method dopri5|dop853]
+        [--cache-dir DIR] [--out FILE.json]
 """
 from __future__ import annotations
 
@@ -40,7 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bench_kernel import H, load, push_population, random_population  # noqa: E402
+from bench_kernel import (H, impact_population, load, push_population,  # noqa: E402
+                          random_population)
 
 
 class RevisionError(Exception):
@@ -70,19 +76,22 @@ def core_at(rev: str, cache: Path, side: str) -> Any:
     return importlib.import_module(f"{name}.core.simulate")
 
 
-def runner(sim: Any, X: np.ndarray, horizon: float, stop: bool, rtol: float) -> Callable[[], np.ndarray]:
+def runner(sim: Any, X: np.ndarray, horizon: float, stop: bool, rtol: float,
+           method: str) -> Callable[[], np.ndarray]:
     pre = sim.precompute(sim.RobotParams())
+    batch = sim._batch_dop853 if method == "dop853" else sim._batch
 
     def run() -> np.ndarray:
         out = np.zeros((X.shape[0], sim.N_STATS))
-        sim._batch(X, H, pre, horizon, rtol, rtol * 1e-2, sim.DEFAULT_HMAX_S, 2_000_000, stop, out)
+        batch(X, H, pre, horizon, rtol, rtol * 1e-2, sim.DEFAULT_HMAX_S, 2_000_000, stop, out)
         return out
     return run
 
 
 def side_by_side(name: str, X: np.ndarray, horizon: float, stop: bool, rounds: int, rtol: float,
-                 tree: Any, rev: Any) -> dict[str, Any]:
-    methods = {"tree": runner(tree, X, horizon, stop, rtol), "rev": runner(rev, X, horizon, stop, rtol)}
+                 tree: Any, rev: Any, method: str = "dopri5") -> dict[str, Any]:
+    methods = {"tree": runner(tree, X, horizon, stop, rtol, method),
+               "rev": runner(rev, X, horizon, stop, rtol, method)}
     outs = {k: f() for k, f in methods.items()}  # compiles, and the results compared below
     same = bool(np.array_equal(outs["tree"], outs["rev"], equal_nan=True))
     wall: dict[str, list[float]] = {k: [] for k in methods}
@@ -120,11 +129,13 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=7, help="interleaved timing rounds")
     ap.add_argument("--rtol", type=float, default=1e-8)
     ap.add_argument("--populations", default="random,push")
+    ap.add_argument("--method", choices=("dopri5", "dop853"), default="dopri5",
+                    help="the kernel timed: the 5(4) or the 8(5,3) one")
     ap.add_argument("--out", type=Path, help="write the figures as JSON")
     args = ap.parse_args()
     pops = [p for p in args.populations.split(",") if p]
-    if args.n < 1 or args.rounds < 1 or not set(pops) <= {"random", "push"} or not pops:
-        print("kernel_vs_rev: --n and --rounds must be >= 1, --populations from random,push",
+    if args.n < 1 or args.rounds < 1 or not set(pops) <= {"random", "push", "impact"} or not pops:
+        print("kernel_vs_rev: --n and --rounds must be >= 1, --populations from random,push,impact",
               file=sys.stderr)
         return 2
     import numba
@@ -139,17 +150,17 @@ def main() -> int:
     except (RevisionError, OSError) as exc:
         print(f"kernel_vs_rev: {exc}", file=sys.stderr)
         return 2
-    print(f"load average {load()} (shared machine); one thread; baseline kick_ros/core at "
-          f"{args.rev}, against {args.tree or 'the working tree'}")
+    print(f"load average {load()} (shared machine); one thread; the {args.method} kernel; baseline "
+          f"kick_ros/core at {args.rev}, against {args.tree or 'the working tree'}")
     res: dict[str, Any] = {"rev": args.rev, "tree": args.tree or "working tree",
                            "load_before": load()}
+    populations = {"random": (random_population, 0.15, False), "push": (push_population, 0.2, True),
+                   "impact": (impact_population, 0.2, False)}
+    res["method"] = args.method
     for p in pops:
-        if p == "random":
-            res[p] = side_by_side(p, random_population(args.n, args.seed), 0.15, False,
-                                  args.rounds, args.rtol, tree, rev)
-        else:
-            res[p] = side_by_side(p, push_population(args.n, args.seed), 0.2, True,
-                                  args.rounds, args.rtol, tree, rev)
+        make, horizon, stop = populations[p]
+        res[p] = side_by_side(p, make(args.n, args.seed), horizon, stop, args.rounds, args.rtol,
+                              tree, rev, args.method)
     res["load_after"] = load()
     print(f"load average {load()}")
     if args.out:
