@@ -130,6 +130,25 @@ def test_dop853_dynamics_equal_the_model():
             assert np.array_equal(w_fast[SINCOS:SINCOS + 6], w_model[SINCOS:SINCOS + 6])
 
 
+def test_dop853_stage_torques_equal_torque3_bit_for_bit():
+    """A step's torques, computed for all its stage times together, are torque3's at each
+    time bit for bit: inside (0, t_f), at its ends and past it, and for a constant torque
+    (a difference would change every kick the 8(5,3) kernel simulates)."""
+    from kick_ros.core.integrator import TORQUE_CONSTANT, TORQUE_FOURIER, torque3
+    rng = np.random.default_rng(11)
+    tq = np.empty((6, 16))
+    for _ in range(200):
+        A = rng.uniform(-2.5, 2.5, (H, 3))
+        tf = rng.uniform(0.02, 0.1)
+        t, h = rng.choice([0.0, rng.uniform(0.0, tf), tf - 1e-4, tf]), rng.uniform(1e-6, 2e-3)
+        tconst = rng.normal(0.0, 2.0, 3)
+        for tk in (TORQUE_FOURIER, TORQUE_CONSTANT):
+            for c in (dop853._C_STEP, dop853._C_EXTRA):
+                dop853._torques_at(t, h, c, tk, tf, A, tconst, tq)
+                for i, ci in enumerate(c):
+                    assert tuple(tq[0:3, i]) == torque3(t + ci * h, tk, tf, A, tconst)
+
+
 def test_dop853_agrees_with_the_dopri5_kernel_at_tight_tolerance():
     """Two methods at rtol 1e-11: take-off velocities to 1e-8 relative (each is converged to
     ~1e-10, README "Speed"), take-off times to 1e-6 relative (a push leaves the wall
@@ -309,6 +328,7 @@ def test_dop853_quiet_contact_steps_hide_no_event():
     xs, xnew, buf = np.empty(N_STATE), np.empty(N_STATE), np.empty(_BUF)
     ws = buf[_WS:_WS + N_WORK]
     fs, q, sc0 = np.zeros((2, dop853._NS + 1)), np.empty(dop853._NS + 1), np.empty(6)
+    tq = np.empty((6, 16))
     probe = np.empty(_BUF)
     quiet = checked = turns = 0
     thetas = np.linspace(0.0, 1.0, 401)
@@ -324,7 +344,7 @@ def test_dop853_quiet_contact_steps_hide_no_event():
                 fs[0, 0], fs[1, 0] = dop853.rhs(t, x, mode, PRE, TORQUE_FOURIER, plan.t_f, A,
                                                  np.zeros(3), K[0], ws)
                 err = dop853._rk_step(t, x, h, mode, PRE, TORQUE_FOURIER, plan.t_f, A,
-                                      np.zeros(3), K, xs, xnew, 1e-8, 1e-10, ws, fs, sc0)
+                                      np.zeros(3), K, xs, xnew, 1e-8, 1e-10, ws, fs, sc0, tq)
                 if err > 1.0:
                     continue
                 checked += 1
@@ -334,7 +354,7 @@ def test_dop853_quiet_contact_steps_hide_no_event():
                     continue
                 quiet += 1
                 dop853._dense(t, x, xnew, h, mode, PRE, TORQUE_FOURIER, plan.t_f, A,
-                              np.zeros(3), K, F, xs, ws, sc0)
+                              np.zeros(3), K, F, xs, ws, sc0, tq)
                 g, slip = np.empty(thetas.size), np.empty(thetas.size)
                 for i, th in enumerate(thetas):
                     dop853._interp(x, h, F, th, probe, N_STATE)

@@ -43,9 +43,9 @@ from .integrator import (ST_MAX_DPHI1, ST_MIN_DPHI1, ST_N_ACCEPTED,
                          ST_T_FINAL, ST_T_FIRST_EVENT, ST_H_LAST, ST_MODE_FINAL, ST_CONTACT_START,
                          ST_N_CONTACTS, TORQUE_FOURIER, UNDECIDED, _ACC, _BUF, _F_LAST,
                          _GAP_MARGIN, _MAX_EVENTS_AT_ONCE, _WS, _initial_mode, _mode_after_event,
-                         _reset_stats, torque3)
-from .model import (FREE, N_MECH, N_STATE, N_WORK, PRE_C, PRE_D, PRE_I, PRE_K, PRE_L, PRE_MTOT,
-                    PRE_MU, SINCOS, SLIDE_NEG, SLIDE_POS, STICK, toe, toe_ws)
+                         _reset_stats, TORQUE_CONSTANT, torque3)
+from .model import (FREE, N_MECH, N_STATE, N_WORK, PRE_C, PRE_D, PRE_I, PRE_INV_SQRT_MTOT, PRE_K,
+                    PRE_L, PRE_MU, SINCOS, SLIDE_NEG, SLIDE_POS, STICK, toe, toe_ws)
 
 __all__ = ["integrate", "N_STAGES"]
 
@@ -60,6 +60,8 @@ _E3 = np.ascontiguousarray(_dop853.E3)
 _E5 = np.ascontiguousarray(_dop853.E5)
 _A_EXTRA = np.ascontiguousarray(_dop853.A[_NS + 1:])
 _C_EXTRA = np.ascontiguousarray(_dop853.C[_NS + 1:])
+# the abscissae of the stages a step evaluates, 2..12 and its end (c = 1: t + 1.0 h is t + h)
+_C_STEP = np.ascontiguousarray(np.append(_C[1:], 1.0))
 _D = np.ascontiguousarray(_dop853.D)
 _N_F = _dop853.INTERPOLATOR_POWER  # 7 coefficient rows of the dense output
 _THETAS = np.array([0.25, 0.5, 0.75, 1.0])
@@ -115,7 +117,6 @@ def _dynamics_sc(x, s1, s2, s3, c1, c2, c3, tau0, tau1, tau2, mode, pre, acc, ws
     # cos and sin of phi_j - phi_k from the products
     c12 = c1 * c2 + s1 * s2; c13 = c1 * c3 + s1 * s3; c23 = c2 * c3 + s2 * s3
     s12 = s1 * c2 - c1 * s2; s13 = s1 * c3 - c1 * s3; s23 = s2 * c3 - c2 * s3
-    m00 = pre[PRE_MTOT]
     m10 = D1 * s1; m20 = D2 * s2; m30 = D3 * s3
     m11 = C11 * (c1 * c1 + s1 * s1) + pre[PRE_I]
     m22 = C22 * (c2 * c2 + s2 * s2) + pre[PRE_I + 1]
@@ -133,8 +134,9 @@ def _dynamics_sc(x, s1, s2, s3, c1, c2, c3, tau0, tau1, tau2, mode, pre, acc, ws
         r1 += l1 * s1 * fN
         r2 += l2 * s2 * fN
         r3 += l3 * s3 * fN
-    # Cholesky factor L of M (inverse diagonal kept)
-    L00 = math.sqrt(m00); i0 = 1.0 / L00
+    # Cholesky factor L of M (inverse diagonal kept); M's first entry is the total mass, so
+    # 1 / L00 = 1 / sqrt(m00) is a constant (the same bits as computing it here)
+    i0 = pre[PRE_INV_SQRT_MTOT]
     L10 = m10 * i0; L20 = m20 * i0; L30 = m30 * i0
     L11 = math.sqrt(m11 - L10 * L10); i1 = 1.0 / L11
     L21 = (m21 - L20 * L10) * i1; L31 = (m31 - L30 * L10) * i1
@@ -184,19 +186,60 @@ def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
 
 
 @njit(cache=True)
-def _rhs_stage(t, x, x0, sc0, mode, pre, tk, tf, A, tconst, dx, ws):
+def _rhs_stage(x, x0, sc0, mode, pre, tq, i, dx, ws):
     """:func:`rhs` at a stage state x of the step from x0, whose sines and cosines of
-    phi_1..3 are sc0 (6,): the stage's from them (:func:`_sincos_near`)."""
+    phi_1..3 are sc0 (6,): the stage's from them (:func:`_sincos_near`); the torques are
+    tq[0:3, i] (:func:`_torques_at`)."""
     s1, c1 = _sincos_near(x[1], x0[1], sc0[0], sc0[3])
     s2, c2 = _sincos_near(x[2], x0[2], sc0[1], sc0[4])
     s3, c3 = _sincos_near(x[3], x0[3], sc0[2], sc0[5])
-    return _rhs_sc(t, x, s1, s2, s3, c1, c2, c3, mode, pre, tk, tf, A, tconst, dx, ws)
+    return _rhs_tau(x, s1, s2, s3, c1, c2, c3, mode, pre, tq[0, i], tq[1, i], tq[2, i], dx, ws)
+
+
+@njit(cache=True)
+def _torques_at(t, h, c, tk, tf, A, tconst, tq):
+    """Joint torques in N m at t + c_i h for each abscissa c_i into tq[0:3, i] (rows 3-5
+    scratch): :func:`kick_ros.core.integrator.torque3`'s arithmetic at each time, so the same
+    bits, with the harmonics' recurrences of all the times advanced together (a step's stage
+    times at once: independent chains instead of one long one per stage)."""
+    n = c.shape[0]
+    if tk == TORQUE_CONSTANT:
+        for i in range(n):
+            tq[0, i] = tconst[0]; tq[1, i] = tconst[1]; tq[2, i] = tconst[2]
+        return
+    for i in range(n):
+        ti = t + c[i] * h
+        tq[0, i] = 0.0; tq[1, i] = 0.0; tq[2, i] = 0.0
+        tq[4, i] = 0.0
+        if ti <= 0.0 or ti >= tf:
+            tq[3, i] = 0.0  # every term 0: torque3's (0, 0, 0) outside [0, t_f)
+            tq[5, i] = 0.0
+        else:
+            xi = math.pi * ti / tf
+            tq[5, i] = 2.0 * math.cos(xi)
+            tq[3, i] = math.sin(xi)
+    for j in range(A.shape[0]):
+        a0 = A[j, 0]; a1 = A[j, 1]; a2 = A[j, 2]
+        for i in range(n):
+            sc = tq[3, i]
+            tq[0, i] += a0 * sc
+            tq[1, i] += a1 * sc
+            tq[2, i] += a2 * sc
+            sn = tq[5, i] * sc - tq[4, i]  # sin((j+2)x) from the Chebyshev recurrence
+            tq[4, i] = sc
+            tq[3, i] = sn
 
 
 @njit(inline="always")
 def _rhs_sc(t, x, s1, s2, s3, c1, c2, c3, mode, pre, tk, tf, A, tconst, dx, ws):
     """:func:`rhs` with the sines and cosines of phi_1..3 given."""
     tau0, tau1, tau2 = torque3(t, tk, tf, A, tconst)
+    return _rhs_tau(x, s1, s2, s3, c1, c2, c3, mode, pre, tau0, tau1, tau2, dx, ws)
+
+
+@njit(inline="always")
+def _rhs_tau(x, s1, s2, s3, c1, c2, c3, mode, pre, tau0, tau1, tau2, dx, ws):
+    """:func:`rhs` with the sines and cosines of phi_1..3 and the torques given."""
     fN, fT, _ = _dynamics_sc(x, s1, s2, s3, c1, c2, c3, tau0, tau1, tau2, mode, pre, dx[4:8],
                              ws)
     for i in range(4):
@@ -230,21 +273,22 @@ def _stage_state(x, h, K, a, s, xs, n):
 
 
 @njit(cache=True)
-def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws, fs, sc0):
+def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws, fs, sc0, tq):
     """One DOP853 step from (t, x) with K[0] = f(t, x) given; K[12] = f(t + h, xnew) after,
-    each stage's (f_N, f_T) in N into fs[:, 1..12], sin and cos of x's phi_1..3 into sc0 (6,).
+    each stage's (f_N, f_T) in N into fs[:, 1..12], sin and cos of x's phi_1..3 into sc0 (6,);
+    tq (6, 16) scratch for the stage torques.
 
     Returns the error norm (the 5th- and 3rd-order estimates combined as in Hairer's code).
     """
     for i in range(3):
         sc0[i] = math.sin(x[1 + i])
         sc0[3 + i] = math.cos(x[1 + i])
+    _torques_at(t, h, _C_STEP, tk, tf, A, tconst, tq)
     for s in range(1, _NS):
         _stage_state(x, h, K, _A[s], s, xs, N_MECH)
-        fs[0, s], fs[1, s] = _rhs_stage(t + _C[s] * h, xs, x, sc0, mode, pre, tk, tf, A,
-                                        tconst, K[s], ws)
+        fs[0, s], fs[1, s] = _rhs_stage(xs, x, sc0, mode, pre, tq, s - 1, K[s], ws)
     _stage_state(x, h, K, _B, _NS, xnew, N_STATE)
-    fN, fT = _rhs_stage(t + h, xnew, x, sc0, mode, pre, tk, tf, A, tconst, K[_NS], ws)
+    fN, fT = _rhs_stage(xnew, x, sc0, mode, pre, tq, _NS - 1, K[_NS], ws)
     fs[0, _NS] = fN
     fs[1, _NS] = fT
     ws[_F_LAST] = fN
@@ -268,13 +312,14 @@ def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws,
 
 
 @njit(cache=True)
-def _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs, ws, sc0):
+def _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs, ws, sc0, tq):
     """The 7th-order dense output of an accepted step into F (7, N_STATE): 3 more stages
-    (sc0: sin and cos of x's phi_1..3, as :func:`_rk_step` left them)."""
+    (sc0: sin and cos of x's phi_1..3, as :func:`_rk_step` left them; tq scratch)."""
+    _torques_at(t, h, _C_EXTRA, tk, tf, A, tconst, tq)
     for e in range(_NK - _NS - 1):
         s = _NS + 1 + e
         _stage_state(x, h, K, _A_EXTRA[e], s, xs, N_MECH)
-        _rhs_stage(t + _C_EXTRA[e] * h, xs, x, sc0, mode, pre, tk, tf, A, tconst, K[s], ws)
+        _rhs_stage(xs, x, sc0, mode, pre, tq, e, K[s], ws)
     for i in range(N_STATE):
         dy = xnew[i] - x[i]
         F[0, i] = dy
@@ -582,6 +627,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     fs = np.zeros((2, _NS + 1))  # (f_N, f_T) at the stages of the last step
     qbuf = np.empty(_NS + 1)
     sc0 = np.empty(6)  # sin, cos of phi_1..3 at the last step's start
+    tq = np.empty((6, 16))  # the stage torques of a step (_torques_at)
     t = t0
     if mode == UNDECIDED:
         mode = _initial_mode(x, t, pre, tk, tf, A, tconst)
@@ -625,7 +671,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             h = stop - t
             at_stop = True
         err = _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws,
-                       fs, sc0)
+                       fs, sc0, tq)
         n_steps += 1
         # K[12] is f(t + h, xnew): keep its toe kinematics and forces for the next step
         _, g1, dgT1, dg1 = toe_ws(xnew, pre, ws)
@@ -657,7 +703,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         if quiet:
             far = False
         else:
-            _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs_buf, ws, sc0)
+            _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs_buf, ws, sc0, tq)
             bound = _gap_change_bound(h, F, pre, sc0) if mode == FREE else 0.0
             far = mode == FREE and g0 > bound + _GAP_MARGIN
             if h > hmax and not far:
@@ -800,7 +846,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         he = th_ev * h
         if he > 0.0:
             _rk_step(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws, fs,
-                     sc0)
+                     sc0, tq)
             for i in range(N_STATE):
                 x[i] = xnew[i]
         te = t + he
