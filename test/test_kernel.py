@@ -130,13 +130,14 @@ def test_dop853_dynamics_equal_the_model():
             assert np.array_equal(w_fast[SINCOS:SINCOS + 6], w_model[SINCOS:SINCOS + 6])
 
 
-def test_dop853_stage_torques_equal_torque3_bit_for_bit():
+def test_dop853_stage_torques_equal_torque3():
     """A step's torques, computed for all its stage times together, are torque3's at each
-    time bit for bit: inside (0, t_f), at its ends and past it, and for a constant torque
-    (a difference would change every kick the 8(5,3) kernel simulates)."""
+    time to rounding (the phase's sine and cosine from the step start's: a few ulp, grown
+    by the 10 harmonics' recurrence; 1e-14 of sum |a_j|): inside (0, t_f), at its ends and
+    past it (exactly 0 there), and for a constant torque (exactly)."""
     from kick_ros.core.integrator import TORQUE_CONSTANT, TORQUE_FOURIER, torque3
     rng = np.random.default_rng(11)
-    tq = np.empty((6, 16))
+    tq = np.empty((3, 16))
     for _ in range(200):
         A = rng.uniform(-2.5, 2.5, (H, 3))
         tf = rng.uniform(0.02, 0.1)
@@ -146,7 +147,11 @@ def test_dop853_stage_torques_equal_torque3_bit_for_bit():
             for c in (dop853._C_STEP, dop853._C_EXTRA):
                 dop853._torques_at(t, h, c, tk, tf, A, tconst, tq)
                 for i, ci in enumerate(c):
-                    assert tuple(tq[0:3, i]) == torque3(t + ci * h, tk, tf, A, tconst)
+                    want = np.array(torque3(t + ci * h, tk, tf, A, tconst))
+                    if tk == TORQUE_CONSTANT or not 0.0 < t + ci * h < tf:
+                        assert np.array_equal(tq[0:3, i], want)
+                    else:
+                        assert np.max(np.abs(tq[0:3, i] - want)) <= 1e-14 * np.abs(A).sum()
 
 
 def test_dop853_agrees_with_the_dopri5_kernel_at_tight_tolerance():
@@ -328,7 +333,7 @@ def test_dop853_quiet_contact_steps_hide_no_event():
     xs, xnew, buf = np.empty(N_STATE), np.empty(N_STATE), np.empty(_BUF)
     ws = buf[_WS:_WS + N_WORK]
     fs, q, sc0 = np.zeros((2, dop853._NS + 1)), np.empty(dop853._NS + 1), np.empty(6)
-    tq = np.empty((6, 16))
+    tq = np.empty((3, 16))
     probe = np.empty(_BUF)
     quiet = checked = turns = 0
     thetas = np.linspace(0.0, 1.0, 401)

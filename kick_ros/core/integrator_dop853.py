@@ -44,7 +44,7 @@ from .integrator import (ST_MAX_DPHI1, ST_MIN_DPHI1, ST_N_ACCEPTED,
                          ST_N_CONTACTS, TORQUE_FOURIER, UNDECIDED, _ACC, _BUF, _F_LAST,
                          _GAP_MARGIN, _MAX_EVENTS_AT_ONCE, _WS, _initial_mode, _mode_after_event,
                          _reset_stats, TORQUE_CONSTANT, torque3)
-from .model import (FREE, N_MECH, N_STATE, N_WORK, PRE_C, PRE_D, PRE_I, PRE_INV_SQRT_MTOT, PRE_K,
+from .model import (FREE, N_MECH, N_STATE, N_WORK, PRE_C, PRE_D, PRE_I, PRE_INV_MTOT, PRE_K,
                     PRE_L, PRE_MU, SINCOS, SLIDE_NEG, SLIDE_POS, STICK, toe, toe_ws)
 
 __all__ = ["integrate", "N_STAGES"]
@@ -88,6 +88,8 @@ def _dynamics(x, tau0, tau1, tau2, mode, pre, acc, ws):
 # |d| in rad up to which sin and cos of phi_0 + d come from those of phi_0 and the Taylor
 # series of d (the terms left out are below 1e-17 there)
 _NEAR = 0.125
+_R6, _R12, _R20, _R30, _R42, _R56, _R72, _R90 = (1.0 / 6.0, 1.0 / 12.0, 1.0 / 20.0, 1.0 / 30.0,
+                                                  1.0 / 42.0, 1.0 / 56.0, 1.0 / 72.0, 1.0 / 90.0)
 
 
 @njit(inline="always")
@@ -99,8 +101,9 @@ def _sincos_near(phi, phi0, s0, c0):
     if abs(d) > _NEAR:
         return math.sin(phi), math.cos(phi)
     d2 = d * d
-    sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))))
-    cm1 = -0.5 * d2 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))))
+    # reciprocals as constants: a division by 6.0 is not a multiplication to the compiler
+    sd = d * (1.0 - d2 * _R6 * (1.0 - d2 * _R20 * (1.0 - d2 * _R42 * (1.0 - d2 * _R72))))
+    cm1 = -0.5 * d2 * (1.0 - d2 * _R12 * (1.0 - d2 * _R30 * (1.0 - d2 * _R56 * (1.0 - d2 * _R90))))
     return s0 + (s0 * cm1 + c0 * sd), c0 + (c0 * cm1 - s0 * sd)
 
 
@@ -134,36 +137,32 @@ def _dynamics_sc(x, s1, s2, s3, c1, c2, c3, tau0, tau1, tau2, mode, pre, acc, ws
         r1 += l1 * s1 * fN
         r2 += l2 * s2 * fN
         r3 += l3 * s3 * fN
-    # Cholesky factor L of M (inverse diagonal kept); M's first entry is the total mass, so
-    # 1 / L00 = 1 / sqrt(m00) is a constant (the same bits as computing it here)
-    i0 = pre[PRE_INV_SQRT_MTOT]
-    L10 = m10 * i0; L20 = m20 * i0; L30 = m30 * i0
-    L11 = math.sqrt(m11 - L10 * L10); i1 = 1.0 / L11
-    L21 = (m21 - L20 * L10) * i1; L31 = (m31 - L30 * L10) * i1
-    L22 = math.sqrt(m22 - L20 * L20 - L21 * L21); i2 = 1.0 / L22
-    L32 = (m32 - L30 * L20 - L31 * L21) * i2
-    L33 = math.sqrt(m33 - L30 * L30 - L31 * L31 - L32 * L32); i3 = 1.0 / L33
-    y0 = r0 * i0
-    y1 = (r1 - L10 * y0) * i1
-    y2 = (r2 - L20 * y0 - L21 * y1) * i2
-    y3 = (r3 - L30 * y0 - L31 * y1 - L32 * y2) * i3
-    u3 = y3 * i3
-    u2 = (y2 - L32 * u3) * i2
-    u1 = (y1 - L21 * u2 - L31 * u3) * i1
-    u0 = (y0 - L10 * u1 - L20 * u2 - L30 * u3) * i0
+    # M = [[m, b^T], [b, C]] with m the total mass: eliminate the rail's row (1/m is a
+    # constant), then the 3x3 Schur complement S = C - b b^T / m by its adjugate: one
+    # division and independent products, where a Cholesky factor chains 4 square roots and
+    # 4 divisions (S is SPD with a condition number below ~700 on this leg, so the rounding
+    # is of the same order as the factor's)
+    im = pre[PRE_INV_MTOT]
+    b1 = m10 * im; b2 = m20 * im; b3 = m30 * im
+    S11 = m11 - m10 * b1; S22 = m22 - m20 * b2; S33 = m33 - m30 * b3
+    S12 = m21 - m10 * b2; S13 = m31 - m10 * b3; S23 = m32 - m20 * b3
+    A11 = S22 * S33 - S23 * S23; A22 = S11 * S33 - S13 * S13; A33 = S11 * S22 - S12 * S12
+    A12 = S13 * S23 - S12 * S33; A13 = S12 * S23 - S13 * S22; A23 = S12 * S13 - S11 * S23
+    idet = 1.0 / (S11 * A11 + S12 * A12 + S13 * A13)
+    p1 = r1 - b1 * r0; p2 = r2 - b2 * r0; p3 = r3 - b3 * r0
+    u1 = (A11 * p1 + A12 * p2 + A13 * p3) * idet
+    u2 = (A12 * p1 + A22 * p2 + A23 * p3) * idet
+    u3 = (A13 * p1 + A23 * p2 + A33 * p3) * idet
+    u0 = r0 * im - (b1 * u1 + b2 * u2 + b3 * u3)
     if mode == FREE:
         acc[0] = u0; acc[1] = u1; acc[2] = u2; acc[3] = u3
         return 0.0, 0.0, 0.0
     # M^-1 J_x for the slip direction J_x = (0, l1 c1, l2 c2, l3 c3)
     j1 = l1 * c1; j2 = l2 * c2; j3 = l3 * c3
-    z0 = 0.0
-    z1 = j1 * i1
-    z2 = (j2 - L21 * z1) * i2
-    z3 = (j3 - L31 * z1 - L32 * z2) * i3
-    v3 = z3 * i3
-    v2 = (z2 - L32 * v3) * i2
-    v1 = (z1 - L21 * v2 - L31 * v3) * i1
-    v0 = (z0 - L10 * v1 - L20 * v2 - L30 * v3) * i0
+    v1 = (A11 * j1 + A12 * j2 + A13 * j3) * idet
+    v2 = (A12 * j1 + A22 * j2 + A23 * j3) * idet
+    v3 = (A13 * j1 + A23 * j2 + A33 * j3) * idet
+    v0 = -(b1 * v1 + b2 * v2 + b3 * v3)
     wJ = j1 * v1 + j2 * v2 + j3 * v3
     a0 = j1 * u1 + j2 * u2 + j3 * u3 - (l1 * s1 * q1 + l2 * s2 * q2 + l3 * s3 * q3)
     fstick = -a0 / wJ
@@ -177,6 +176,19 @@ def _dynamics_sc(x, s1, s2, s3, c1, c2, c3, tau0, tau1, tau2, mode, pre, acc, ws
     return fN, fT, fstick
 
 
+@njit(inline="always")
+def _toe_ws(x, pre, ws):
+    """:func:`kick_ros.core.model.toe_ws` (the same arithmetic), inlined into the step loop."""
+    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
+    s1 = ws[SINCOS]; s2 = ws[SINCOS + 1]; s3 = ws[SINCOS + 2]
+    c1 = ws[SINCOS + 3]; c2 = ws[SINCOS + 4]; c3 = ws[SINCOS + 5]
+    gT = l1 * s1 + l2 * s2 + l3 * s3
+    gN = x[0] - (l1 * c1 + l2 * c2 + l3 * c3)
+    dgT = l1 * c1 * x[5] + l2 * c2 * x[6] + l3 * c3 * x[7]
+    dgN = x[4] + l1 * s1 * x[5] + l2 * s2 * x[6] + l3 * s3 * x[7]
+    return gT, gN, dgT, dgN
+
+
 @njit(cache=True)
 def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
     """Time derivative of the 12-entry state (as :func:`kick_ros.core.integrator.rhs`, on
@@ -185,7 +197,7 @@ def rhs(t, x, mode, pre, tk, tf, A, tconst, dx, ws):
                    math.cos(x[2]), math.cos(x[3]), mode, pre, tk, tf, A, tconst, dx, ws)
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _rhs_stage(x, x0, sc0, mode, pre, tq, i, dx, ws):
     """:func:`rhs` at a stage state x of the step from x0, whose sines and cosines of
     phi_1..3 are sc0 (6,): the stage's from them (:func:`_sincos_near`); the torques are
@@ -196,38 +208,65 @@ def _rhs_stage(x, x0, sc0, mode, pre, tq, i, dx, ws):
     return _rhs_tau(x, s1, s2, s3, c1, c2, c3, mode, pre, tq[0, i], tq[1, i], tq[2, i], dx, ws)
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _torques_at(t, h, c, tk, tf, A, tconst, tq):
-    """Joint torques in N m at t + c_i h for each abscissa c_i into tq[0:3, i] (rows 3-5
-    scratch): :func:`kick_ros.core.integrator.torque3`'s arithmetic at each time, so the same
-    bits, with the harmonics' recurrences of all the times advanced together (a step's stage
-    times at once: independent chains instead of one long one per stage)."""
+    """Joint torques in N m at t + c_i h for each abscissa c_i into tq[0:3, i]:
+    :func:`kick_ros.core.integrator.torque3`'s sum, with sin and cos of each time's phase
+    from those at t (:func:`_sincos_near`, a few ulp from libm's) and the harmonics'
+    recurrences of four times advanced together in registers (four independent chains
+    instead of one long one per stage); times past t_f cost nothing."""
     n = c.shape[0]
     if tk == TORQUE_CONSTANT:
         for i in range(n):
             tq[0, i] = tconst[0]; tq[1, i] = tconst[1]; tq[2, i] = tconst[2]
         return
-    for i in range(n):
-        ti = t + c[i] * h
-        tq[0, i] = 0.0; tq[1, i] = 0.0; tq[2, i] = 0.0
-        tq[4, i] = 0.0
-        if ti <= 0.0 or ti >= tf:
-            tq[3, i] = 0.0  # every term 0: torque3's (0, 0, 0) outside [0, t_f)
-            tq[5, i] = 0.0
-        else:
-            xi = math.pi * ti / tf
-            tq[5, i] = 2.0 * math.cos(xi)
-            tq[3, i] = math.sin(xi)
-    for j in range(A.shape[0]):
-        a0 = A[j, 0]; a1 = A[j, 1]; a2 = A[j, 2]
-        for i in range(n):
-            sc = tq[3, i]
-            tq[0, i] += a0 * sc
-            tq[1, i] += a1 * sc
-            tq[2, i] += a2 * sc
-            sn = tq[5, i] * sc - tq[4, i]  # sin((j+2)x) from the Chebyshev recurrence
-            tq[4, i] = sc
-            tq[3, i] = sn
+    nh = A.shape[0]
+    # the times' sines and cosines from those at t (a stage is within h of it)
+    x0 = math.pi * t / tf
+    sin0 = math.sin(x0)
+    cos0 = math.cos(x0)
+    for g in range(0, n, 4):
+        # sin x and 2 cos x of the group's times; 0 and 0 outside (0, t_f), where every
+        # term is then 0 as torque3's (0, 0, 0) there
+        sa = 0.0; ca = 0.0; sb = 0.0; cb = 0.0; sc = 0.0; cc = 0.0; sd = 0.0; cd = 0.0
+        live = False
+        for k in range(4):
+            i = min(g + k, n - 1)
+            ti = t + c[i] * h
+            if 0.0 < ti < tf:
+                live = True
+                sx, cx = _sincos_near(math.pi * ti / tf, x0, sin0, cos0)
+                cx *= 2.0
+                if k == 0:
+                    sa = sx; ca = cx
+                elif k == 1:
+                    sb = sx; cb = cx
+                elif k == 2:
+                    sc = sx; cc = cx
+                else:
+                    sd = sx; cd = cx
+        a0 = 0.0; a1 = 0.0; a2 = 0.0; b0 = 0.0; b1 = 0.0; b2 = 0.0
+        c0 = 0.0; c1 = 0.0; c2 = 0.0; d0 = 0.0; d1 = 0.0; d2 = 0.0
+        if live:
+            pa = 0.0; pb = 0.0; pc = 0.0; pd = 0.0
+            for j in range(nh):
+                q0 = A[j, 0]; q1 = A[j, 1]; q2 = A[j, 2]
+                a0 += q0 * sa; a1 += q1 * sa; a2 += q2 * sa
+                b0 += q0 * sb; b1 += q1 * sb; b2 += q2 * sb
+                c0 += q0 * sc; c1 += q1 * sc; c2 += q2 * sc
+                d0 += q0 * sd; d1 += q1 * sd; d2 += q2 * sd
+                # sin((j+2)x) from the Chebyshev recurrence
+                sa, pa = ca * sa - pa, sa
+                sb, pb = cb * sb - pb, sb
+                sc, pc = cc * sc - pc, sc
+                sd, pd = cd * sd - pd, sd
+        tq[0, g] = a0; tq[1, g] = a1; tq[2, g] = a2
+        if g + 1 < n:
+            tq[0, g + 1] = b0; tq[1, g + 1] = b1; tq[2, g + 1] = b2
+        if g + 2 < n:
+            tq[0, g + 2] = c0; tq[1, g + 2] = c1; tq[2, g + 2] = c2
+        if g + 3 < n:
+            tq[0, g + 3] = d0; tq[1, g + 3] = d1; tq[2, g + 3] = d2
 
 
 @njit(inline="always")
@@ -256,7 +295,7 @@ def _rhs_tau(x, s1, s2, s3, c1, c2, c3, mode, pre, tau0, tau1, tau2, dx, ws):
     return fN, fT
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _stage_state(x, h, K, a, s, xs, n):
     """xs[:n] = x[:n] + h sum_{j < s} a_j K_j[:n] (the zero coefficients skipped; rows of K
     are contiguous, so the inner loop vectorises). A stage's state needs only the N_MECH
@@ -272,11 +311,11 @@ def _stage_state(x, h, K, a, s, xs, n):
         xs[i] = x[i] + h * xs[i]
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws, fs, sc0, tq):
     """One DOP853 step from (t, x) with K[0] = f(t, x) given; K[12] = f(t + h, xnew) after,
     each stage's (f_N, f_T) in N into fs[:, 1..12], sin and cos of x's phi_1..3 into sc0 (6,);
-    tq (6, 16) scratch for the stage torques.
+    tq (3, 16) scratch for the stage torques.
 
     Returns the error norm (the 5th- and 3rd-order estimates combined as in Hairer's code).
     """
@@ -311,7 +350,7 @@ def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws,
     return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * N_MECH)
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs, ws, sc0, tq):
     """The 7th-order dense output of an accepted step into F (7, N_STATE): 3 more stages
     (sc0: sin and cos of x's phi_1..3, as :func:`_rk_step` left them; tq scratch)."""
@@ -337,7 +376,7 @@ def _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs, ws, sc0, tq):
             F[3 + r, i] *= h
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _interp_one(x, F, theta, i):
     """Entry i of the dense output at fraction theta of the step."""
     u = 1.0 - theta
@@ -359,7 +398,7 @@ def _interp(x, h, F, theta, out, n):
         out[i] = _interp_one(x, F, theta, i)
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _gap_change_bound(h, F, pre, sc0):
     """Upper bound in m of |g_N(theta) - g_N(0)| on the dense output of a step, theta in [0, 1].
 
@@ -384,7 +423,7 @@ def _gap_change_bound(h, F, pre, sc0):
     return min(crude, lin + 0.5 * (l1 * d1 * d1 + l2 * d2 * d2 + l3 * d3 * d3))
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _hermite_one(x, xnew, h, K, theta, i):
     """Entry i at fraction theta of an accepted step on the cubic Hermite interpolant (the
     dense output's first three rows: the step's ends and slopes)."""
@@ -400,7 +439,7 @@ _ORDER = np.argsort(np.append(_C, 1.0), kind="stable")
 _QUIET_MARGIN = 0.1
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _span(vals, n):
     """(smallest, largest) of the first n samples."""
     lo = vals[0]
@@ -411,13 +450,13 @@ def _span(vals, n):
     return lo, hi
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _clear_of_zero(lo, hi):
     """Samples spanning [lo, hi] are positive by at least _QUIET_MARGIN of their spread."""
     return lo > _QUIET_MARGIN * (hi - lo)
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _monotonic(fs, dg0, dg1):
     """No extremum of g_N inside the step by its samples: dg_N/dt has one sign at both ends,
     and the stage samples of f_N follow it up to _QUIET_MARGIN of their spread (two extrema
@@ -437,7 +476,7 @@ def _monotonic(fs, dg0, dg1):
     return True
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _quiet_contact(mode, fs, K, pre, dg0, dg1, watch_dphi1, q, peak):
     """True when a contact step's 13 stage samples show that nothing can happen in it, so
     that it needs neither its dense output nor the scan: f_N clear of 0 (no take-off, no
@@ -627,7 +666,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     fs = np.zeros((2, _NS + 1))  # (f_N, f_T) at the stages of the last step
     qbuf = np.empty(_NS + 1)
     sc0 = np.empty(6)  # sin, cos of phi_1..3 at the last step's start
-    tq = np.empty((6, 16))  # the stage torques of a step (_torques_at)
+    tq = np.empty((3, 16))  # the stage torques of a step (_torques_at)
     t = t0
     if mode == UNDECIDED:
         mode = _initial_mode(x, t, pre, tk, tf, A, tconst)
@@ -674,7 +713,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                        fs, sc0, tq)
         n_steps += 1
         # K[12] is f(t + h, xnew): keep its toe kinematics and forces for the next step
-        _, g1, dgT1, dg1 = toe_ws(xnew, pre, ws)
+        _, g1, dgT1, dg1 = _toe_ws(xnew, pre, ws)
         fN1 = ws[_F_LAST]; fT1 = ws[_F_LAST + 1]
         if not (err <= 1.0):
             if not math.isfinite(err) and h < 1e-13:

@@ -34,7 +34,7 @@ drop_stale_cache()  # before any kernel function is compiled or loaded from the 
 __all__ = [
     "precompute", "initial_state", "dynamics", "dynamics_ws", "N_WORK", "SINCOS", "WS_JX", "WS_UX",
     "N_PRE", "PRE_MTOT", "PRE_D", "PRE_C", "PRE_L", "PRE_I", "PRE_K", "PRE_MU", "PRE_M4S4", "PRE_CC",
-    "PRE_M", "PRE_HC", "PRE_SQRT_MTOT", "PRE_INV_SQRT_MTOT", "toe", "toe_ws", "cog_y", "cog_velocity_y",
+    "PRE_M", "PRE_HC", "PRE_INV_MTOT", "toe", "toe_ws", "cog_y", "cog_velocity_y",
     "kinetic_energy", "joint_reactions", "body_points", "body_cogs",
     "joint_from_absolute", "absolute_from_joint", "N_STATE", "N_MECH", "QUAD",
     "FREE", "SLIDE_POS", "SLIDE_NEG", "STICK",
@@ -55,12 +55,12 @@ STICK = 2
 #: Layout of the precomputed constant vector ``pre`` (:func:`precompute`): total mass,
 #: D (3), C (3x3), link lengths l_1..3 (m), inertias (3), wall stiffness K (N/m), friction
 #: coefficient mu, m_4 s_4, c (3x3), masses m_1..3 (kg), the Hunt-Crossley damping c_HC
-#: (s/m; 0 = the paper's undamped spring), sqrt of the total mass and its inverse (the
-#: first Cholesky entry of M and its reciprocal, constant). Module constants: numba folds them.
+#: (s/m; 0 = the paper's undamped spring), the inverse of the total mass (1/kg; M's first
+#: entry is the total mass). Module constants: numba folds them.
 PRE_MTOT, PRE_D, PRE_C, PRE_L, PRE_I, PRE_K, PRE_MU, PRE_M4S4, PRE_CC, PRE_M, PRE_HC = \
     0, 1, 4, 13, 16, 19, 20, 21, 22, 31, 34
-PRE_SQRT_MTOT, PRE_INV_SQRT_MTOT = 35, 36
-N_PRE = 37
+PRE_INV_MTOT = 35
+N_PRE = 36
 
 
 def precompute(params: RobotParams) -> np.ndarray:
@@ -84,8 +84,7 @@ def precompute(params: RobotParams) -> np.ndarray:
     pre[PRE_CC:PRE_CC + 9] = c.ravel()
     pre[PRE_M:PRE_M + 3] = m[:3]
     pre[PRE_HC] = params.contact_damping_s_per_m
-    pre[PRE_SQRT_MTOT] = math.sqrt(pre[PRE_MTOT])
-    pre[PRE_INV_SQRT_MTOT] = 1.0 / pre[PRE_SQRT_MTOT]
+    pre[PRE_INV_MTOT] = 1.0 / pre[PRE_MTOT]
     return pre
 
 
