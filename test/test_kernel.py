@@ -111,7 +111,8 @@ from kick_ros.core.simulate import evaluate_batch, simulate, simulate_state  # n
 
 def test_dop853_dynamics_equal_the_model():
     """The unrolled right-hand side solves the model's equations: accelerations and forces
-    to 1e-12 relative (rounding of a 4x4 Cholesky with a condition number up to ~1e3), the
+    to 1e-12 relative (the kernel solves with M by its 3x3 Schur complement's adjugate, the
+    model by a 4x4 Cholesky factor; condition numbers up to ~1e4 and ~700), the
     sines and cosines it leaves for the toe bit for bit."""
     rng = np.random.default_rng(5)
     for _ in range(500):

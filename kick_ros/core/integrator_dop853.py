@@ -77,8 +77,8 @@ _F_MAX = np.array([1.0, 1 / 4, 4 / 27, 1 / 16, 108 / 3125, 1 / 64, 6912 / 823543
 @njit(cache=True)
 def _dynamics(x, tau0, tau1, tau2, mode, pre, acc, ws):
     """:func:`kick_ros.core.model.dynamics_ws` in scalars: the same equations (mass matrix,
-    velocity terms, wall force, Cholesky solve, friction by mode), unrolled, for the
-    right-hand side this kernel evaluates 15 times a step. Returns (f_N, f_T, f_stick) in N,
+    velocity terms, wall force, the solve with M, friction by mode), unrolled, for the
+    right-hand side this kernel evaluates 12 to 15 times a step. Returns (f_N, f_T, f_stick) in N,
     accelerations into ``acc`` (4,); leaves sin phi_1..3, cos phi_1..3 in ws[SINCOS:SINCOS+6]
     as the model's does (for :func:`kick_ros.core.model.toe_ws`)."""
     return _dynamics_sc(x, math.sin(x[1]), math.sin(x[2]), math.sin(x[3]), math.cos(x[1]),
