@@ -176,17 +176,9 @@ def _dynamics_sc(x, s1, s2, s3, c1, c2, c3, tau0, tau1, tau2, mode, pre, acc, ws
     return fN, fT, fstick
 
 
-@njit(inline="always")
-def _toe_ws(x, pre, ws):
-    """:func:`kick_ros.core.model.toe_ws` (the same arithmetic), inlined into the step loop."""
-    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
-    s1 = ws[SINCOS]; s2 = ws[SINCOS + 1]; s3 = ws[SINCOS + 2]
-    c1 = ws[SINCOS + 3]; c2 = ws[SINCOS + 4]; c3 = ws[SINCOS + 5]
-    gT = l1 * s1 + l2 * s2 + l3 * s3
-    gN = x[0] - (l1 * c1 + l2 * c2 + l3 * c3)
-    dgT = l1 * c1 * x[5] + l2 * c2 * x[6] + l3 * c3 * x[7]
-    dgN = x[4] + l1 * s1 * x[5] + l2 * s2 * x[6] + l3 * s3 * x[7]
-    return gT, gN, dgT, dgN
+# kick_ros.core.model.toe_ws itself (the same source, so the same arithmetic), inlined into
+# the step loop, where a call costs more than its dozen products
+_toe_ws = njit(inline="always")(toe_ws.py_func)
 
 
 @njit(cache=True)
@@ -348,6 +340,11 @@ def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws,
     if e5 == 0.0 and e3 == 0.0:
         return 0.0
     return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * N_MECH)
+
+
+# the step as a call, for the rare shortened step to an event: inlining the step twice
+# into the loop would double the loop's compile time for nothing
+_rk_step_call = njit(cache=True)(_rk_step.py_func)
 
 
 @njit(inline="always")
@@ -884,8 +881,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         # ---- an event at theta = th_ev: recompute the state there by a shorter step ----
         he = th_ev * h
         if he > 0.0:
-            _rk_step(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws, fs,
-                     sc0, tq)
+            _rk_step_call(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws,
+                          fs, sc0, tq)
             for i in range(N_STATE):
                 x[i] = xnew[i]
         te = t + he
