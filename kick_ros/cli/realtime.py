@@ -327,12 +327,11 @@ def run_realtime(out: Path, *, plan_file: str | Path | None, preset: str, case: 
         optimizer.update(optimizer_timed)
         # the rig and the bridge start after the plan is written: the optimiser waits
         optimizer["arm_timeout_s"] = float(arm_timeout_s) + RIG_START_TIMEOUT_S
-        from ..hardware.files import package_file
-        from ..hardware.motors import load_motors
+        from ..hardware.motors import default_motors_file, load_motors
         from ..hardware.resolution import monitor_parameters
 
         # the monitor sees the leg through the replies' 12-bit rates, not the exact state
-        seen_through = monitor_parameters(load_motors(package_file("config/motors.yaml")))
+        seen_through = monitor_parameters(load_motors(default_motors_file()))
         overrides["monitor"] = {"use_sim_time": False, **monitor_timed, **seen_through}
         overrides["motor_bridge"] = {"can_interface": EMULATED_INTERFACE,
                                      "can_channel": str(channel),
@@ -471,8 +470,7 @@ def _add_hardware(summary: dict[str, Any], out: Path, bridge: dict[str, Any], *,
 
     from ..core.plan import load_plan
     from ..hardware.applied import applied_at_rig
-    from ..hardware.files import package_file
-    from ..hardware.motors import load_motors
+    from ..hardware.motors import default_motors_file, load_motors
 
     try:
         rig = json.loads((out / RIG_SUMMARY_FILE).read_text())
@@ -503,7 +501,7 @@ def _add_hardware(summary: dict[str, Any], out: Path, bridge: dict[str, Any], *,
     if not rig:
         summary["faults"].append(f"emulated_rig: no summary ({out / RIG_SUMMARY_FILE})")
     summary["applied"] = applied_at_rig(applied_rows, load_plan(out / "plan.yaml"),
-                                        load_motors(package_file("config/motors.yaml")),
+                                        load_motors(default_motors_file()),
                                         rate_hz=control_rate_hz)
 
 

@@ -50,8 +50,8 @@ from ..contract import PLAN_JOINTS
 from ..core.errors import HardwareConfigError
 from .protocol import MotorRanges
 
-__all__ = ["BusConfig", "HardwareConfig", "JOINTS", "MotorConfig", "load_motors",
-           "motors_from_mapping"]
+__all__ = ["BusConfig", "HardwareConfig", "JOINTS", "MotorConfig", "default_motors_file",
+           "load_motors", "motors_from_mapping"]
 
 #: The motor joints, in the order of the torque commands (the contract's).
 JOINTS = PLAN_JOINTS
@@ -249,6 +249,13 @@ def motors_from_mapping(doc: Any, *, source: str = "motors") -> HardwareConfig:
             raise HardwareConfigError(f"motors.{m.joint}.can_id: {m.can_id} is the master_id")
         seen[key] = m.joint
     return HardwareConfig(bus=bus, motors=tuple(motors), master_id=master_id)
+
+
+def default_motors_file() -> Path:
+    """The package's config/motors.yaml (the leg's motors unless a node is given another)."""
+    from .files import package_file
+
+    return package_file("config/motors.yaml")
 
 
 def load_motors(path: str | Path) -> HardwareConfig:

@@ -430,7 +430,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary. Bad input: one line on stderr, exit 2."""
     from ..core.plan import load_plan
     from .canbus import DEFAULT_MULTICAST_GROUP, open_bus
-    from .motors import BusConfig, load_motors
+    from .motors import BusConfig, default_motors_file, load_motors
 
     args = _parser().parse_args(argv)
     try:
@@ -504,13 +504,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             tmp.write_text(json.dumps(rig.summary(), indent=2) + "\n")
             tmp.replace(args.summary)
     return 0
-
-
-def default_motors_file() -> Path:
-    """The package's config/motors.yaml."""
-    from .files import package_file
-
-    return package_file("config/motors.yaml")
 
 
 if __name__ == "__main__":

@@ -187,7 +187,7 @@ class MotorBridgeNode(ThreadPriority, ReleasingLifecycleNode):
         """Check parameters, read the motors, open the buses, create the interfaces."""
         from ..hardware.canbus import open_buses
         from ..hardware.files import package_file
-        from ..hardware.motors import load_motors
+        from ..hardware.motors import default_motors_file, load_motors
 
         try:
             if self._param_errors:
@@ -195,7 +195,7 @@ class MotorBridgeNode(ThreadPriority, ReleasingLifecycleNode):
                     self.get_logger().error(err)
                 raise ParameterError(self._param_errors[0])
             v = read_parameters(self, PARAMS)
-            config = load_motors(v["motors_file"] or package_file("config/motors.yaml"))
+            config = load_motors(v["motors_file"] or default_motors_file())
             config = _override_bus(config, v["can_interface"], v["can_channel"])
             urdf = ""
             if v["publish_robot_description"]:

@@ -265,11 +265,10 @@ def _seen_through(raw: dict[str, list[tuple[int, Any]]],
     if not any(str(st.name) == MOTOR_BRIDGE_STATUS
                for _, arr in raw.get(DIAGNOSTICS.name, []) for st in arr.status):
         return None
-    from kick_ros.hardware.files import package_file
-    from kick_ros.hardware.motors import load_motors
+    from kick_ros.hardware.motors import default_motors_file, load_motors
     from kick_ros.hardware.resolution import monitor_parameters
 
-    return monitor_parameters(load_motors(package_file("config/motors.yaml")), params)
+    return monitor_parameters(load_motors(default_motors_file()), params)
 
 
 def _segments(raw: dict[str, list[tuple[int, Any]]]) -> list["ClockSegment"]:
