@@ -24,6 +24,7 @@ from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Header  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from kick_ros.actuator import HeldProfile  # noqa: E402
 from kick_ros.contract import MONITOR_HEARTBEAT, TIMED_TRAJECTORY  # noqa: E402
 from kick_ros.hardware.protocol import (EXIT_MOTOR_MODE, decode_command,  # noqa: E402
                                        encode_command, special_frame)
@@ -255,6 +256,42 @@ def test_a_plan_that_arrives_after_its_start_runs_from_now_and_counts_the_time_l
     s.timed.publish(JointTrajectory())
     wait_for(lambda: s.rig_torque() == quantised((0.0, 0.0, 0.0)), "zero after the cancel")
     s.beating.clear()
+
+
+def test_a_period_that_began_before_the_plan_came_is_not_the_plans():
+    """The bridge's source with injected clocks (no rclpy): the control thread read its
+    period's start, then waited for the GIL while a plan 0.2 s late was loaded. That period
+    gets zero and leaves the plan alone; the plan's first period, after its arrival, counts
+    the skipped head: at least the 0.2 s, never short by the stall (the late plan's test
+    above once saw the torque at the rig and timed_skipped_s stuck below 0.2)."""
+    steady = [50.0]
+    source = TimedCommand(command_timeout_s=0.5, heartbeat_timeout_s=0.3, period_s=PERIOD_S,
+                          actuator_clock=lambda: steady[0] + 1000.0,
+                          steady_clock=lambda: steady[0])
+    level = (0.5, -0.4, 0.3)
+    source.load(HeldProfile(1050.0 - 0.2, np.array([0.0, 5.0]), np.array([level, level])),
+                50.0)
+    assert source.torque(50.0 - 0.012) == (0.0, 0.0, 0.0)  # its start read 12 ms before
+    assert source.state.value == "waiting" and source.status()["timed_skipped_s"] == 0.0
+    assert source.torque(50.0005) == pytest.approx(level, abs=1e-9)
+    assert source.status()["timed_skipped_s"] == pytest.approx(0.2005, abs=1e-9)
+
+
+def test_a_stall_between_the_clock_reads_does_not_shift_the_plan():
+    """The plan's start is carried to the steady clock by the clocks' offset: a stall (a GIL
+    switch) right after the actuator clock's read must not shift it (nor the skipped head)."""
+    steady = [50.0]
+    stalls = [0.005]
+
+    def actuator() -> float:
+        now = steady[0] + 1000.0
+        if stalls:
+            steady[0] += stalls.pop()  # 5 ms pass before the steady clock is read again
+        return now
+    source = TimedCommand(command_timeout_s=0.5, heartbeat_timeout_s=0.3, period_s=PERIOD_S,
+                          actuator_clock=actuator, steady_clock=lambda: steady[0])
+    source.load(HeldProfile(1049.0, np.array([0.0, 5.0]), np.zeros((2, 3))), steady[0])
+    assert source.plan_start_s == pytest.approx(49.0, abs=1e-9)
 
 
 def test_a_malformed_plan_is_counted_and_never_applied(stand):

@@ -40,6 +40,10 @@ from .bridge import HeldCommand
 __all__ = ["TimedCommand"]
 
 ZERO3 = (0.0, 0.0, 0.0)
+#: Reads of the clock pair for the offset at most, and the steady bracket around the actuator
+#: read that ends them (a read that no other thread interrupted), s.
+OFFSET_TRIES = 5
+OFFSET_WIDTH_S = 50e-6
 
 
 class TimedCommand:
@@ -66,6 +70,7 @@ class TimedCommand:
         self._steady_clock = steady_clock
         self.generation = 0
         self.plan_start_s: float | None = None
+        self.loaded_s: float | None = None
         self.last_period_s: float | None = None
         self._lock = threading.Lock()
         self._heartbeat_out = False
@@ -102,11 +107,20 @@ class TimedCommand:
         return f"no command for more than {self.held.timeout_s * 1e3:g} ms"
 
     def torque(self, now_s: float) -> tuple[float, float, float]:
-        """The torque of the period starting now (steady ``now_s``), N m."""
+        """The torque of the period starting now (steady ``now_s``), N m; zero for a period
+        that started before the latest plan arrived."""
         with self._lock:
             if self.executor.check(now_s):
                 self._heartbeat_out = True
-            if self.executor.holding:
+            if self.executor.holding and self.loaded_s is not None and now_s < self.loaded_s:
+                # A period that began before the plan arrived (its start read by the control
+                # thread, which then waited for the GIL while the plan was loaded): not the
+                # plan's. Given to the executor it would apply the plan from a time before
+                # it came and count the skipped head from there, short by the stall (seen:
+                # timed_skipped_s 0.19 s for a plan 0.2 s late). Zero, as the plan holds
+                # before its start; the plan's first period is the next, on its grid.
+                tau = ZERO3
+            elif self.executor.holding:
                 tau = self.executor.torque(now_s, now_s + self.period_s)
                 assert tau is not None
                 self.last_period_s = now_s
@@ -134,15 +148,32 @@ class TimedCommand:
     def load(self, profile: HeldProfile, now_s: float) -> None:
         """Execute ``profile`` (its start on the actuator clock) in place of any other; zero
         torque held until its start. ``now_s``: steady time of its arrival."""
-        # the two clocks read back to back: the offset errs by the microseconds between
-        offset = self._actuator_clock() - self._steady_clock()
+        offset = self._clock_offset()
         steady = HeldProfile(profile.start_s - offset, profile.times_s, profile.efforts_nm)
         with self._lock:
             self.held.clear()
             self._heartbeat_out = False
             self.executor.load(steady, now_s)
             self.plan_start_s = steady.start_s
+            self.loaded_s = float(now_s)
             self.generation += 1
+
+    def _clock_offset(self) -> float:
+        """The actuator clock minus the steady clock, s: the actuator clock read between
+        two steady reads, against their midpoint, the tightest of a few tries. (Read once
+        each, back to back, a GIL switch between the two reads would shift the plan's
+        start on the steady clock, and the skipped head it counts, by the whole stall:
+        milliseconds, not the microseconds between two reads.)"""
+        best_width, best = float("inf"), 0.0
+        for _ in range(OFFSET_TRIES):
+            s0 = self._steady_clock()
+            a = self._actuator_clock()
+            s1 = self._steady_clock()
+            if s1 - s0 < best_width:
+                best_width, best = s1 - s0, a - 0.5 * (s0 + s1)
+            if best_width <= OFFSET_WIDTH_S:
+                break
+        return best
 
     def cancel(self, reason: str) -> bool:
         """Stop a loaded plan, zero torque held; False if none was running."""
