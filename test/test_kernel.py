@@ -177,9 +177,17 @@ def test_dop853_agrees_with_the_dopri5_kernel_at_tight_tolerance():
         assert np.max(np.abs(va - vb) / np.maximum(np.abs(va), 0.01)) < 1e-8
         assert np.allclose(a.takeoff_time[both], b.takeoff_time[both], rtol=1e-6, atol=0.0)
         # max dphi1/dt is a maximum over each method's own scan points (1/4 steps): the
-        # sampled peak differs between step grids, its sign (constraint (20)) does not
+        # sampled peak differs between step grids, its sign (constraint (20)) does not. A
+        # negative peak of a push from rest is the first scan point after the start (1 us
+        # into the 5(4) kernel's first step, ~25 us into the 8(5,3) kernel's estimated
+        # one): only its sign counts. Positive peaks (random kicks run on past dphi1/dt > 0;
+        # a push that took off never had one) are in free flight, where the 8(5,3) kernel's
+        # steps go past hmax (1e-4 s here) while the toe cannot reach the wall, so its
+        # samples are further apart: they agree to 5e-3 (1.7739 against 1.7758 rad/s)
         assert np.array_equal(a.max_dphi1[both] < 0.0, b.max_dphi1[both] < 0.0)
-        assert np.allclose(a.max_dphi1[both], b.max_dphi1[both], rtol=1e-3, atol=1e-6)
+        pos = both & (a.max_dphi1 > 0.0)
+        assert pos.sum() > 3 or stop
+        assert np.allclose(a.max_dphi1[pos], b.max_dphi1[pos], rtol=5e-3, atol=1e-6)
 
 
 def test_dop853_start_at_rest_follows_the_oracle():
@@ -270,8 +278,9 @@ def test_dop853_energy_is_conserved_through_an_elastic_impact(index):
     assert np.all(tr.W_fric == 0.0)
 
 
-def test_dop853_gap_change_bound_holds_on_its_dense_output():
-    """|g_N(theta) - g_N(0)| <= the bound for theta in [0, 1], on arbitrary dense outputs."""
+def test_dop853_gap_drop_bound_holds_on_its_dense_output():
+    """g_N(0) - g_N(theta) <= the bound for theta in [0, 1], on arbitrary dense outputs; and
+    it is one-sided: a toe moving away from the wall is not charged for that motion."""
     rng = np.random.default_rng(12)
     buf = np.empty(N_STATE)
     thetas = np.linspace(0.0, 1.0, 2001)
@@ -282,15 +291,89 @@ def test_dop853_gap_change_bound_holds_on_its_dense_output():
         x[0] = float(np.sum(PRE[13:16] * np.cos(x[1:4]))) + rng.uniform(0.0, 0.01)
         F = rng.normal(0.0, 1.0, (7, N_STATE)) * rng.choice([1e-5, 1e-3, 0.1])
         g0 = x[0] - float(np.sum(PRE[13:16] * np.cos(x[1:4])))
-        bound = dop853._gap_change_bound(1.0, F, PRE, np.sin(x[1:4]))
+        bound = dop853._gap_drop_bound(1.0, F, PRE, np.sin(x[1:4]))
         worst = 0.0
         for th in thetas:
             dop853._interp(x, 1.0, F, th, buf, 4)
             g = buf[0] - float(np.sum(PRE[13:16] * np.cos(buf[1:4])))
-            worst = max(worst, abs(g - g0))
+            worst = max(worst, g0 - g)
         assert worst <= bound
         tight = max(tight, worst / bound)
     assert tight > 0.1  # the bound is not vacuous
+    # the rail alone moving 1 cm away (F_0 = +0.01 m): no drop; 1 cm toward the wall: 1 cm
+    x = np.zeros(N_STATE)
+    x[1:4] = (0.3, -0.2, 0.5)
+    F = np.zeros((7, N_STATE))
+    F[0, 0] = 0.01
+    assert dop853._gap_drop_bound(1.0, F, PRE, np.sin(x[1:4])) == 0.0
+    F[0, 0] = -0.01
+    assert dop853._gap_drop_bound(1.0, F, PRE, np.sin(x[1:4])) == pytest.approx(0.01, rel=1e-15)
+
+
+def test_dop853_free_steps_without_dense_output_stay_off_the_wall():
+    """A free step the DOP853 kernel takes without its dense output (the quintic through
+    the step's ends, slopes and accelerations keeps g_N above _HERMITE_MARGIN by
+    _gap_drop_bound_hermite) has the toe off the wall on the dense output too, at 401
+    points; the bound holds on the quintic itself; and the quintic's g_N is within a tenth
+    of the margin of the dense output's on every accepted step (the margin's reason).
+    Free-flight states of Case 1 DE trials and random kicks, steps of 0.5 to 8 ms accepted
+    at rtol 1e-8 as the kernel would; most must pass without the dense output."""
+    from math import comb
+
+    from kick_ros.core.integrator import _WS, TORQUE_FOURIER
+    from kick_ros.core.simulate import plan_from_design
+    impacts = np.load(BENCH / "data" / "impact_trials.npz")["X"][::97][:8]
+    rows = list(impacts) + list(_random_kicks(8, 5))
+    K = np.empty((dop853._NK, N_STATE))
+    F = np.empty((dop853._N_F, N_STATE))
+    xs, xnew = np.empty(N_STATE), np.empty(N_STATE)
+    ws = np.empty(_WS + N_WORK)[_WS:]
+    fs, sc0, tq = np.zeros((2, dop853._NS + 1)), np.empty(6), np.empty((3, 16))
+    probe = np.empty(N_STATE)
+    thetas = np.linspace(0.0, 1.0, 401)
+    bern = np.array([[comb(5, j) * th ** j * (1 - th) ** (5 - j) for j in range(6)]
+                     for th in thetas])
+    L = PRE[13:16]
+    skipped = checked = 0
+    worst = 0.0
+    for row in rows:
+        plan = plan_from_design(row, H)
+        A = np.ascontiguousarray(plan.a, dtype=float)
+        tr = simulate(plan, horizon=0.15, sample_rate_hz=2000, method="dop853").trajectory
+        for k in np.flatnonzero(tr.mode == 0)[::4]:
+            x = np.zeros(N_STATE)
+            x[0], x[1:4], x[4], x[5:8] = tr.y4[k], tr.phi[k], tr.dy4[k], tr.dphi[k]
+            t = float(tr.t[k])
+            g0 = x[0] - float(np.sum(L * np.cos(x[1:4])))
+            for h in (5e-4, 2e-3, 4e-3, 8e-3):
+                dop853.rhs(t, x, 0, PRE, TORQUE_FOURIER, plan.t_f, A, np.zeros(3), K[0], ws)
+                err = dop853._rk_step(t, x, h, 0, PRE, TORQUE_FOURIER, plan.t_f, A,
+                                      np.zeros(3), K, xs, xnew, 1e-8, 1e-10, ws, fs, sc0, tq)
+                if err > 1.0:
+                    continue
+                checked += 1
+                dop853._dense(t, x, xnew, h, 0, PRE, TORQUE_FOURIER, plan.t_f, A,
+                              np.zeros(3), K, F, xs, ws, sc0, tq)
+                q = np.empty((4, 6))
+                for i in range(4):
+                    dy, v0, v1 = xnew[i] - x[i], h * K[0, i], h * K[dop853._NS, i]
+                    a0, a1 = h * h * K[0, 4 + i], h * h * K[dop853._NS, 4 + i]
+                    q[i] = (0.0, v0 / 5, 2 * v0 / 5 + a0 / 20, dy - 2 * v1 / 5 + a1 / 20,
+                            dy - v1 / 5, dy)
+                quintic = x[:4] + bern @ q.T
+                g_q = quintic[:, 0] - (L * np.cos(quintic[:, 1:4])).sum(axis=1)
+                g_d = np.empty(thetas.size)
+                for j, th in enumerate(thetas):
+                    dop853._interp(x, h, F, th, probe, 4)
+                    g_d[j] = probe[0] - float(np.sum(L * np.cos(probe[1:4])))
+                worst = max(worst, float(np.max(np.abs(g_q - g_d))))
+                bound = dop853._gap_drop_bound_hermite(x, xnew, h, K, PRE, sc0)
+                assert g0 - g_q.min() <= bound + 1e-15
+                if g0 > bound + dop853._HERMITE_MARGIN:
+                    skipped += 1
+                    assert g_d.min() > 0.0
+    assert worst < 0.1 * dop853._HERMITE_MARGIN
+    assert checked > 200 and skipped > 0.5 * checked
 
 
 def test_dop853_refuses_the_options_only_the_5_4_kernel_has():

@@ -538,7 +538,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         pre: :func:`kick_ros.core.model.precompute` vector.
         tk, tf, A, tconst: torque source (TORQUE_FOURIER with duration tf in s and
             coefficients A (h, 3) in N m, or TORQUE_CONSTANT with tconst (3,) in N m).
-        rtol, atol: error tolerances on the 8 mechanical states; hmax, h0: step limits in s.
+        rtol, atol: error tolerances on the 8 mechanical states; hmax: step limit in s.
+        h0: the first step in s; 0 for 1 us.
         stop_at_takeoff: return at the first take-off after t0.
         stop_dphi1_positive: return as soon as dphi_1/dt > 0 is seen before take-off (the
             push case's constraint (20) is then broken, whatever follows); the time is

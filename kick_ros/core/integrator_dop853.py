@@ -14,15 +14,21 @@ spring's ringing in contact.
 An accepted step builds its dense output (3 more stages) and is scanned on it at
 theta = 1/4, 1/2, 3/4, 1 exactly as the 5(4) kernel scans: g_N for a crossing and for an
 extremum past the wall (a dip or lift inside one step), the slip speed or the stick margin,
-and dphi_1/dt; in free flight the scan is skipped when a bound on the dense output's motion
-shows that the toe cannot reach the wall within the step. A contact step whose 13 stage
+and dphi_1/dt; in free flight the scan is skipped when a one-sided bound on the dense
+output's motion shows that the toe cannot come to the wall within the step (a toe moving
+away is not charged for it), and the dense output itself when the same bound on the quintic
+through the step's ends, slopes and accelerations (free data) leaves 1 um of the gap
+(:func:`_gap_drop_bound_hermite`; dphi_1/dt then sampled on the cubic Hermite, as in a quiet
+contact step). A contact step whose 13 stage
 samples show that nothing can happen in it (:func:`_quiet_contact`: f_N and the slip speed
 or stick margin clear of 0, no turn of g_N inside or none that can raise the peak f_N)
 needs neither the dense output nor the scan. An event is located on the dense
 output (Illinois) and the state there recomputed by a DOP853 step of the shortened length.
 
-The step limit ``hmax`` (1 ms by default: the scan's resolution for a dip inside one step)
-is lifted in free flight where that bound shows the toe cannot reach the wall: the next step
+The first step is Hairer's estimate (:func:`_initial_step`, one right-hand side) unless
+``h0`` > 0 sets it. The step limit ``hmax`` (1 ms by default: the scan's resolution for a dip
+inside one step) is lifted in free flight where that bound shows the toe cannot reach the
+wall: the next step
 may be as long as half the gap over the last far step's bound per second of step, and a step
 longer than ``hmax`` is kept only if its own bound keeps the toe off the wall (else it is
 redone at ``hmax``, counted as rejected). So every step on which the toe can touch the wall is
@@ -396,28 +402,78 @@ def _interp(x, h, F, theta, out, n):
 
 
 @njit(inline="always")
-def _gap_change_bound(h, F, pre, sc0):
-    """Upper bound in m of |g_N(theta) - g_N(0)| on the dense output of a step, theta in [0, 1].
+def _gap_drop_bound(h, F, pre, sc0):
+    """Upper bound in m of g_N(0) - min g_N(theta) on the dense output of a step, theta in
+    [0, 1]: how far the toe can come toward the wall within it.
 
-    Entry i of the interpolant moves by at most d_i = sum_k max|theta^a (1-theta)^b| |F_k,i|.
-    With cos(phi + d) - cos phi = -sin(phi) d + r, |r| <= d^2 / 2, the change of
-    g_N = y4 - sum l_k cos phi_k is P(theta) + R, P = dy4 + sum l_k sin phi_k(0) dphi_k (the
-    toe's normal motion to first order, a combination of the interpolant's entries, so
-    bounded row by row after combining: the leg's and the foot's motions that cancel at the
-    toe cancel in the bound) and |R| <= sum l_k d_k^2 / 2; the cruder d_0 + sum l_k d_k
-    (cos is 1-Lipschitz) when that is smaller. ``h`` unused (the rows of F carry it);
-    sc0 holds sin phi_1..3 at the step's start.
+    The interpolant is x(0) + sum_k F_k theta^a (1-theta)^b, every basis function >= 0 on
+    [0, 1] with largest value _F_MAX[k]. With cos(phi + d) - cos phi = -sin(phi) d + r,
+    |r| <= d^2 / 2, the change of g_N = y4 - sum l_k cos phi_k is P(theta) + R, P = dy4 +
+    sum l_k sin phi_k(0) dphi_k (the toe's normal motion to first order, a combination of
+    the interpolant's entries: the leg's and the foot's motions that cancel at the toe
+    cancel in the bound) and |R| <= sum l_k d_k^2 / 2, d_k = sum_j _F_MAX[j] |F_j,k| the
+    most phi_k moves. P's rows combined are P's coefficients c_k, so P >= sum_k _F_MAX[k]
+    min(c_k, 0): a toe moving away from the wall (c_k > 0) is not charged for it. The
+    cruder d_0 + sum l_k d_k (cos is 1-Lipschitz) when that is smaller. ``h`` unused (the
+    rows of F carry it); sc0 holds sin phi_1..3 at the step's start.
     """
     l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
     a1 = l1 * sc0[0]; a2 = l2 * sc0[1]; a3 = l3 * sc0[2]
-    lin = 0.0; d0 = 0.0; d1 = 0.0; d2 = 0.0; d3 = 0.0
+    drop = 0.0; d0 = 0.0; d1 = 0.0; d2 = 0.0; d3 = 0.0
     for k in range(_N_F):
         b = _F_MAX[k]
-        lin += b * abs(F[k, 0] + a1 * F[k, 1] + a2 * F[k, 2] + a3 * F[k, 3])
+        drop += b * max(0.0, -(F[k, 0] + a1 * F[k, 1] + a2 * F[k, 2] + a3 * F[k, 3]))
         d0 += b * abs(F[k, 0]); d1 += b * abs(F[k, 1])
         d2 += b * abs(F[k, 2]); d3 += b * abs(F[k, 3])
     crude = d0 + l1 * d1 + l2 * d2 + l3 * d3
-    return min(crude, lin + 0.5 * (l1 * d1 * d1 + l2 * d2 * d2 + l3 * d3 * d3))
+    return min(crude, drop + 0.5 * (l1 * d1 * d1 + l2 * d2 * d2 + l3 * d3 * d3))
+
+
+# m: what a free step's quintic bound (:func:`_gap_drop_bound_hermite`) must leave of the gap
+# for the step to need no dense output. The quintic through the step's ends, slopes and
+# accelerations is within 1.7e-8 m in g_N of the 7th-order dense output on the free steps of
+# Case 1 DE trials and random kicks (test_kernel), so 1 um is 60 times what it errs by there.
+_HERMITE_MARGIN = 1e-6
+
+
+@njit(inline="always")
+def _gap_drop_bound_hermite(x, xnew, h, K, pre, sc0):
+    """:func:`_gap_drop_bound` on the quintic Hermite interpolant of the positions (y4,
+    phi_1..3) instead of the dense output: its data, the step's end values, slopes (the
+    velocities) and second derivatives (the accelerations, K[0] and K[12]), are there after
+    every step, where the dense output costs 3 right-hand sides. Its Bernstein coefficients
+    (b_0 = 0, b_1 = h v_0 / 5, b_2 = 2 h v_0 / 5 + h^2 a_0 / 20, and their mirror images from
+    the end) bound it: the combination P's least coefficient bounds P below, each angle's
+    largest |b_j| bounds how far it moves (d_k)."""
+    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
+    c1 = 0.0; c2 = 0.0; c3 = 0.0; c4 = 0.0; c5 = 0.0
+    d0 = 0.0; d1 = 0.0; d2 = 0.0; d3 = 0.0
+    h2 = h * h
+    for i in range(4):
+        dy = xnew[i] - x[i]
+        v0 = h * K[0, i]; v1 = h * K[_NS, i]
+        a0 = h2 * K[0, 4 + i]; a1 = h2 * K[_NS, 4 + i]
+        b1 = 0.2 * v0
+        b2 = 0.4 * v0 + 0.05 * a0
+        b3 = dy - 0.4 * v1 + 0.05 * a1
+        b4 = dy - 0.2 * v1
+        if i == 0:
+            w = 1.0
+        else:
+            w = pre[PRE_L + i - 1] * sc0[i - 1]
+        c1 += w * b1; c2 += w * b2; c3 += w * b3; c4 += w * b4; c5 += w * dy
+        d = max(abs(b1), abs(b2), abs(b3), abs(b4), abs(dy))
+        if i == 0:
+            d0 = d
+        elif i == 1:
+            d1 = d
+        elif i == 2:
+            d2 = d
+        else:
+            d3 = d
+    drop = -min(0.0, c1, c2, c3, c4, c5)
+    crude = d0 + l1 * d1 + l2 * d2 + l3 * d3
+    return min(crude, drop + 0.5 * (l1 * d1 * d1 + l2 * d2 * d2 + l3 * d3 * d3))
 
 
 @njit(inline="always")
@@ -626,6 +682,48 @@ def _extremum_crossing(into_wall, gvals, dgvals, g0, dg0, x, h, F, t0, mode, pre
     return 2.0
 
 
+# a rejected step's error norm above which its shrink factor takes 0.85 more (see the loop)
+_FAR_OFF_ERR = 1e4
+# the order in the step-size estimate of :func:`_initial_step` (Hairer's, for DOP853)
+_ORDER_EST = 8.0
+
+
+@njit(cache=True)
+def _initial_step(t, x, f0, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, xs, f1, ws):
+    """A first step size in s from (t, x) with f0 = f(t, x): Hairer's estimate (HINIT of
+    DOP853, norms as the error norm's, over the N_MECH mechanical entries). A Euler step of
+    0.01 ||x|| / ||f|| gives the second derivative's size d2; the step is the one whose
+    8th-order term (0.01 / max(||f||, d2))^(1/9) would be about the tolerance, at most 100
+    times the Euler step and ``hmax``. One right-hand side (xs, f1 scratch); every later step
+    is the error controller's, so an estimate off by a factor costs a step or a rejection,
+    where the fixed 1 us start cost five steps of growth."""
+    dny = 0.0
+    dnf = 0.0
+    for i in range(N_MECH):
+        sk = atol + rtol * abs(x[i])
+        dny += (x[i] / sk) ** 2
+        dnf += (f0[i] / sk) ** 2
+    if dnf <= 1e-10 or dny <= 1e-10:
+        h = 1e-6
+    else:
+        h = 0.01 * math.sqrt(dny / dnf)
+    h = min(h, hmax)
+    for i in range(N_STATE):
+        xs[i] = x[i] + h * f0[i]
+    rhs(t + h, xs, mode, pre, tk, tf, A, tconst, f1, ws)
+    d2 = 0.0
+    for i in range(N_MECH):
+        sk = atol + rtol * abs(x[i])
+        d2 += ((f1[i] - f0[i]) / sk) ** 2
+    d2 = math.sqrt(d2 / N_MECH) / h
+    d12 = max(d2, math.sqrt(dnf / N_MECH))
+    if d12 <= 1e-15:
+        h1 = max(1e-6, h * 1e-3)
+    else:
+        h1 = (0.01 / d12) ** (1.0 / (_ORDER_EST + 1.0))
+    return min(100.0 * h, h1, hmax)
+
+
 @njit(cache=True)
 def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
               stop_at_takeoff, stop_dphi1_positive, ts, xs, ms, stats, max_steps):
@@ -637,7 +735,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         pre: :func:`kick_ros.core.model.precompute` vector.
         tk, tf, A, tconst: torque source (TORQUE_FOURIER with duration tf in s and
             coefficients A (h, 3) in N m, or TORQUE_CONSTANT with tconst (3,) in N m).
-        rtol, atol: error tolerances on the 8 mechanical states; hmax, h0: step limits in s.
+        rtol, atol: error tolerances on the 8 mechanical states; hmax: step limit in s.
+        h0: the first step in s; 0 for :func:`_initial_step`'s estimate.
         stop_at_takeoff: return at the first take-off after t0.
         stop_dphi1_positive: return as soon as dphi_1/dt > 0 is seen before take-off (the
             push case's constraint (20) is then broken, whatever follows); the time is
@@ -674,7 +773,11 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     # toe kinematics and wall forces at x, from the right-hand side evaluated there (K[0])
     _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
     fN0 = fN; fT0 = fT; t_k0 = t
-    h = h0 if h0 > 0.0 else 1e-6
+    if h0 > 0.0:
+        h = h0
+    else:
+        h = _initial_step(t, x, K[0], mode, pre, tk, tf, A, tconst, rtol, atol, hmax, xs_buf,
+                          K[1], ws)
     n_steps = 0
     events_here = 0
     t_last_event = -1.0
@@ -718,6 +821,11 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 break
             stats[ST_N_REJECTED] += 1.0
             fac = 0.9 * err ** -0.125 if math.isfinite(err) else 0.1
+            if err > _FAR_OFF_ERR:
+                # far outside the regime where the error goes as h^8 (a free-flight step
+                # into the wall's 650 Hz ring, err ~ 5e5): the prediction lands ~15 % long
+                # and was rejected again in most Case 1 trials
+                fac *= 0.85
             h *= max(0.1, min(1.0, fac))
             if h < 1e-14 * max(1.0, abs(t)):
                 status = 3
@@ -730,17 +838,26 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         # a contact step in which nothing can happen by its stage samples needs neither
         # its dense output nor the scan (unless a sample time falls in the step)
         quiet = False
-        if mode != FREE and not (ip < ts.shape[0] and ts[ip] <= t + h):
+        # a free step whose quintic keeps the toe off the wall needs no dense output either
+        hermite_far = False
+        sampled = ip < ts.shape[0] and ts[ip] <= t + h
+        if mode != FREE and not sampled:
             fs[0, 0] = fN0
             fs[1, 0] = fT0
             quiet = _quiet_contact(mode, fs, K, pre, dg0, dg1,
                                    stop_dphi1_positive and not takeoff_seen, qbuf,
                                    stats[ST_PEAK_FN])
+        elif mode == FREE and not sampled:
+            bound = _gap_drop_bound_hermite(x, xnew, h, K, pre, sc0)
+            hermite_far = g0 > bound + _HERMITE_MARGIN
         if quiet:
             far = False
+        elif hermite_far:
+            far = True
+            free_rate = bound / h
         else:
             _dense(t, x, xnew, h, mode, pre, tk, tf, A, tconst, K, F, xs_buf, ws, sc0, tq)
-            bound = _gap_change_bound(h, F, pre, sc0) if mode == FREE else 0.0
+            bound = _gap_drop_bound(h, F, pre, sc0) if mode == FREE else 0.0
             far = mode == FREE and g0 > bound + _GAP_MARGIN
             if h > hmax and not far:
                 # a step longer than hmax is kept only where the toe provably stays off the
@@ -750,9 +867,10 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 free_rate = 0.0
                 continue
             free_rate = bound / h if far else 0.0
-        if quiet:
-            # nothing happens in this contact step: the deepest penetration is at an end
-            stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN], fN1)
+        if quiet or hermite_far:
+            if quiet:
+                # nothing happens in this contact step: the deepest penetration is at an end
+                stats[ST_PEAK_FN] = max(stats[ST_PEAK_FN], fN1)
             for s in range(4):
                 dp[s] = _hermite_one(x, xnew, h, K, _THETAS[s], 5)
         elif far:

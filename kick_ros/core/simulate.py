@@ -18,7 +18,7 @@ from .integrator import (N_STATS, ST_G_Y_LAST_TAKEOFF, ST_G_Y_TAKEOFF, ST_IMPULS
                          ST_TAKEOFF_VELOCITY, ST_V_LAST_TAKEOFF, STAT, STATUS, TORQUE_CONSTANT,
                          TORQUE_FOURIER, UNDECIDED, integrate, torque_at)
 from .integrator_dop853 import integrate as integrate_dop853
-from .model import FREE, N_MECH, N_STATE, PRE_L, QUAD, STICK
+from .model import FREE, N_MECH, N_STATE, PRE_L, QUAD
 from .model import precompute as _precompute
 from .params import RobotParams
 from .plan import KickPlan
@@ -222,7 +222,7 @@ def simulate(plan: KickPlan, params: RobotParams | None = None, *,
     ms = np.zeros(ts.shape[0], dtype=np.int64)
     stats = np.zeros(N_STATS)
     run(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, float(plan.t_f),
-              np.ascontiguousarray(plan.a, dtype=float), np.zeros(3), rtol, atol, hmax, 1e-6,
+              np.ascontiguousarray(plan.a, dtype=float), np.zeros(3), rtol, atol, hmax, 0.0,
               stop_at_takeoff and not last_contact, False, ts, xs, ms, stats, _MAX_STEPS)
     if last_contact:
         _last_contact_stats(stats, x)
@@ -385,7 +385,7 @@ def _batch_dop853(X, h, pre, horizon, rtol, atol, hmax, max_steps, stop_dphi1, o
         x[1] = X[r, 3 * h + 1]; x[2] = X[r, 3 * h + 2]; x[3] = X[r, 3 * h + 3]
         stats = np.zeros(N_STATS)
         integrate_dop853(x, 0.0, horizon, UNDECIDED, pre, TORQUE_FOURIER, tf, A, np.zeros(3), rtol,
-                  atol, hmax, 1e-6, True, stop_dphi1, np.zeros(0), np.zeros((0, N_STATE)),
+                  atol, hmax, 0.0, True, stop_dphi1, np.zeros(0), np.zeros((0, N_STATE)),
                   np.zeros(0, dtype=np.int64), stats, max_steps)
         for i in range(N_STATS):
             out[r, i] = stats[i]
@@ -564,7 +564,7 @@ def simulate_state(x0, duration: float, *, tau=(0.0, 0.0, 0.0),
     stats = np.zeros(N_STATS)
     tconst = np.asarray(tau, dtype=float)
     run(x, 0.0, float(duration), UNDECIDED, pre, TORQUE_CONSTANT, 1.0, np.zeros((1, 3)),
-              tconst, rtol, atol, hmax, 1e-6, stop_at_takeoff, False, ts, xs, ms, stats, _MAX_STEPS)
+              tconst, rtol, atol, hmax, 0.0, stop_at_takeoff, False, ts, xs, ms, stats, _MAX_STEPS)
     named = {name: float(stats[i]) for name, i in STAT.items()}
     named["status_text"] = STATUS[int(stats[STAT["status"]])]
     traj = _trajectory(params, pre, None, ts, xs, ms, tconst) if ts.shape[0] else None
