@@ -7,6 +7,7 @@ A test module subclasses :class:`BridgeStand` and adds its own publishers, subsc
 threads in :meth:`BridgeStand.wire`."""
 from __future__ import annotations
 
+import gc
 import itertools
 import os
 import threading
@@ -24,6 +25,7 @@ from std_msgs.msg import Float64MultiArray
 from kick_ros.contract import EFFORT_COMMANDS
 from kick_ros.hardware.motors import BusConfig, load_motors
 from kick_ros.hardware.rig import EmulatedRig
+from kick_ros.nodes import gc_policy
 from kick_ros.nodes.common import COMMAND_QOS
 from kick_ros.nodes.motor_bridge import MotorBridgeNode
 
@@ -78,6 +80,16 @@ class BridgeStand:
             ex.add_node(n)
             self.executors.append(ex)
             self.spinners.append(SpinThread(ex))
+        # The garbage collector as the motor_bridge executable has it (run_with_priority,
+        # run_node): what was built before is frozen, collections only between the bridge's
+        # periods (gc_policy). Left automatic, a full collection of the whole pytest heap
+        # stops every thread here, bridge and stand-in monitor alike: 100-300 ms under load,
+        # measured (the monitor's heartbeat 300 ms late at the bridge: a heartbeat timeout;
+        # the control loop skipping a plan's 40 ms level), a pause the leg's bridge has not.
+        self._gc_was = (gc.isenabled(), gc_policy.manual())
+        gc.collect()
+        gc.freeze()
+        gc_policy.take_over()
         for th in [*self.threads, *self.spinners]:
             th.start()
 
@@ -100,3 +112,9 @@ class BridgeStand:
             self.rig_bus.shutdown()
         self.unwire()
         rclpy.shutdown(context=self.ctx)
+        enabled, manual = self._gc_was
+        if not manual:
+            gc_policy.give_back()
+            if not enabled:
+                gc.disable()
+        gc.unfreeze()

@@ -41,17 +41,18 @@ PERIOD_S = 0.001
 
 class RecordingBridge(MotorBridgeNode):
     """The bridge with its command source wrapped (the node's source seam): every timed
-    period's start (steady clock) and the torque the source gave for it."""
+    period's plan (the source's generation), start (steady clock), the torque the source
+    gave for it and the executor's state after it."""
 
     def _make_source(self, values: dict[str, Any]) -> TimedCommand:
         source = super()._make_source(values)
-        self.periods: list[tuple[float, tuple[float, float, float]]] = []
+        self.periods: list[tuple[int, float, tuple[float, float, float], str]] = []
         inner = source.torque
 
         def torque(now_s: float) -> tuple[float, float, float]:
             tau = inner(now_s)
             if source.last_period_s == now_s:  # the executor answered: a timed period
-                self.periods.append((now_s, tau))
+                self.periods.append((source.generation, now_s, tau, source.state.value))
             return tau
         source.torque = torque  # type: ignore[method-assign]
         return source
@@ -67,10 +68,14 @@ class Stand(BridgeStand):
         super().__init__(domain_id=DOMAIN_ID, rig_options={"horizon_s": 5.0},
                          params={"command_timeout_s": 0.5, "heartbeat_timeout_s": 0.3,
                                  **overrides})
-        assert self.bridge.trigger_configure() == TransitionCallbackReturn.SUCCESS
-        assert self.bridge.trigger_activate() == TransitionCallbackReturn.SUCCESS
-        for pub in (self.timed, self.beat, self.cmd):
-            wait_for(lambda: pub.get_subscription_count() >= 1, "discovery of the bridge")
+        try:
+            assert self.bridge.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            assert self.bridge.trigger_activate() == TransitionCallbackReturn.SUCCESS
+            for pub in (self.timed, self.beat, self.cmd):
+                wait_for(lambda: pub.get_subscription_count() >= 1, "discovery of the bridge")
+        except BaseException:
+            self.close()  # the threads, and the garbage collector given back
+            raise
 
     def wire(self) -> None:
         self.timed = self.node.create_publisher(JointTrajectory, TIMED_TRAJECTORY.name,
@@ -78,16 +83,32 @@ class Stand(BridgeStand):
         self.beat = self.node.create_publisher(Header, MONITOR_HEARTBEAT.name, COMMAND_QOS)
         self.spy = can.Bus(interface="virtual", channel=self.channel)
         self.beating = threading.Event()
+        self.beat_gap_max_s = 0.0
         self.threads.append(threading.Thread(target=self._beat_loop, daemon=True))
 
     def unwire(self) -> None:
         self.spy.shutdown()
 
     def _beat_loop(self) -> None:
+        last = None  # beat_gap_max_s: this source's own longest silence
         while not self.stop.is_set():
             if self.beating.is_set():
                 self.beat.publish(Header())
+                now = time.monotonic()
+                if last is not None:
+                    self.beat_gap_max_s = max(self.beat_gap_max_s, now - last)
+                last = now
+            else:
+                last = None
             time.sleep(0.005)
+
+    def no_fault(self) -> str:
+        """'' while the bridge has no fault, else the fault and this heartbeat source's
+        longest silence (a heartbeat timeout: the stand's delay or the bridge's?)."""
+        if self.bridge.core.fault is None:
+            return ""
+        return (f"fault {self.bridge.core.fault}; the stand's heartbeats were at most "
+                f"{1e3 * self.beat_gap_max_s:.0f} ms apart")
 
     def now_ns(self) -> int:
         return self.bridge.get_clock().now().nanoseconds
@@ -154,19 +175,54 @@ def planned(k: int) -> tuple[float, float, float]:
     return (float(level[0]), float(level[1]), float(level[2]))
 
 
+#: Plans sent at most for one that reaches the bridge ahead of its start (see below).
+PLAN_ATTEMPTS = 5
+
+
+def recorded_until_done(s: Stand, generation: int) -> list[tuple[float, tuple[float, ...]]]:
+    """The periods recorded for plan ``generation`` up to the one that ended it; empty
+    while it has not ended. (The recording itself, not the executor's state, which the
+    control thread sets before the wrapper has appended that period.)"""
+    out = []
+    for g, t0, tau, state in list(s.bridge.periods):
+        if g == generation:
+            out.append((t0, tau))
+            if state == "done":
+                return out
+    return []
+
+
 def test_a_timed_plan_is_applied_period_by_period_at_its_time(stand):
     s = stand
-    start_ns = s.now_ns() + 300_000_000  # 0.3 s ahead on the node clock
     s.beating.set()
-    s.timed.publish(held_trajectory_msg(TIMES, LEVELS, start_ns=start_ns))
-    wait_for(lambda: s.bridge.source.state.value == "done", "the end of the plan")
+    # The claim is about a plan that comes ahead of its start. 0.3 s is not a delivery time
+    # a loaded machine guarantees (seen: a plan 342 ms after its start, all of it past, run
+    # by the bridge as a late plan, as it must, and no period of it left for the checks
+    # below): a plan the bridge received less than 0.1 s ahead (its own arrival and start,
+    # both steady) is run out and sent again, stamped anew. The late path has its own test.
+    late_ms = []
+    for _ in range(PLAN_ATTEMPTS):
+        generation = s.bridge.source.generation
+        start_ns = s.now_ns() + 300_000_000  # 0.3 s ahead on the node clock
+        s.timed.publish(held_trajectory_msg(TIMES, LEVELS, start_ns=start_ns))
+        wait_for(lambda: s.bridge.source.generation != generation, "the plan at the bridge")
+        generation = s.bridge.source.generation
+        lead_s = s.bridge.source.plan_start_s - s.bridge.source.loaded_s
+        if lead_s >= 0.1:
+            break
+        late_ms.append(round(1e3 * (0.3 - lead_s)))
+        wait_for(lambda: recorded_until_done(s, generation), "the end of a late plan")
+        s.frames()  # what the late plan sent
+    else:
+        pytest.fail(f"no plan reached the bridge 0.1 s ahead of its start: {PLAN_ATTEMPTS} "
+                    f"sent 0.3 s ahead came {late_ms} ms after they were stamped")
+    periods = wait_for(lambda: recorded_until_done(s, generation), "the end of the plan")
     s.beating.clear()
-    periods = list(s.bridge.periods)
     # the periods fall on the plan's grid (its start carried to the steady clock), and each
     # got the plan's torque of that period: zero before the start, each level, zero after
     start = s.bridge.source.plan_start_s
     ks = [(t0 - start) / PERIOD_S for t0, _ in periods]
-    # (the period under way when the plan came is on the old grid: zero, it is 0.3 s early)
+    # (the period under way when the plan came is on the old grid: zero, >= 0.1 s early)
     assert ks[0] < -100 and periods[0][1] == (0.0, 0.0, 0.0)
     ks, periods = ks[1:], periods[1:]
     assert max(abs(x - round(x)) for x in ks) < 1e-6
@@ -180,6 +236,8 @@ def test_a_timed_plan_is_applied_period_by_period_at_its_time(stand):
     # and the drivers were sent each level (through the protocol's quantisation), in
     # order, no non-zero torque before the start, zero after the end
     # (send times and the node clock are both the system clock)
+    # (the zero at the rig first: the period that ended the plan sends it after its record)
+    wait_for(lambda: s.rig_torque() == quantised((0.0, 0.0, 0.0)), "zero after the plan")
     sent = s.commands_sent()
     zero = quantised((0.0, 0.0, 0.0))
     first = next(t for t, tau in sent if tau != zero)
@@ -187,8 +245,8 @@ def test_a_timed_plan_is_applied_period_by_period_at_its_time(stand):
     torques = [tau for _, tau in sent]
     idx = [torques.index(quantised(tuple(level))) for level in LEVELS[:-1]]
     assert idx == sorted(idx) and torques[-1] == zero
-    wait_for(lambda: s.rig_torque() == quantised((0.0, 0.0, 0.0)), "zero after the plan")
-    assert s.bridge.core.fault is None and s.bridge.core.active
+    assert not s.no_fault(), s.no_fault()
+    assert s.bridge.core.active
 
 
 def test_an_empty_plan_and_a_direct_command_cancel_to_zero(stand):
@@ -206,10 +264,12 @@ def test_an_empty_plan_and_a_direct_command_cancel_to_zero(stand):
         wait_for(lambda: s.rig_torque() == quantised((0.0, 0.0, 0.0)),
                  f"zero at the rig after the {cancel}")
         want = "cancelled" if cancel == "empty plan" else "idle"
+        assert not s.no_fault(), s.no_fault()
         assert s.bridge.source.state.value == want
         s.beating.clear()
         # a cancel is not a fault: the motors stay in motor mode, the bridge active
-        assert s.bridge.core.fault is None and s.bridge.core.active
+        assert not s.no_fault(), s.no_fault()
+        assert s.bridge.core.active
         assert all(m.in_motor_mode for m in s.rig.motors.values())
     assert s.bridge.source.status()["timed_cancels"] == 2
 

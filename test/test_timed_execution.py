@@ -75,6 +75,13 @@ def test_a_late_message_does_not_shift_a_torque_in_time():
     assert late.skipped_s == pytest.approx(2 * DT) and late.periods_applied == 1
 
 
+def test_a_plan_that_comes_after_its_end_is_zero_and_counts_its_length_skipped():
+    ex = TimedTorqueExecutor(heartbeat_timeout_s=0.0)
+    ex.load(profile(), now_s=0.0)
+    assert ex.torque(10 * DT, 11 * DT) == ZERO and ex.state is ExecutionState.DONE
+    assert ex.skipped_s == pytest.approx(3 * DT) and ex.periods_applied == 0
+
+
 def test_cancel_and_a_direct_command():
     ex = TimedTorqueExecutor(heartbeat_timeout_s=0.0)
     ex.load(profile(), now_s=0.0)

@@ -29,7 +29,6 @@ import bisect
 import math
 from dataclasses import dataclass
 from enum import Enum
-from typing import Sequence
 
 import numpy as np
 
@@ -227,7 +226,10 @@ class TimedTorqueExecutor:
         p = self.profile
         if self._first_period:
             self._first_period = False
-            self.skipped_s = max(0.0, float(t0) - p.start_s)
+            # what the plan lost: its own time that had passed, at most all of it (a plan
+            # that came after its end lost its length, not the wait past its end; the
+            # bridge's warning says the same)
+            self.skipped_s = max(0.0, min(float(t0), p.end_s) - p.start_s)
         if t0 >= p.end_s:
             self.state = ExecutionState.DONE
             return ZERO3
