@@ -30,8 +30,8 @@ The first step is Hairer's estimate (:func:`_initial_step`, one right-hand side)
 inside one step) is lifted in free flight where that bound shows the toe cannot reach the
 wall: the next step
 may be as long as half the gap over the last far step's bound per second of step, and a step
-longer than ``hmax`` is kept only if its own bound keeps the toe off the wall (else it is
-redone at ``hmax``, counted as rejected). So every step on which the toe can touch the wall is
+longer than ``hmax`` is kept only if its own bound (the quintic's or the dense output's)
+keeps the toe off the wall (else it is redone at ``hmax``, counted as rejected). So every step on which the toe can touch the wall is
 at most ``hmax`` long and scanned as before. Not with ``stop_dphi1_positive`` (the push
 case): there dphi_1/dt is sampled at quarter steps of at most ``hmax`` throughout, as in the
 5(4) kernel.
