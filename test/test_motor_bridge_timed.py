@@ -102,7 +102,7 @@ class Stand(BridgeStand):
                 last = None
             time.sleep(0.005)
 
-    def no_fault(self) -> str:
+    def fault_report(self) -> str:
         """'' while the bridge has no fault, else the fault and this heartbeat source's
         longest silence (a heartbeat timeout: the stand's delay or the bridge's?)."""
         if self.bridge.core.fault is None:
@@ -245,7 +245,7 @@ def test_a_timed_plan_is_applied_period_by_period_at_its_time(stand):
     torques = [tau for _, tau in sent]
     idx = [torques.index(quantised(tuple(level))) for level in LEVELS[:-1]]
     assert idx == sorted(idx) and torques[-1] == zero
-    assert not s.no_fault(), s.no_fault()
+    assert not s.fault_report(), s.fault_report()
     assert s.bridge.core.active
 
 
@@ -264,11 +264,11 @@ def test_an_empty_plan_and_a_direct_command_cancel_to_zero(stand):
         wait_for(lambda: s.rig_torque() == quantised((0.0, 0.0, 0.0)),
                  f"zero at the rig after the {cancel}")
         want = "cancelled" if cancel == "empty plan" else "idle"
-        assert not s.no_fault(), s.no_fault()
+        assert not s.fault_report(), s.fault_report()
         assert s.bridge.source.state.value == want
         s.beating.clear()
         # a cancel is not a fault: the motors stay in motor mode, the bridge active
-        assert not s.no_fault(), s.no_fault()
+        assert not s.fault_report(), s.fault_report()
         assert s.bridge.core.active
         assert all(m.in_motor_mode for m in s.rig.motors.values())
     assert s.bridge.source.status()["timed_cancels"] == 2

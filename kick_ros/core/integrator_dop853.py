@@ -402,6 +402,17 @@ def _interp(x, h, F, theta, out, n):
 
 
 @njit(inline="always")
+def _with_remainder(drop, d0, d1, d2, d3, pre):
+    """A bound in m on how far the toe comes toward the wall, from ``drop``, the bound on its
+    first-order motion P, and d0 (y4), d1..d3 (phi_1..3), the most each entry moves: drop
+    plus the cosines' remainder sum l_k d_k^2 / 2, or the cruder d_0 + sum l_k d_k (cos is
+    1-Lipschitz) when that is smaller."""
+    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
+    crude = d0 + l1 * d1 + l2 * d2 + l3 * d3
+    return min(crude, drop + 0.5 * (l1 * d1 * d1 + l2 * d2 * d2 + l3 * d3 * d3))
+
+
+@njit(inline="always")
 def _gap_drop_bound(h, F, pre, sc0):
     """Upper bound in m of g_N(0) - min g_N(theta) on the dense output of a step, theta in
     [0, 1]: how far the toe can come toward the wall within it.
@@ -417,16 +428,14 @@ def _gap_drop_bound(h, F, pre, sc0):
     cruder d_0 + sum l_k d_k (cos is 1-Lipschitz) when that is smaller. ``h`` unused (the
     rows of F carry it); sc0 holds sin phi_1..3 at the step's start.
     """
-    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
-    a1 = l1 * sc0[0]; a2 = l2 * sc0[1]; a3 = l3 * sc0[2]
+    a1 = pre[PRE_L] * sc0[0]; a2 = pre[PRE_L + 1] * sc0[1]; a3 = pre[PRE_L + 2] * sc0[2]
     drop = 0.0; d0 = 0.0; d1 = 0.0; d2 = 0.0; d3 = 0.0
     for k in range(_N_F):
         b = _F_MAX[k]
         drop += b * max(0.0, -(F[k, 0] + a1 * F[k, 1] + a2 * F[k, 2] + a3 * F[k, 3]))
         d0 += b * abs(F[k, 0]); d1 += b * abs(F[k, 1])
         d2 += b * abs(F[k, 2]); d3 += b * abs(F[k, 3])
-    crude = d0 + l1 * d1 + l2 * d2 + l3 * d3
-    return min(crude, drop + 0.5 * (l1 * d1 * d1 + l2 * d2 * d2 + l3 * d3 * d3))
+    return _with_remainder(drop, d0, d1, d2, d3, pre)
 
 
 # m: what a free step's quintic bound (:func:`_gap_drop_bound_hermite`) must leave of the gap
@@ -445,7 +454,6 @@ def _gap_drop_bound_hermite(x, xnew, h, K, pre, sc0):
     (b_0 = 0, b_1 = h v_0 / 5, b_2 = 2 h v_0 / 5 + h^2 a_0 / 20, and their mirror images from
     the end) bound it: the combination P's least coefficient bounds P below, each angle's
     largest |b_j| bounds how far it moves (d_k)."""
-    l1 = pre[PRE_L]; l2 = pre[PRE_L + 1]; l3 = pre[PRE_L + 2]
     c1 = 0.0; c2 = 0.0; c3 = 0.0; c4 = 0.0; c5 = 0.0
     d0 = 0.0; d1 = 0.0; d2 = 0.0; d3 = 0.0
     h2 = h * h
@@ -471,9 +479,7 @@ def _gap_drop_bound_hermite(x, xnew, h, K, pre, sc0):
             d2 = d
         else:
             d3 = d
-    drop = -min(0.0, c1, c2, c3, c4, c5)
-    crude = d0 + l1 * d1 + l2 * d2 + l3 * d3
-    return min(crude, drop + 0.5 * (l1 * d1 * d1 + l2 * d2 * d2 + l3 * d3 * d3))
+    return _with_remainder(-min(0.0, c1, c2, c3, c4, c5), d0, d1, d2, d3, pre)
 
 
 @njit(inline="always")
