@@ -29,7 +29,12 @@ listed). Populations:
 * ``push``: ``--n`` trials the Case 2 DE itself simulated in generations 101-200 of
   ``kick optimize --case push --preset paper --seed 1`` (the DE's early stop at dphi1/dt > 0
   on, as in the run), horizon 0.2 s; 1,000 of them (seeded) are recorded once into
-  bench/data/push_trials.npz (``--make-pushes`` re-records it).
+  bench/data/push_trials.npz (``--make-pushes`` re-records it);
+* ``impact``: trials of the Case 1 DE in the whole-run benchmark's conditions (exact budget,
+  C 0.5), bench/data/impact_trials.npz;
+* ``push-run``: trials of the Case 2 DE in the same conditions,
+  bench/data/push_trials_exact_budget.npz: the long pushes (median take-off 0.097 s against
+  ``push``'s 0.021 s) whose cost decides the whole-run ratio.
 
 ``seeds``: the paper preset's DE (kick optimize's evaluator, no re-check) for each seed of
 ``--seeds`` and case with both kernels: the best design vectors compared bit for bit, the best
@@ -94,6 +99,7 @@ H = 10
 V_SCALE = 0.01
 PUSH_FILE = ROOT / "bench" / "data" / "push_trials.npz"
 IMPACT_FILE = ROOT / "bench" / "data" / "impact_trials.npz"
+PUSH_RUN_FILE = ROOT / "bench" / "data" / "push_trials_exact_budget.npz"
 
 
 def load() -> str:
@@ -180,6 +186,13 @@ def make_pushes(path: Path, seed: int = 1) -> None:
     make_trials("push", path, seed=seed)
 
 
+def make_run_pushes(path: Path, seed: int = 1) -> None:
+    """Record the trials of a Case 2 paper-preset DE run in the whole-run benchmark's
+    conditions (exact budget, C 0.5; generations 101-200) into ``path``: long pushes (take-off
+    near 0.097 s, median), where ``push``'s tolerance-scheme trials leave at 0.021 s."""
+    make_trials("push", path, seed=seed, exact_budget=True, crossover_rate=0.5)
+
+
 def make_impacts(path: Path, seed: int = 1) -> None:
     """Record the trials of a Case 1 paper-preset DE run with every trial simulated (exact
     budget, C 0.5: the whole-run benchmark's conditions; generations 101-200) into ``path``."""
@@ -200,6 +213,10 @@ def push_population(n: int, seed: int) -> np.ndarray:
 
 def impact_population(n: int, seed: int) -> np.ndarray:
     return _population(IMPACT_FILE, make_impacts, n, seed)
+
+
+def run_push_population(n: int, seed: int) -> np.ndarray:
+    return _population(PUSH_RUN_FILE, make_run_pushes, n, seed)
 
 
 def project(X, horizon, stop, rtol, atol=None, method="dopri5", hmax=1e-3):
@@ -351,8 +368,11 @@ def kicks(args) -> dict[str, Any]:
             X, horizon, stop = push_population(args.n, args.seed), 0.2, True
         elif pop == "impact":
             X, horizon, stop = impact_population(args.n, args.seed), 0.2, False
+        elif pop == "push-run":
+            X, horizon, stop = run_push_population(args.n, args.seed), 0.2, True
         else:
-            raise SystemExit(f"--populations: unknown population {pop!r} (random, push, impact)")
+            raise SystemExit(f"--populations: unknown population {pop!r} "
+                             "(random, push, impact, push-run)")
         out[pop] = bench_population(pop, X, horizon, stop, args.rounds, args.rtols,
                                     args.dop853_rtols, args.scipy_n, args.seed)
     out["load_after"] = load()

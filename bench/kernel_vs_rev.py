@@ -11,7 +11,10 @@ extracted the same way; ``--tree R --rev R`` times one kernel against itself: th
 * ``push``: ``--n`` trials of the Case 2 DE (bench/data/push_trials.npz), horizon 0.2 s, the
   DE's early stop at dphi_1/dt > 0 on;
 * ``impact``: ``--n`` trials of the Case 1 DE with every trial simulated
-  (bench/data/impact_trials.npz), horizon 0.2 s.
+  (bench/data/impact_trials.npz), horizon 0.2 s;
+* ``push-run``: ``--n`` trials of the Case 2 DE with every trial simulated (exact budget,
+  C 0.5: the whole-run benchmark's conditions; bench/data/push_trials_exact_budget.npz),
+  horizon 0.2 s, the early stop on.
 
 ``--method dop853`` times the 8(5,3) kernel (``_batch_dop853``) instead of the 5(4) one.
 
@@ -21,7 +24,7 @@ the tree is faster), and whether the two give the same statistics bit for bit. T
 shared: the load is printed with them (the CPU-time ratio is the steadier one under load).
 
     .venv/bin/python bench/kernel_vs_rev.py [--rev HEAD] [--tree REV] [--n 200] [--rounds 7]
-        [--rtol 1e-8] [--populations random,push,impact] [--method dopri5|dop853]
+        [--rtol 1e-8] [--populations random,push,impact,push-run] [--method dopri5|dop853]
         [--cache-dir DIR] [--out FILE.json]
 """
 from __future__ import annotations
@@ -46,7 +49,13 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_kernel import (H, impact_population, load, push_population,  # noqa: E402
-                          random_population)
+                          random_population, run_push_population)
+
+
+#: name -> (rows(n, seed), horizon in s, the DE's early stop at dphi_1/dt > 0)
+POPULATIONS: dict[str, tuple[Callable[[int, int], np.ndarray], float, bool]] = {
+    "random": (random_population, 0.15, False), "push": (push_population, 0.2, True),
+    "impact": (impact_population, 0.2, False), "push-run": (run_push_population, 0.2, True)}
 
 
 class RevisionError(Exception):
@@ -134,8 +143,8 @@ def main() -> int:
     ap.add_argument("--out", type=Path, help="write the figures as JSON")
     args = ap.parse_args()
     pops = [p for p in args.populations.split(",") if p]
-    if args.n < 1 or args.rounds < 1 or not set(pops) <= {"random", "push", "impact"} or not pops:
-        print("kernel_vs_rev: --n and --rounds must be >= 1, --populations from random,push,impact",
+    if args.n < 1 or args.rounds < 1 or not set(pops) <= set(POPULATIONS) or not pops:
+        print("kernel_vs_rev: --n and --rounds must be >= 1, --populations from " + ",".join(POPULATIONS),
               file=sys.stderr)
         return 2
     import numba
@@ -154,11 +163,9 @@ def main() -> int:
           f"kick_ros/core at {args.rev}, against {args.tree or 'the working tree'}")
     res: dict[str, Any] = {"rev": args.rev, "tree": args.tree or "working tree",
                            "load_before": load()}
-    populations = {"random": (random_population, 0.15, False), "push": (push_population, 0.2, True),
-                   "impact": (impact_population, 0.2, False)}
     res["method"] = args.method
     for p in pops:
-        make, horizon, stop = populations[p]
+        make, horizon, stop = POPULATIONS[p]
         res[p] = side_by_side(p, make(args.n, args.seed), horizon, stop, args.rounds, args.rtol,
                               tree, rev, args.method)
     res["load_after"] = load()

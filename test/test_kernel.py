@@ -461,3 +461,54 @@ def test_dop853_quiet_contact_steps_hide_no_event():
     assert checked > 300
     assert quiet > 0.5 * checked
     assert turns > 0  # steps with a turn below the peak were among them
+
+
+def test_dop853_contact_steps_keep_to_the_worst_phase_of_the_ring():
+    """Once 16 contact steps have been taken since the last event, the next is the shortest
+    of the steps their errors allow (h err^(-1/8), a rejected one's too); before that the
+    larger-of-two rule of free flight, and an event starts the count again."""
+    W = dop853._RING_WINDOW
+    hlim = np.zeros(W + 1)
+    rng = np.random.default_rng(5)
+    hs, errs = rng.uniform(1e-4, 3e-4, 3 * W), rng.uniform(0.0, 1.5, 3 * W)
+    errs[7] = 0.0
+    prev = 0.0
+    for i, (h, err) in enumerate(zip(hs, errs)):
+        got = dop853._contact_step(h, err, prev, hlim)
+        if err > 1.0:
+            assert got == 0.0
+            continue
+        if i + 1 >= W:
+            allowed = [hh * ee ** -0.125 if ee > 0 else np.inf
+                       for hh, ee in zip(hs[i + 1 - W:i + 1], errs[i + 1 - W:i + 1])]
+            assert got == pytest.approx(min(5 * h, max(0.2 * h, min(allowed))), rel=1e-14)
+        else:
+            e = max(err, prev)
+            assert got == pytest.approx(h * max(0.2, min(5.0, 0.9 * e ** -0.125 if e > 0
+                                                         else 5.0)), rel=1e-14)
+        prev = err
+    assert hlim[W] == 3 * W
+
+
+def test_dop853_long_pushes_are_stepped_without_rejections_at_the_same_accuracy():
+    """The Case 2 DE's trials of the whole-run benchmark (exact budget, C 0.5) push for
+    ~0.1 s through the wall spring's ring, whose phase makes one step's error estimate 0.0 and
+    the next 0.8. Stepped to the ring's worst phase over two rings, fewer than 10 % of the
+    steps are rejected (growing on the last two errors: 17 % of 565) and the take-off
+    velocity is within 1e-8 relative of the kernel's at rtol 1e-12 (measured 1.9e-9 median,
+    6e-9 max on 200 of them, as against 2.0e-9 and 1.6e-8 before)."""
+    from kick_ros.core.integrator import N_STATS, STAT
+    from kick_ros.core.simulate import _MAX_STEPS, _batch_dop853
+    X = np.ascontiguousarray(np.load(BENCH / "data" / "push_trials_exact_budget.npz")["X"][::125])
+    out = np.zeros((X.shape[0], N_STATS))
+    _batch_dop853(X, H, PRE, 0.2, 1e-8, 1e-10, 1e-3, _MAX_STEPS, True, out)
+    acc, rej = out[:, STAT["n_accepted"]], out[:, STAT["n_rejected"]]
+    assert np.all(out[:, STAT["t_final"]] > 0.09)  # long pushes (take-off ~0.097 s)
+    assert np.sum(rej) < 0.1 * np.sum(acc + rej)
+    a = evaluate_batch(X, h=H, horizon=0.2, stop_when_dphi1_positive=True, workers=1,
+                       method="dop853")
+    ref = evaluate_batch(X, h=H, horizon=0.2, rtol=1e-12, atol=1e-14, hmax=1e-4,
+                         stop_when_dphi1_positive=True, workers=1, method="dop853")
+    assert np.all(a.takeoff) and np.all(ref.takeoff)
+    rel = np.abs(a.takeoff_velocity - ref.takeoff_velocity) / np.abs(ref.takeoff_velocity)
+    assert np.max(rel) < 1e-8

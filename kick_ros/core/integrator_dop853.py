@@ -26,7 +26,10 @@ needs neither the dense output nor the scan. An event is located on the dense
 output (Illinois) and the state there recomputed by a DOP853 step of the shortened length.
 
 The first step is Hairer's estimate (:func:`_initial_step`, one right-hand side) unless
-``h0`` > 0 sets it. The step limit ``hmax`` (1 ms by default: the scan's resolution for a dip
+``h0`` > 0 sets it. A step grows on the larger of its own error and the last one's, except
+in a contact of 16 steps or more since the last event: there the next step is the shortest
+that the last 16 steps' errors allow (:func:`_contact_step`), since the wall spring's ring
+makes one step's error estimate depend on where in the ring it falls. The step limit ``hmax`` (1 ms by default: the scan's resolution for a dip
 inside one step) is lifted in free flight where that bound shows the toe cannot reach the
 wall: the next step
 may be as long as half the gap over the last far step's bound per second of step, and a step
@@ -690,6 +693,37 @@ def _extremum_crossing(into_wall, gvals, dgvals, g0, dg0, x, h, F, t0, mode, pre
 
 # a rejected step's error norm above which its shrink factor takes 0.85 more (see the loop)
 _FAR_OFF_ERR = 1e4
+#: contact steps whose errors set the next one (:func:`_contact_step`): a ring of the wall
+#: spring (~650 Hz) is 6-8 steps of a push at rtol 1e-8, so two rings
+_RING_WINDOW = 16
+
+
+@njit(cache=True)
+def _contact_step(h, err, err_prev, hlim):
+    """The step after a contact step of length h with error norm err (accepted if <= 1,
+    else rejected; err_prev the last accepted one's): the shortest of the steps the last
+    _RING_WINDOW contact steps' errors allow (the error goes as h^8), once there are that many
+    since the last event, else the larger-of-two rule of free flight. hlim (_RING_WINDOW + 1,)
+    keeps those steps and, in its last entry, how many were recorded since the event.
+
+    The error estimate of one step depends on where in the ring it falls (0.00 one step, 0.8
+    the next): a step grown on the last one or two comes back at the ring's worst phase and
+    is rejected (17 % of a 0.1 s push's steps were), one that keeps to the worst of two rings
+    is not, and is as long as the rejected ones would have allowed."""
+    n = int(hlim[_RING_WINDOW])
+    hlim[n % _RING_WINDOW] = h * err ** -0.125 if err > 0.0 else math.inf
+    hlim[_RING_WINDOW] = n + 1
+    if err > 1.0:
+        return 0.0
+    if n + 1 >= _RING_WINDOW:
+        lim = hlim[0]
+        for i in range(1, _RING_WINDOW):
+            lim = min(lim, hlim[i])
+        return min(5.0 * h, max(0.2 * h, lim))
+    e = max(err, err_prev)
+    return h * max(0.2, min(5.0, 0.9 * e ** -0.125 if e > 0.0 else 5.0))
+
+
 # the order in the step-size estimate of :func:`_initial_step` (Hairer's, for DOP853)
 _ORDER_EST = 8.0
 
@@ -800,6 +834,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     free_rate = 0.0
     long_ok = not stop_dphi1_positive
     err_prev = 0.0  # the error norm of the last accepted step
+    hlim = np.zeros(_RING_WINDOW + 1)  # :func:`_contact_step`'s record
     while t < t_end:
         if n_steps >= max_steps:
             status = 1
@@ -826,6 +861,8 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 status = 4
                 break
             stats[ST_N_REJECTED] += 1.0
+            if mode != FREE and math.isfinite(err):
+                _contact_step(h, err, err_prev, hlim)
             fac = 0.9 * err ** -0.125 if math.isfinite(err) else 0.1
             if err > _FAR_OFF_ERR:
                 # far outside the regime where the error goes as h^8 (a free-flight step
@@ -995,10 +1032,13 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             # grow by the larger of this step's error and the last one's: the estimate of
             # one step can be small by chance (the wall spring's ring passing a node),
             # and a step grown on it alone is rejected (4 in 10 of a push's steps were)
-            e = max(err, err_prev)
+            if mode != FREE:
+                h_next = _contact_step(h, err, err_prev, hlim)
+            else:
+                e = max(err, err_prev)
+                fac = 0.9 * e ** -0.125 if e > 0.0 else 5.0
+                h_next = h * max(0.2, min(5.0, fac))
             err_prev = err
-            fac = 0.9 * e ** -0.125 if e > 0.0 else 5.0
-            h_next = h * max(0.2, min(5.0, fac))
             if not at_stop or h_next > h:
                 h = h_next
             continue
@@ -1035,6 +1075,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         _, g0, dgT0, dg0 = toe_ws(x, pre, ws)
         t_k0 = t
         free_rate = 0.0
+        hlim[_RING_WINDOW] = 0.0
     if status == 0:
         for i in range(N_STATE):
             if not math.isfinite(x[i]):
