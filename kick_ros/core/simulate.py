@@ -12,6 +12,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import model
+from .batch_threads import wait_passively
 from .errors import SimulationError
 from .integrator import (N_STATS, ST_G_Y_LAST_TAKEOFF, ST_G_Y_TAKEOFF, ST_IMPULSE_TAKEOFF,
                          ST_MODE_FINAL, ST_T_LAST_TAKEOFF, ST_TAKEOFF, ST_TAKEOFF_TIME,
@@ -22,6 +23,9 @@ from .model import FREE, N_MECH, N_STATE, PRE_L, QUAD
 from .model import precompute as _precompute
 from .params import RobotParams
 from .plan import KickPlan
+
+# before the first batch loads libgomp (kick_ros/core/batch_threads.py says why)
+wait_passively()
 
 __all__ = ["simulate", "simulate_state", "KickResult", "Trajectory", "evaluate_batch", "BatchResult", "LegStepper",
            "DEFAULT_RTOL", "DEFAULT_ATOL", "BATCH_RTOL", "BATCH_ATOL", "DEFAULT_HORIZON_S", "METHODS", "BATCH_METHOD", "design_vector", "plan_from_design"]
