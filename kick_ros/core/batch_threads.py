@@ -18,7 +18,6 @@ import os
 WAIT_POLICY = "PASSIVE"
 
 
-
 def wait_passively() -> None:
     """OMP_WAIT_POLICY = :data:`WAIT_POLICY` unless the environment has one (call before the
     first batch: libgomp reads it once, when it loads)."""

@@ -29,15 +29,15 @@ The first step is Hairer's estimate (:func:`_initial_step`, one right-hand side)
 ``h0`` > 0 sets it. A step grows on the larger of its own error and the last one's, except
 in a contact of 16 steps or more since the last event: there the next step is the shortest
 that the last 16 steps' errors allow (:func:`_contact_step`), since the wall spring's ring
-makes one step's error estimate depend on where in the ring it falls. The step limit ``hmax`` (1 ms by default: the scan's resolution for a dip
-inside one step) is lifted in free flight where that bound shows the toe cannot reach the
-wall: the next step
-may be as long as half the gap over the last far step's bound per second of step, and a step
-longer than ``hmax`` is kept only if its own bound (the quintic's or the dense output's)
-keeps the toe off the wall (else it is redone at ``hmax``, counted as rejected). So every step on which the toe can touch the wall is
-at most ``hmax`` long and scanned as before. Not with ``stop_dphi1_positive`` (the push
-case): there dphi_1/dt is sampled at quarter steps of at most ``hmax`` throughout, as in the
-5(4) kernel.
+makes one step's error estimate depend on where in the ring it falls. The step limit
+``hmax`` (1 ms by default: the scan's resolution for a dip inside one step) is lifted in
+free flight where that bound shows the toe cannot reach the wall: the next step may be as
+long as half the gap over the last far step's bound per second of step, and a step longer
+than ``hmax`` is kept only if its own bound (the quintic's or the dense output's) keeps the
+toe off the wall (else it is redone at ``hmax``, counted as rejected). So every step on
+which the toe can touch the wall is at most ``hmax`` long and scanned as before. Not with
+``stop_dphi1_positive`` (the push case): there dphi_1/dt is sampled at quarter steps of at
+most ``hmax`` throughout, as in the 5(4) kernel.
 """
 from __future__ import annotations
 
