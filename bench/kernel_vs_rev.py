@@ -18,9 +18,9 @@ extracted the same way; ``--tree R --rev R`` times one kernel against itself: th
 
 ``--method dop853`` times the 8(5,3) kernel (``_batch_dop853``) instead of the 5(4) one.
 
-Prints, per population, the CPU time per kick of each (median of the rounds), the ratio
-time(rev) / time(tree) on the CPU clock and on the wall clock (medians over rounds: above 1
-the tree is faster), and whether the two give the same statistics bit for bit. The machine is
+Prints, per population, the CPU time per kick of each (median of the rounds), the steps per
+kick (accepted and rejected), the ratio time(rev) / time(tree) on the CPU clock and on the
+wall clock (medians over rounds: above 1 the tree is faster), and whether the two give the same statistics bit for bit. The machine is
 shared: the load is printed with them (the CPU-time ratio is the steadier one under load).
 
     .venv/bin/python bench/kernel_vs_rev.py [--rev HEAD] [--tree REV] [--n 200] [--rounds 7]
@@ -122,8 +122,15 @@ def side_by_side(name: str, X: np.ndarray, horizon: float, stop: bool, rounds: i
           f"us/kick, rev {us['rev']:.1f} us/kick; rev/tree {ratio(cpu):.3f} CPU time, "
           f"{ratio(wall):.3f} wall clock (medians of {rounds} rounds); same statistics bit for "
           f"bit: {same}")
+    # steps per kick, accepted and rejected (the statistics both kernels fill alike)
+    steps = {k: {"accepted": float(np.mean(o[:, tree.STAT["n_accepted"]])),
+                 "rejected": float(np.mean(o[:, tree.STAT["n_rejected"]]))} for k, o in outs.items()}
+    print(f"{name}: steps per kick, accepted + rejected: tree {steps['tree']['accepted']:.1f} + "
+          f"{steps['tree']['rejected']:.1f}, rev {steps['rev']['accepted']:.1f} + "
+          f"{steps['rev']['rejected']:.1f}")
     return {"n": int(X.shape[0]), "cpu_us_per_kick": us, "rev_over_tree_cpu": ratio(cpu),
-            "rev_over_tree_wall": ratio(wall), "bit_identical": same, "wall_s": wall, "cpu_s": cpu}
+            "rev_over_tree_wall": ratio(wall), "bit_identical": same, "steps_per_kick": steps,
+            "wall_s": wall, "cpu_s": cpu}
 
 
 def main() -> int:
