@@ -131,10 +131,34 @@ def test_a_force_that_may_lag_gives_the_same_takeoff_on_aligned_samples(sampled,
     _plan, _exact, traj = sampled[i]
     plain = detect_takeoff_trajectory(traj)
     confirmed = detect_takeoff_trajectory(traj, force_may_lag=True)
-    # the same take-off, decided one sample later
-    assert confirmed is not None and confirmed.to_json_dict() == {
-        **plain.to_json_dict(), "n_samples": plain.n_samples + 1}
+    # the same take-off, decided one sample later; its velocity is the confirming sample's,
+    # the same to the integrator's conservation of free-flight momentum (~1e-9)
+    assert confirmed is not None
+    a, b = confirmed.to_json_dict(), plain.to_json_dict()
+    assert {k: v for k, v in a.items() if k not in ("velocity", "impulse")} == {
+        **{k: v for k, v in b.items() if k not in ("velocity", "impulse")},
+        "n_samples": plain.n_samples + 1}
+    assert a["velocity"] == pytest.approx(b["velocity"], rel=1e-8, abs=1e-10)
+    assert a["impulse"] == pytest.approx(b["impulse"], rel=1e-8, abs=1e-9)
     assert TakeoffDetector(force_may_lag=True).force_may_lag
+
+
+def test_through_motors_a_mixed_state_after_an_impact_is_not_the_takeoff_velocity():
+    """The emulated rig once gave, 1.8 ms after an impact's peak, a joint state whose dG_y/dt
+    was 1.539 m/s (drivers' replies from before and after the impact's end in one state)
+    and 1.6023 m/s at every later one: a change of 4.98 kg x 0.063 m/s = 0.32 N s, under the
+    0.384 N s threshold of a leg seen through those motors. The take-off is that state's
+    time; its velocity the confirming state's, the leg's."""
+    det = TakeoffDetector(impulse_threshold_ns=0.384, force_may_lag=True)
+    samples = [(0.0870, 0.00022, 0.0), (0.0881, 0.00084, 0.0), (0.0889, 0.40265, 1127.6),
+               (0.0897, 0.44892, 1127.6), (0.0907, 1.53896, 0.0), (0.0918, 1.60229, 0.0),
+               (0.0927, 1.60229, 0.0), (0.0937, 1.60230, 0.0)]
+    for t, v, f in samples:
+        det.add_velocity_sample(t, v, f)
+    r = det.result
+    assert r is not None
+    assert r.takeoff_time == pytest.approx(0.0907) and r.velocity == 1.60229
+    assert r.peak_normal_force == pytest.approx(1127.6)
 
 
 def test_bad_inputs():

@@ -30,8 +30,11 @@ having been in contact, leaves the wall):
   interval shows no momentum change (decided one sample later, as without force): a zero
   read before an impact's momentum arrived, or the first code step of a push beside a
   force not yet risen, is not taken for a take-off. The time is then that of the sample
-  the force confirmed, up to the lag later than the true take-off; the velocity is still
-  exact (constant after take-off).
+  the force confirmed, up to the lag later than the true take-off; the velocity is that of
+  the confirming sample (constant after take-off, so exact, and one period further from
+  the contact: a joint state just after an impact can mix replies of drivers sampled
+  before and after its end, 1.539 beside the rig's 1.602 m/s once in 17 emulated kicks,
+  with a change to the next state below the threshold).
 * Samples must come in increasing time; a sample not after the last one processed (the
   simulator republishes ``t = 0`` while it holds) is ignored and counted.
 
@@ -162,7 +165,8 @@ class TakeoffDetector:
         self._v0: float | None = None
         self._v_prev: float | None = None
         self._t_prev: float | None = None
-        self._candidate: tuple[float, float, float] | None = None  # (t, v, t_prev) no-force
+        # (t, v, t_prev, through_motors) of a take-off decided one sample later
+        self._candidate: tuple[float, float, float, bool] | None = None
         self._pending: dict[int, list] = {}
 
     # ------------------------------------------------------------------ live input
@@ -243,8 +247,12 @@ class TakeoffDetector:
             if interval_contact:
                 self._candidate = None
             else:
-                t_c, v_c, t_p = self._candidate
-                self._finish(t_c, v_c, t_p)
+                t_c, v_c, t_p, through_motors = self._candidate
+                # seen through motors, the velocity is the confirming sample's: the joint
+                # state right after an impact can mix drivers' replies from before and after
+                # its end (1.539 beside 1.602 m/s on the emulated rig), with a change to the
+                # next one below the threshold; one period later the leg is long free
+                self._finish(t_c, v if through_motors else v_c, t_p)
                 return self.result
         if f_n_n is not None:
             self._see_force(t, f_n_n)
@@ -253,11 +261,11 @@ class TakeoffDetector:
             self.contact_start = t
         if self.contact_seen and (f_n_n is not None and not f_n_n > 0.0):
             if self.force_may_lag:
-                self._candidate = (t, v, t if self._t_prev is None else self._t_prev)
+                self._candidate = (t, v, t if self._t_prev is None else self._t_prev, True)
             else:
                 self._finish(t, v, t if self._t_prev is None else self._t_prev)
         elif self.contact_seen and f_n_n is None and interval_contact:
-            self._candidate = (t, v, t if self._t_prev is None else self._t_prev)
+            self._candidate = (t, v, t if self._t_prev is None else self._t_prev, False)
         self._v_prev = v
         self._t_prev = t
         return self.result
