@@ -20,8 +20,9 @@ extracted the same way; ``--tree R --rev R`` times one kernel against itself: th
 
 Prints, per population, the CPU time per kick of each (median of the rounds), the steps per
 kick (accepted and rejected), the ratio time(rev) / time(tree) on the CPU clock and on the
-wall clock (medians over rounds: above 1 the tree is faster), and whether the two give the same statistics bit for bit. The machine is
-shared: the load is printed with them (the CPU-time ratio is the steadier one under load).
+wall clock (medians over rounds: above 1 the tree is faster), and whether the two give the
+same statistics bit for bit. The machine is shared: the load is printed with them (the
+CPU-time ratio is the steadier one under load).
 
     .venv/bin/python bench/kernel_vs_rev.py [--rev HEAD] [--tree REV] [--n 200] [--rounds 7]
         [--rtol 1e-8] [--populations random,push,impact,push-run] [--method dopri5|dop853]

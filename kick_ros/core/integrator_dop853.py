@@ -698,13 +698,22 @@ _FAR_OFF_ERR = 1e4
 _RING_WINDOW = 16
 
 
+@njit(inline="always")
+def _grown_step(h, err, err_prev):
+    """The step after an accepted one of length h: grown (or shrunk) on the larger of its
+    error norm and the last accepted one's, err_prev (see the loop), within 0.2-5x."""
+    e = max(err, err_prev)
+    return h * max(0.2, min(5.0, 0.9 * e ** -0.125 if e > 0.0 else 5.0))
+
+
 @njit(cache=True)
 def _contact_step(h, err, err_prev, hlim):
     """The step after a contact step of length h with error norm err (accepted if <= 1,
     else rejected; err_prev the last accepted one's): the shortest of the steps the last
     _RING_WINDOW contact steps' errors allow (the error goes as h^8), once there are that many
-    since the last event, else the larger-of-two rule of free flight. hlim (_RING_WINDOW + 1,)
-    keeps those steps and, in its last entry, how many were recorded since the event.
+    since the last event, else the larger-of-two rule of free flight (:func:`_grown_step`).
+    hlim (_RING_WINDOW + 1,) keeps those steps and, in its last entry, how many were recorded
+    since the event.
 
     The error estimate of one step depends on where in the ring it falls (0.00 one step, 0.8
     the next): a step grown on the last one or two comes back at the ring's worst phase and
@@ -720,8 +729,7 @@ def _contact_step(h, err, err_prev, hlim):
         for i in range(1, _RING_WINDOW):
             lim = min(lim, hlim[i])
         return min(5.0 * h, max(0.2 * h, lim))
-    e = max(err, err_prev)
-    return h * max(0.2, min(5.0, 0.9 * e ** -0.125 if e > 0.0 else 5.0))
+    return _grown_step(h, err, err_prev)
 
 
 # the order in the step-size estimate of :func:`_initial_step` (Hairer's, for DOP853)
@@ -1035,9 +1043,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             if mode != FREE:
                 h_next = _contact_step(h, err, err_prev, hlim)
             else:
-                e = max(err, err_prev)
-                fac = 0.9 * e ** -0.125 if e > 0.0 else 5.0
-                h_next = h * max(0.2, min(5.0, fac))
+                h_next = _grown_step(h, err, err_prev)
             err_prev = err
             if not at_stop or h_next > h:
                 h = h_next
