@@ -138,7 +138,7 @@ def test_dop853_stage_torques_equal_torque3():
     past it (exactly 0 there), and for a constant torque (exactly)."""
     from kick_ros.core.integrator import TORQUE_CONSTANT, TORQUE_FOURIER, torque3
     rng = np.random.default_rng(11)
-    tq = np.empty((3, 16))
+    tq = np.empty(dop853._TQ_SHAPE)
     for _ in range(200):
         A = rng.uniform(-2.5, 2.5, (H, 3))
         tf = rng.uniform(0.02, 0.1)
@@ -328,7 +328,7 @@ def test_dop853_free_steps_without_dense_output_stay_off_the_wall():
     F = np.empty((dop853._N_F, N_STATE))
     xs, xnew = np.empty(N_STATE), np.empty(N_STATE)
     ws = np.empty(_WS + N_WORK)[_WS:]
-    fs, sc0, tq = np.zeros((2, dop853._NS + 1)), np.empty(6), np.empty((3, 16))
+    fs, sc0, tq = np.zeros((2, dop853._NS + 1)), np.empty(6), np.empty(dop853._TQ_SHAPE)
     probe = np.empty(N_STATE)
     thetas = np.linspace(0.0, 1.0, 401)
     bern = np.array([[comb(5, j) * th ** j * (1 - th) ** (5 - j) for j in range(6)]
@@ -417,7 +417,7 @@ def test_dop853_quiet_contact_steps_hide_no_event():
     xs, xnew, buf = np.empty(N_STATE), np.empty(N_STATE), np.empty(_BUF)
     ws = buf[_WS:_WS + N_WORK]
     fs, q, sc0 = np.zeros((2, dop853._NS + 1)), np.empty(dop853._NS + 1), np.empty(6)
-    tq = np.empty((3, 16))
+    tq = np.empty(dop853._TQ_SHAPE)
     probe = np.empty(_BUF)
     quiet = checked = turns = 0
     thetas = np.linspace(0.0, 1.0, 401)

@@ -209,65 +209,48 @@ def _rhs_stage(x, x0, sc0, mode, pre, tq, i, dx, ws):
     return _rhs_tau(x, s1, s2, s3, c1, c2, c3, mode, pre, tq[0, i], tq[1, i], tq[2, i], dx, ws)
 
 
+#: shape of :func:`_torques_at`'s array: 3 rows of torques and 3 of the recurrences' state, for
+#: up to 16 abscissae (a step's 12, the dense output's 3)
+_TQ_SHAPE = (6, 16)
+
+
 @njit(inline="always")
 def _torques_at(t, h, c, tk, tf, A, tconst, tq):
     """Joint torques in N m at t + c_i h for each abscissa c_i into tq[0:3, i]:
     :func:`kick_ros.core.integrator.torque3`'s sum, with sin and cos of each time's phase
     from those at t (:func:`_sincos_near`, a few ulp from libm's) and the harmonics'
-    recurrences of four times advanced together in registers (four independent chains
-    instead of one long one per stage); times past t_f cost nothing."""
+    recurrences of all the times advanced together, one harmonic at a time across the times
+    (a loop the compiler vectorises; tq[3:6] hold sin jx, 2 cos x and sin (j-1)x of each);
+    times past t_f cost nothing."""
     n = c.shape[0]
     if tk == TORQUE_CONSTANT:
         for i in range(n):
             tq[0, i] = tconst[0]; tq[1, i] = tconst[1]; tq[2, i] = tconst[2]
         return
-    nh = A.shape[0]
-    # the times' sines and cosines from those at t (a stage is within h of it)
     x0 = math.pi * t / tf
     sin0 = math.sin(x0)
     cos0 = math.cos(x0)
-    for g in range(0, n, 4):
-        # sin x and 2 cos x of the group's times; 0 and 0 outside (0, t_f), where every
-        # term is then 0 as torque3's (0, 0, 0) there
-        sa = 0.0; ca = 0.0; sb = 0.0; cb = 0.0; sc = 0.0; cc = 0.0; sd = 0.0; cd = 0.0
-        live = False
-        for k in range(4):
-            i = min(g + k, n - 1)
-            ti = t + c[i] * h
-            if 0.0 < ti < tf:
-                live = True
-                sx, cx = _sincos_near(math.pi * ti / tf, x0, sin0, cos0)
-                cx *= 2.0
-                if k == 0:
-                    sa = sx; ca = cx
-                elif k == 1:
-                    sb = sx; cb = cx
-                elif k == 2:
-                    sc = sx; cc = cx
-                else:
-                    sd = sx; cd = cx
-        a0 = 0.0; a1 = 0.0; a2 = 0.0; b0 = 0.0; b1 = 0.0; b2 = 0.0
-        c0 = 0.0; c1 = 0.0; c2 = 0.0; d0 = 0.0; d1 = 0.0; d2 = 0.0
-        if live:
-            pa = 0.0; pb = 0.0; pc = 0.0; pd = 0.0
-            for j in range(nh):
-                q0 = A[j, 0]; q1 = A[j, 1]; q2 = A[j, 2]
-                a0 += q0 * sa; a1 += q1 * sa; a2 += q2 * sa
-                b0 += q0 * sb; b1 += q1 * sb; b2 += q2 * sb
-                c0 += q0 * sc; c1 += q1 * sc; c2 += q2 * sc
-                d0 += q0 * sd; d1 += q1 * sd; d2 += q2 * sd
-                # sin((j+2)x) from the Chebyshev recurrence
-                sa, pa = ca * sa - pa, sa
-                sb, pb = cb * sb - pb, sb
-                sc, pc = cc * sc - pc, sc
-                sd, pd = cd * sd - pd, sd
-        tq[0, g] = a0; tq[1, g] = a1; tq[2, g] = a2
-        if g + 1 < n:
-            tq[0, g + 1] = b0; tq[1, g + 1] = b1; tq[2, g + 1] = b2
-        if g + 2 < n:
-            tq[0, g + 2] = c0; tq[1, g + 2] = c1; tq[2, g + 2] = c2
-        if g + 3 < n:
-            tq[0, g + 3] = d0; tq[1, g + 3] = d1; tq[2, g + 3] = d2
+    live = False
+    for i in range(n):
+        tq[0, i] = 0.0; tq[1, i] = 0.0; tq[2, i] = 0.0
+        # sin x and 2 cos x of the time; 0 and 0 outside (0, t_f), where every term is
+        # then 0 as torque3's (0, 0, 0) there
+        tq[3, i] = 0.0; tq[4, i] = 0.0; tq[5, i] = 0.0
+        ti = t + c[i] * h
+        if 0.0 < ti < tf:
+            live = True
+            sx, cx = _sincos_near(math.pi * ti / tf, x0, sin0, cos0)
+            tq[3, i] = sx; tq[4, i] = 2.0 * cx
+    if not live:
+        return
+    for j in range(A.shape[0]):
+        q0 = A[j, 0]; q1 = A[j, 1]; q2 = A[j, 2]
+        for i in range(n):
+            sj = tq[3, i]
+            tq[0, i] += q0 * sj; tq[1, i] += q1 * sj; tq[2, i] += q2 * sj
+            # sin((j+2)x) from the Chebyshev recurrence
+            tq[3, i] = tq[4, i] * sj - tq[5, i]
+            tq[5, i] = sj
 
 
 @njit(inline="always")
@@ -316,7 +299,7 @@ def _stage_state(x, h, K, a, s, xs, n):
 def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws, fs, sc0, tq):
     """One DOP853 step from (t, x) with K[0] = f(t, x) given; K[12] = f(t + h, xnew) after,
     each stage's (f_N, f_T) in N into fs[:, 1..12], sin and cos of x's phi_1..3 into sc0 (6,);
-    tq (3, 16) scratch for the stage torques.
+    tq (_TQ_SHAPE) scratch for the stage torques.
 
     Returns the error norm (the 5th- and 3rd-order estimates combined as in Hairer's code).
     """
@@ -810,7 +793,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     fs = np.zeros((2, _NS + 1))  # (f_N, f_T) at the stages of the last step
     qbuf = np.empty(_NS + 1)
     sc0 = np.empty(6)  # sin, cos of phi_1..3 at the last step's start
-    tq = np.empty((3, 16))  # the stage torques of a step (_torques_at)
+    tq = np.empty(_TQ_SHAPE)  # the stage torques of a step and their scratch (_torques_at)
     t = t0
     if mode == UNDECIDED:
         mode = _initial_mode(x, t, pre, tk, tf, A, tconst)
