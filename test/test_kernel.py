@@ -131,6 +131,26 @@ def test_dop853_dynamics_equal_the_model():
             assert np.array_equal(w_fast[SINCOS:SINCOS + 6], w_model[SINCOS:SINCOS + 6])
 
 
+def test_dop853_stage_sines_and_cosines_are_within_an_ulp():
+    """A stage's sin and cos of an angle come from the step start's and the Taylor series of
+    the difference d (to d^9 up to 0.125 rad, to d^5 up to 4e-3 rad, a contact step's
+    stages): within 1 eps of the exact values (libm's are within eps / 4), on both sides of
+    each threshold; past 0.125 rad libm's own."""
+    from numba import njit
+    near = njit(lambda p, p0, s0, c0: dop853._sincos_near(p, p0, s0, c0))
+    rng = np.random.default_rng(17)
+    eps = np.finfo(float).eps
+    for lo, hi in ((0.0, 4e-3), (4e-3, 0.125), (0.125, 0.5)):
+        worst = 0.0
+        for _ in range(20_000):
+            p0 = rng.uniform(-7.0, 7.0)
+            p = p0 + rng.uniform(lo, hi) * rng.choice([-1.0, 1.0])
+            s, c = near(p, p0, np.sin(p0), np.cos(p0))
+            worst = max(worst, float(abs(np.longdouble(s) - np.sin(np.longdouble(p)))),
+                        float(abs(np.longdouble(c) - np.cos(np.longdouble(p)))))
+        assert worst <= eps, (lo, hi, worst / eps)
+
+
 def test_dop853_stage_torques_equal_torque3():
     """A step's torques, computed for all its stage times together, are torque3's at each
     time to rounding (the phase's sine and cosine from the step start's: a few ulp, grown

@@ -97,6 +97,9 @@ def _dynamics(x, tau0, tau1, tau2, mode, pre, acc, ws):
 # |d| in rad up to which sin and cos of phi_0 + d come from those of phi_0 and the Taylor
 # series of d (the terms left out are below 1e-17 there)
 _NEAR = 0.125
+# |d| up to which the series to d^5 (sin) and d^4 (cos) do (a contact step's stages: the
+# terms left out are below 6e-18 there)
+_NEAR_SHORT = 4e-3
 _R6, _R12, _R20, _R30, _R42, _R56, _R72, _R90 = (1.0 / 6.0, 1.0 / 12.0, 1.0 / 20.0, 1.0 / 30.0,
                                                   1.0 / 42.0, 1.0 / 56.0, 1.0 / 72.0, 1.0 / 90.0)
 
@@ -111,8 +114,12 @@ def _sincos_near(phi, phi0, s0, c0):
         return math.sin(phi), math.cos(phi)
     d2 = d * d
     # reciprocals as constants: a division by 6.0 is not a multiplication to the compiler
-    sd = d * (1.0 - d2 * _R6 * (1.0 - d2 * _R20 * (1.0 - d2 * _R42 * (1.0 - d2 * _R72))))
-    cm1 = -0.5 * d2 * (1.0 - d2 * _R12 * (1.0 - d2 * _R30 * (1.0 - d2 * _R56 * (1.0 - d2 * _R90))))
+    if abs(d) <= _NEAR_SHORT:
+        sd = d * (1.0 - d2 * _R6 * (1.0 - d2 * _R20))
+        cm1 = -0.5 * d2 * (1.0 - d2 * _R12)
+    else:
+        sd = d * (1.0 - d2 * _R6 * (1.0 - d2 * _R20 * (1.0 - d2 * _R42 * (1.0 - d2 * _R72))))
+        cm1 = -0.5 * d2 * (1.0 - d2 * _R12 * (1.0 - d2 * _R30 * (1.0 - d2 * _R56 * (1.0 - d2 * _R90))))
     return s0 + (s0 * cm1 + c0 * sd), c0 + (c0 * cm1 - s0 * sd)
 
 
