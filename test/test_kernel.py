@@ -515,7 +515,7 @@ def test_dop853_long_pushes_are_stepped_without_rejections_at_the_same_accuracy(
     ~0.1 s through the wall spring's ring, whose phase makes one step's error estimate 0.0 and
     the next 0.8. Stepped to the ring's worst phase over two rings, fewer than 10 % of the
     steps are rejected (growing on the last two errors: 17 % of 565) and the take-off
-    velocity is within 1e-8 relative of the kernel's at rtol 1e-12 (measured 1.9e-9 median,
+    velocity at rtol 1e-8 is within 1e-8 relative of the kernel's at rtol 1e-12 (measured 1.9e-9 median,
     6e-9 max on 200 of them, as against 2.0e-9 and 1.6e-8 before)."""
     from kick_ros.core.integrator import N_STATS, STAT
     from kick_ros.core.simulate import _MAX_STEPS, _batch_dop853
@@ -526,7 +526,7 @@ def test_dop853_long_pushes_are_stepped_without_rejections_at_the_same_accuracy(
     assert np.all(out[:, STAT["t_final"]] > 0.09)  # long pushes (take-off ~0.097 s)
     assert np.sum(rej) < 0.1 * np.sum(acc + rej)
     a = evaluate_batch(X, h=H, horizon=0.2, stop_when_dphi1_positive=True, workers=1,
-                       method="dop853")
+                       method="dop853", rtol=1e-8, atol=1e-10)
     ref = evaluate_batch(X, h=H, horizon=0.2, rtol=1e-12, atol=1e-14, hmax=1e-4,
                          stop_when_dphi1_positive=True, workers=1, method="dop853")
     assert np.all(a.takeoff) and np.all(ref.takeoff)

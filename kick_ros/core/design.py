@@ -150,9 +150,11 @@ class OptimizerSettings:
             is a failure), in the DE, the re-check and the reported motion. Off by default.
         kernel: the DE's kick kernel (:data:`kick_ros.core.simulate.METHODS`): "dopri5"
             (the default, the Dormand-Prince 5(4) kernel every committed run used) or
-            "dop853" (the 8(5,3) kernel: about 1.8-2x faster per kick and more accurate at the
-            same rtol 1e-8, README "Speed"; its DE takes other decisions where two trials
-            are within the kernels' difference). The re-check is the same either way.
+            "dop853" (the 8(5,3) kernel at its own screening rtol 2e-8, where its take-off
+            velocities are at least as accurate as the 5(4) kernel's at 1e-8
+            (:data:`kick_ros.core.simulate.BATCH_TOLERANCES`): 3-5x faster per kick, README
+            "Speed"; its DE takes other decisions where two trials are within the kernels'
+            difference). The re-check is the same either way.
     """
 
     name: str = "paper"

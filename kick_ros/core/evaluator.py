@@ -13,8 +13,7 @@ import time
 import numpy as np
 
 from .params import RobotParams
-from .simulate import (BATCH_ATOL, BATCH_METHOD, BATCH_RTOL, DEFAULT_HMAX_S, BatchResult,
-                       evaluate_batch)
+from .simulate import BATCH_METHOD, DEFAULT_HMAX_S, BatchResult, batch_tolerances, evaluate_batch
 
 __all__ = ["KickEvaluator"]
 
@@ -24,19 +23,22 @@ class KickEvaluator:
 
     Wraps :func:`kick_ros.core.simulate.evaluate_batch` (numba threads, deterministic per
     row whatever ``workers``) and counts the kicks and the seconds spent simulating;
-    ``method`` picks its integrator (:data:`kick_ros.core.simulate.METHODS`).
+    ``method`` picks its integrator (:data:`kick_ros.core.simulate.METHODS`), and with it
+    the tolerances unless given (:data:`kick_ros.core.simulate.BATCH_TOLERANCES`).
     """
 
     def __init__(self, *, h: int, params: RobotParams | None = None, horizon: float = 0.2,
-                 workers: int | None = None, rtol: float = BATCH_RTOL,
-                 atol: float = BATCH_ATOL, hmax: float = DEFAULT_HMAX_S,
+                 workers: int | None = None, rtol: float | None = None,
+                 atol: float | None = None, hmax: float = DEFAULT_HMAX_S,
                  stop_when_dphi1_positive: bool = False, method: str = BATCH_METHOD,
                  last_contact: bool = False) -> None:
         self.h = int(h)
         self.params = params or RobotParams()
         self.horizon = float(horizon)
         self.workers = workers
-        self.rtol, self.atol, self.hmax = float(rtol), float(atol), float(hmax)
+        # the method's screening tolerances unless given (BATCH_TOLERANCES)
+        self.rtol, self.atol = batch_tolerances(str(method), rtol, atol)
+        self.hmax = float(hmax)
         self.stop_when_dphi1_positive = bool(stop_when_dphi1_positive)
         self.method = str(method)
         self.last_contact = bool(last_contact)

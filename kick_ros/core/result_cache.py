@@ -19,8 +19,8 @@ from .params import RobotParams
 from .plan import KickPlan, load_plan
 from .recheck import RECHECK_AGREEMENT, RECHECK_TOP, TIGHT_ATOL, TIGHT_HMAX_S, TIGHT_RTOL
 from .run_folder import PLAN_FILE, RESULT_FILE, write_run
-from .simulate import (BATCH_ATOL, BATCH_METHOD, BATCH_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S,
-                       DEFAULT_RTOL)
+from .simulate import (BATCH_ATOL, BATCH_METHOD, BATCH_RTOL, BATCH_TOLERANCES, DEFAULT_ATOL,
+                       DEFAULT_HMAX_S, DEFAULT_RTOL)
 
 __all__ = ["CACHE_FORMAT", "ResultCache", "cache_key"]
 
@@ -37,7 +37,10 @@ def cache_key(case: str, settings: OptimizerSettings, seed: int, params: RobotPa
     doc = {"format": CACHE_FORMAT, "version": __version__, "case": case,
            "settings": {k: v for k, v in settings.to_mapping().items() if k != "name"},
            "seed": int(seed), "params": (params or RobotParams()).to_mapping(),
-           "sim": [BATCH_RTOL, BATCH_ATOL, DEFAULT_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S, BATCH_METHOD],
+           "sim": [BATCH_RTOL, BATCH_ATOL, DEFAULT_RTOL, DEFAULT_ATOL, DEFAULT_HMAX_S, BATCH_METHOD]
+           # the DE's kernel's own tolerances, when it is not the default one (so that the
+           # keys of runs on the default kernel stay what they were)
+           + ([list(BATCH_TOLERANCES[settings.kernel])] if settings.kernel != BATCH_METHOD else []),
            "recheck": [recheck_top, TIGHT_RTOL, TIGHT_ATOL, TIGHT_HMAX_S, RECHECK_AGREEMENT]}
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:20]

@@ -28,7 +28,7 @@ from .plan import KickPlan
 wait_passively()
 
 __all__ = ["simulate", "simulate_state", "KickResult", "Trajectory", "evaluate_batch", "BatchResult", "LegStepper",
-           "DEFAULT_RTOL", "DEFAULT_ATOL", "BATCH_RTOL", "BATCH_ATOL", "DEFAULT_HORIZON_S", "METHODS", "BATCH_METHOD", "design_vector", "plan_from_design"]
+           "DEFAULT_RTOL", "DEFAULT_ATOL", "BATCH_RTOL", "BATCH_ATOL", "BATCH_TOLERANCES", "DEFAULT_HORIZON_S", "METHODS", "BATCH_METHOD", "design_vector", "plan_from_design"]
 
 #: Default tolerances of :func:`simulate` (relative, and absolute on m, rad, m/s, rad/s):
 #: the take-off velocity is converged to ~1e-8 and the take-off time to ~1e-6 relative
@@ -37,11 +37,15 @@ __all__ = ["simulate", "simulate_state", "KickResult", "Trajectory", "evaluate_b
 #: moves it by that over dg_N/dt.
 DEFAULT_RTOL = 1e-9
 DEFAULT_ATOL = 1e-11
-#: Screening tolerances of :func:`evaluate_batch` (the optimiser's inner loop): take-off
-#: velocity to ~2e-8 (5(4)) or ~2e-9 (8(5,3), random kicks) relative, median (README
-#: "Speed"), at 40 % less work than the defaults; reported results are re-simulated.
-BATCH_RTOL = 1e-8
-BATCH_ATOL = 1e-10
+#: Screening tolerances (rtol, atol) of :func:`evaluate_batch` (the optimiser's inner loop)
+#: for each method; reported results are re-simulated. The 5(4) kernel's 1e-8 gives the
+#: take-off velocity to ~2e-8 relative (median) at 40 % less work than the defaults. The
+#: 8(5,3) kernel's is the loosest rtol at which its take-off velocity errors (median, 90th
+#: percentile and largest, against rtol 1e-12) are at most the 5(4) kernel's at 1e-8 on each
+#: of the four bench populations (random kicks, Case 1 and Case 2 DE trials, the exact-budget
+#: run's long pushes; README "Speed"): 2e-8, binding on the long pushes.
+BATCH_TOLERANCES = {"dopri5": (1e-8, 1e-10), "dop853": (2e-8, 2e-10)}
+BATCH_RTOL, BATCH_ATOL = BATCH_TOLERANCES["dopri5"]
 #: The paper plots to 0.2 s and quotes G_y(0.2); a take-off later than this counts as none.
 DEFAULT_HORIZON_S = 0.2
 #: Largest step in s: keeps the per-step scan for grazing dips on a resolved trajectory.
@@ -184,6 +188,15 @@ def _integrator(method: str, params: RobotParams | None = None, last_contact: bo
             raise ValueError("method 'dop853': contact_damping_s_per_m > 0 needs the dopri5 "
                              "kernel")
     return integrate if method == "dopri5" else integrate_dop853
+
+
+def batch_tolerances(method: str, rtol: float | None = None,
+                     atol: float | None = None) -> tuple[float, float]:
+    """(rtol, atol) of a batch of ``method``: those given, else its :data:`BATCH_TOLERANCES`."""
+    if method not in BATCH_TOLERANCES:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    rt, at = BATCH_TOLERANCES[method]
+    return (rt if rtol is None else float(rtol)), (at if atol is None else float(atol))
 
 
 def simulate(plan: KickPlan, params: RobotParams | None = None, *,
@@ -397,14 +410,15 @@ def _batch_dop853(X, h, pre, horizon, rtol, atol, hmax, max_steps, stop_dphi1, o
 
 def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
                    horizon: float = DEFAULT_HORIZON_S, workers: int | None = None,
-                   rtol: float = BATCH_RTOL, atol: float = BATCH_ATOL,
+                   rtol: float | None = None, atol: float | None = None,
                    hmax: float = DEFAULT_HMAX_S,
                    stop_when_dphi1_positive: bool = False,
                    method: str = BATCH_METHOD, last_contact: bool = False) -> BatchResult:
     """Simulate every row of ``X`` (n, 3h + 4) to its take-off, in parallel threads.
 
     ``method`` is one of :data:`METHODS`: the integrator (the same events, statistics and
-    result fields; ``n_steps`` counts its steps).
+    result fields; ``n_steps`` counts its steps). ``rtol`` and ``atol`` (on m, rad, m/s,
+    rad/s) left None are the method's :data:`BATCH_TOLERANCES`.
 
     Rows are independent, so the result is the same bit for bit for any ``workers``.
     With ``stop_when_dphi1_positive`` (the push case) a row stops as soon as
@@ -423,6 +437,7 @@ def evaluate_batch(X: np.ndarray, *, h: int, params: RobotParams | None = None,
         raise ValueError("X: t_f column must be > 0")
     params = params or RobotParams()
     batch = _batch if _integrator(method, params, last_contact) is integrate else _batch_dop853
+    rtol, atol = batch_tolerances(method, rtol, atol)
     pre = precompute(params)
     out = np.zeros((X.shape[0], N_STATS))
     prev = numba.get_num_threads()
