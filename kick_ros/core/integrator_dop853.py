@@ -689,11 +689,18 @@ _RING_WINDOW = 16
 
 
 @njit(inline="always")
+def _eighth_root_inv(e):
+    """e^(-1/8) for e > 0 by three square roots (correctly rounded each, so within a few ulp
+    of pow's), at a fraction of pow's cost on the step controller's path."""
+    return 1.0 / math.sqrt(math.sqrt(math.sqrt(e)))
+
+
+@njit(inline="always")
 def _grown_step(h, err, err_prev):
     """The step after an accepted one of length h: grown (or shrunk) on the larger of its
     error norm and the last accepted one's, err_prev (see the loop), within 0.2-5x."""
     e = max(err, err_prev)
-    return h * max(0.2, min(5.0, 0.9 * e ** -0.125 if e > 0.0 else 5.0))
+    return h * max(0.2, min(5.0, 0.9 * _eighth_root_inv(e) if e > 0.0 else 5.0))
 
 
 @njit(cache=True)
@@ -710,7 +717,7 @@ def _contact_step(h, err, err_prev, hlim):
     is rejected (17 % of a 0.1 s push's steps were), one that keeps to the worst of two rings
     is not, and is as long as the rejected ones would have allowed."""
     n = int(hlim[_RING_WINDOW])
-    hlim[n % _RING_WINDOW] = h * err ** -0.125 if err > 0.0 else math.inf
+    hlim[n % _RING_WINDOW] = h * _eighth_root_inv(err) if err > 0.0 else math.inf
     hlim[_RING_WINDOW] = n + 1
     if err > 1.0:
         return 0.0
@@ -861,7 +868,7 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
             stats[ST_N_REJECTED] += 1.0
             if mode != FREE and math.isfinite(err):
                 _contact_step(h, err, err_prev, hlim)
-            fac = 0.9 * err ** -0.125 if math.isfinite(err) else 0.1
+            fac = 0.9 * _eighth_root_inv(err) if math.isfinite(err) else 0.1
             if err > _FAR_OFF_ERR:
                 # far outside the regime where the error goes as h^8 (a free-flight step
                 # into the wall's 650 Hz ring, err ~ 5e5): the prediction lands ~15 % long
