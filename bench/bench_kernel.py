@@ -48,7 +48,11 @@ velocities beside the committed ones (results/paper/case*/seed*/result.json); wi
 each case with a baseline kernel (``--baseline today``, the default, or ``frozen``) and with
 the project's (``--method``, ``--rtol``), back to back, ``--repeat`` times alternating,
 printing the DE time of each, the ratio, and whether the two runs agree (best velocity, and
-the generation where the best histories first differ). ``seeds`` takes ``--method`` and
+the generation where the best histories first differ). ``run --interleave`` runs the two in
+two threads whose generations take turns (:class:`TurnTaking`: the baseline's generation g,
+the project's g, ...), each evaluator call timed alone, so that the shared machine's slow
+spells fall on both alike; it prints the ratio of the summed simulation CPU times and the
+median of the per-generation ratios. ``seeds`` takes ``--method`` and
 ``--rtol`` for the project's kernel too. ``--screen METHOD@RTOL`` (run and seeds) makes the
 project's DE screen its trials with that kernel and re-decide every close call with the
 project's (:class:`kick_ros.core.de_solver.Screen`, bounds ``--screen-bounds REL,TIME_S,DPHI1``
@@ -58,7 +62,8 @@ their bound, are printed.
     .venv/bin/python bench/bench_kernel.py [kicks] [--n 200] [--rounds 5] [--rtols 1e-7]
         [--scipy-n 10] [--populations random,push] [--out FILE.json]
     .venv/bin/python bench/bench_kernel.py run [--cases push,impact] [--exact-budget]
-        [--set crossover_rate=0.5] [--seed 1] [--workers 2] [--repeat 1] [--out FILE.json]
+        [--set crossover_rate=0.5] [--seed 1] [--workers 2] [--repeat 1] [--interleave]
+        [--out FILE.json]
 
 A benchmark, not a test: the machine is shared; the load (uptime) is printed before and after.
 """
@@ -70,6 +75,7 @@ import math
 import os
 import statistics
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -452,6 +458,123 @@ def whole_runs(args) -> dict[str, Any]:
     return res
 
 
+class TurnTaking:
+    """Two DE runs' evaluator calls taken in turns (run 0's generation g, run 1's g, run 0's
+    g + 1, ...), each call timed on the process's CPU and wall clocks while the other run
+    waits: a slow spell of the shared machine falls on both kernels' same generations, where
+    two whole runs back to back (``run``) each meet their own."""
+
+    def __init__(self) -> None:
+        self.cv = threading.Condition()
+        self.turn = 0
+        self.done: set[int] = set()
+        self.cpu: tuple[list[float], list[float]] = ([], [])
+        self.wall: tuple[list[float], list[float]] = ([], [])
+
+    def wrap(self, who: int, ev: KickEvaluator) -> KickEvaluator:
+        inner = ev._evaluate
+
+        def evaluate(X):
+            with self.cv:
+                self.cv.wait_for(lambda: self.turn == who or (1 - who) in self.done)
+            try:
+                t0, c0 = time.perf_counter(), time.process_time()
+                out = inner(X)
+                self.cpu[who].append(time.process_time() - c0)
+                self.wall[who].append(time.perf_counter() - t0)
+                return out
+            finally:
+                with self.cv:
+                    self.turn = 1 - who
+                    self.cv.notify_all()
+        ev._evaluate = evaluate  # type: ignore[method-assign]
+        return ev
+
+    def finish(self, who: int) -> None:
+        with self.cv:
+            self.done.add(who)
+            self.cv.notify_all()
+
+
+def interleaved_runs(args) -> dict[str, Any]:
+    """``run --interleave``: per case and repeat, the baseline's and the project's DE runs in
+    two threads whose evaluator calls take turns (:class:`TurnTaking`); the ratios are those
+    of the two runs' summed simulation CPU time and wall time, and the median over the
+    generations of one generation's ratio."""
+    from kick_ros.cli.optimize import _assignment, settings_for
+    from kick_ros.core.optimize_run import run_optimize
+
+    settings = settings_for(argparse.Namespace(
+        config=None, preset="paper", exact_budget=args.exact_budget,
+        overrides=[_assignment(s) for s in (args.set or [])]))
+    X0 = random_population(4, 0)
+    evaluate_batch_today(X0, h=H, workers=args.workers)
+    evaluate_batch_baseline(X0, h=H, workers=args.workers)
+    evaluate_batch(X0, h=H, workers=args.workers, method=args.method)
+    base_cls = FrozenEvaluator if args.baseline == "frozen" else TodayEvaluator
+    res: dict[str, Any] = {"load_before": load(), "settings": settings.to_mapping(), "runs": [],
+                           "baseline": args.baseline, "method": args.method, "rtol": args.rtol,
+                           "interleaved": True}
+    for case in args.cases.split(","):
+        for rep in range(args.repeat):
+            turns = TurnTaking()
+            push = case == "push"
+            evs = (base_cls(h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
+                            stop_when_dphi1_positive=push),
+                   KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s,
+                                 workers=args.workers, stop_when_dphi1_positive=push,
+                                 method=args.method,
+                                 **({} if args.rtol is None else {"rtol": args.rtol,
+                                                                  "atol": args.rtol * 1e-2})))
+            # the run that starts alternates with the repeat
+            turns.turn = rep % 2
+            outs: list[Any] = [None, None]
+            errors: list[BaseException] = []
+
+            def go(who: int) -> None:
+                try:
+                    outs[who] = run_optimize(case, settings, seed=args.seed, workers=args.workers,
+                                             evaluator=turns.wrap(who, evs[who]))
+                except BaseException as exc:  # reported below, after both threads end
+                    errors.append(exc)
+                finally:
+                    turns.finish(who)
+            threads = [threading.Thread(target=go, args=(w,), name=f"de-{w}") for w in (0, 1)]
+            for th in threads:
+                th.start()
+            for th in threads:
+                th.join()
+            if errors:
+                raise errors[0]
+            cpu = [sum(c) for c in turns.cpu]
+            wall = [sum(w) for w in turns.wall]
+            per_gen = [b / p for b, p in zip(turns.cpu[0], turns.cpu[1]) if p > 0.0]
+            row = {"case": case, "repeat": rep, "calls": [len(c) for c in turns.cpu],
+                   "sim_cpu_s": cpu, "sim_wall_s": wall,
+                   "generation_cpu_s": [list(c) for c in turns.cpu],
+                   "kicks": [ev.n_kicks for ev in evs],
+                   "de_best": [o.result.velocity for o in outs],
+                   "ratio_cpu": cpu[0] / cpu[1], "ratio_wall": wall[0] / wall[1],
+                   "ratio_cpu_median_generation": statistics.median(per_gen),
+                   "ratio_cpu_generation_quartiles": [float(q) for q in
+                                                      np.percentile(per_gen, [25, 75])],
+                   "load": load()}
+            res["runs"].append(row)
+            print(f"{case} seed {args.seed}, interleaved by generation ({row['calls'][0]} and "
+                  f"{row['calls'][1]} calls, {row['kicks'][0]} and {row['kicks'][1]} kicks): "
+                  f"{args.baseline} {cpu[0]:.1f} s CPU ({wall[0]:.1f} s wall), project "
+                  f"{args.method} {cpu[1]:.1f} s CPU ({wall[1]:.1f} s wall): ratio "
+                  f"{row['ratio_cpu']:.2f}x CPU, {row['ratio_wall']:.2f}x wall; per generation "
+                  f"median {row['ratio_cpu_median_generation']:.2f}x (quartiles "
+                  f"{row['ratio_cpu_generation_quartiles'][0]:.2f}-"
+                  f"{row['ratio_cpu_generation_quartiles'][1]:.2f}); DE bests "
+                  f"{row['de_best'][0]:.12f}, {row['de_best'][1]:.12f} m/s; load {load()}",
+                  flush=True)
+    res["load_after"] = load()
+    print(f"load average before {res['load_before']}, after {res['load_after']} (shared machine)")
+    return res
+
+
 def tight_velocity(x: np.ndarray, settings) -> float:
     """Take-off velocity in m/s of design vector x by the 5(4) kernel at rtol 1e-11 (nan
     without a take-off within the horizon)."""
@@ -559,6 +682,8 @@ def main() -> int:
     ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="optimiser setting (run mode)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--interleave", action="store_true",
+                    help="run mode: the two runs' generations in turns (TurnTaking), not back to back")
     ap.add_argument("--baseline", choices=("frozen", "today"), default="today",
                     help="run mode: the baseline kernel (bench/kernel_baseline or bench/kernel_today)")
     ap.add_argument("--method", choices=("dopri5", "dop853"), default="dop853",
@@ -580,7 +705,8 @@ def main() -> int:
         make_pushes(PUSH_FILE)
     print(f"load average {load()}; {os.cpu_count()} cores (shared machine); one thread per method"
           if args.mode == "kicks" else f"load average {load()}; {args.workers} workers")
-    res = {"kicks": kicks, "run": whole_runs, "seeds": seeds}[args.mode](args)
+    run = interleaved_runs if args.interleave else whole_runs
+    res = {"kicks": kicks, "run": run, "seeds": seeds}[args.mode](args)
     if args.out:
         args.out.write_text(json.dumps(res, indent=1, default=float))
         print(f"wrote {args.out}")
