@@ -386,20 +386,40 @@ def kicks(args) -> dict[str, Any]:
     return out
 
 
-def whole_runs(args) -> dict[str, Any]:
+def run_settings(args):
+    """The run modes' DE settings (the paper preset with --exact-budget and --set), every
+    kernel compiled before anything is timed."""
     from kick_ros.cli.optimize import _assignment, settings_for
-    from kick_ros.core.optimize_run import run_optimize
 
     settings = settings_for(argparse.Namespace(
         config=None, preset="paper", exact_budget=args.exact_budget,
         overrides=[_assignment(s) for s in (args.set or [])]))
-    # compile both kernels before timing
     X0 = random_population(4, 0)
     evaluate_batch(X0, h=H, workers=args.workers)
     evaluate_batch_baseline(X0, h=H, workers=args.workers)
     evaluate_batch_today(X0, h=H, workers=args.workers)
     evaluate_batch(X0, h=H, workers=args.workers, method=args.method)
-    base_cls = FrozenEvaluator if args.baseline == "frozen" else TodayEvaluator
+    return settings
+
+
+def run_evaluator(args, settings, case: str, kind: str) -> KickEvaluator:
+    """The DE's evaluator of a run mode: ``kind`` "frozen" the --baseline kernel, "project"
+    the project's (--method, --rtol; default the method's own tolerance)."""
+    push = case == "push"
+    if kind == "frozen":
+        base_cls = FrozenEvaluator if args.baseline == "frozen" else TodayEvaluator
+        return base_cls(h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
+                        stop_when_dphi1_positive=push)
+    return KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
+                         stop_when_dphi1_positive=push, method=args.method,
+                         **({} if args.rtol is None else {"rtol": args.rtol,
+                                                          "atol": args.rtol * 1e-2}))
+
+
+def whole_runs(args) -> dict[str, Any]:
+    from kick_ros.core.optimize_run import run_optimize
+
+    settings = run_settings(args)
     res: dict[str, Any] = {"load_before": load(), "settings": settings.to_mapping(), "runs": [],
                            "baseline": args.baseline, "method": args.method, "rtol": args.rtol}
     for case in args.cases.split(","):
@@ -407,15 +427,7 @@ def whole_runs(args) -> dict[str, Any]:
             order = ("frozen", "project") if rep % 2 == 0 else ("project", "frozen")
             got = {}
             for kind in order:
-                if kind == "frozen":
-                    ev = base_cls(h=settings.harmonics, horizon=settings.horizon_s,
-                                  workers=args.workers, stop_when_dphi1_positive=case == "push")
-                else:
-                    ev = KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s,
-                                       workers=args.workers, stop_when_dphi1_positive=case == "push",
-                                       method=args.method,
-                                       **({} if args.rtol is None else {"rtol": args.rtol,
-                                                                        "atol": args.rtol * 1e-2}))
+                ev = run_evaluator(args, settings, case, kind)
                 scr = screen_of(args, case, settings) if kind == "project" else None
                 t0, c0 = time.perf_counter(), time.process_time()
                 o = run_optimize(case, settings, seed=args.seed, workers=args.workers, evaluator=ev,
@@ -501,31 +513,17 @@ def interleaved_runs(args) -> dict[str, Any]:
     two threads whose evaluator calls take turns (:class:`TurnTaking`); the ratios are those
     of the two runs' summed simulation CPU time and wall time, and the median over the
     generations of one generation's ratio."""
-    from kick_ros.cli.optimize import _assignment, settings_for
     from kick_ros.core.optimize_run import run_optimize
 
-    settings = settings_for(argparse.Namespace(
-        config=None, preset="paper", exact_budget=args.exact_budget,
-        overrides=[_assignment(s) for s in (args.set or [])]))
-    X0 = random_population(4, 0)
-    evaluate_batch_today(X0, h=H, workers=args.workers)
-    evaluate_batch_baseline(X0, h=H, workers=args.workers)
-    evaluate_batch(X0, h=H, workers=args.workers, method=args.method)
-    base_cls = FrozenEvaluator if args.baseline == "frozen" else TodayEvaluator
+    settings = run_settings(args)
     res: dict[str, Any] = {"load_before": load(), "settings": settings.to_mapping(), "runs": [],
                            "baseline": args.baseline, "method": args.method, "rtol": args.rtol,
                            "interleaved": True}
     for case in args.cases.split(","):
         for rep in range(args.repeat):
             turns = TurnTaking()
-            push = case == "push"
-            evs = (base_cls(h=settings.harmonics, horizon=settings.horizon_s, workers=args.workers,
-                            stop_when_dphi1_positive=push),
-                   KickEvaluator(h=settings.harmonics, horizon=settings.horizon_s,
-                                 workers=args.workers, stop_when_dphi1_positive=push,
-                                 method=args.method,
-                                 **({} if args.rtol is None else {"rtol": args.rtol,
-                                                                  "atol": args.rtol * 1e-2})))
+            evs = (run_evaluator(args, settings, case, "frozen"),
+                   run_evaluator(args, settings, case, "project"))
             # the run that starts alternates with the repeat
             turns.turn = rep % 2
             outs: list[Any] = [None, None]
