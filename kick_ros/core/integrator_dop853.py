@@ -227,8 +227,9 @@ def _torques_at(t, h, c, tk, tf, A, tconst, tq):
     :func:`kick_ros.core.integrator.torque3`'s sum, with sin and cos of each time's phase
     from those at t (:func:`_sincos_near`, a few ulp from libm's) and the harmonics'
     recurrences of all the times advanced together, one harmonic at a time across the times
-    (a loop the compiler vectorises; tq[3:6] hold sin jx, 2 cos x and sin (j-1)x of each);
-    times past t_f cost nothing."""
+    (12 independent chains side by side for the processor, where groups of four left it
+    waiting; the compiler does not vectorise the loop; tq[3:6] hold sin jx, 2 cos x and
+    sin (j-1)x of each); times past t_f cost nothing."""
     n = c.shape[0]
     if tk == TORQUE_CONSTANT:
         for i in range(n):
