@@ -40,10 +40,11 @@ DEFAULT_ATOL = 1e-11
 #: Screening tolerances (rtol, atol) of :func:`evaluate_batch` (the optimiser's inner loop)
 #: for each method; reported results are re-simulated. The 5(4) kernel's 1e-8 gives the
 #: take-off velocity to ~2e-8 relative (median) at 40 % less work than the defaults. The
-#: 8(5,3) kernel's is the loosest rtol at which its take-off velocity errors (median, 90th
-#: percentile and largest, against rtol 1e-12) are at most the 5(4) kernel's at 1e-8 on each
-#: of the four bench populations (random kicks, Case 1 and Case 2 DE trials, the exact-budget
-#: run's long pushes; README "Speed"): 2e-8, binding on the long pushes.
+#: 8(5,3) kernel's is the loosest rtol at which its take-off velocity errors (median, 90th and
+#: 99th percentiles, against rtol 1e-12) are at most the 5(4) kernel's at 1e-8 on each of the
+#: four bench populations (random kicks, Case 1 and Case 2 DE trials, the exact-budget run's
+#: long pushes; bench/tolerance_match.py, README "Speed"): 2e-8, binding on the long pushes.
+#: The largest errors are single rows in either kernel (1 of 1,000 pushes above 1e-7 each).
 BATCH_TOLERANCES = {"dopri5": (1e-8, 1e-10), "dop853": (2e-8, 2e-10)}
 BATCH_RTOL, BATCH_ATOL = BATCH_TOLERANCES["dopri5"]
 #: The paper plots to 0.2 s and quotes G_y(0.2); a take-off later than this counts as none.
