@@ -225,6 +225,13 @@ def run_push_population(n: int, seed: int) -> np.ndarray:
     return _population(PUSH_RUN_FILE, make_run_pushes, n, seed)
 
 
+#: name -> (rows(n, seed), horizon in s, the DE's early stop at dphi_1/dt > 0): the populations
+#: of this bench, bench/kernel_vs_rev.py and bench/tolerance_match.py
+POPULATIONS: dict[str, tuple[Callable[[int, int], np.ndarray], float, bool]] = {
+    "random": (random_population, 0.15, False), "push": (push_population, 0.2, True),
+    "impact": (impact_population, 0.2, False), "push-run": (run_push_population, 0.2, True)}
+
+
 def project(X, horizon, stop, rtol, atol=None, method="dopri5", hmax=1e-3):
     r = evaluate_batch(X, h=H, horizon=horizon, workers=1, rtol=rtol,
                        atol=atol if atol is not None else rtol * 1e-2, hmax=hmax,
@@ -368,17 +375,11 @@ def kicks(args) -> dict[str, Any]:
     numba.set_num_threads(1)
     out: dict[str, Any] = {"load_before": load()}
     for pop in args.populations.split(","):
-        if pop == "random":
-            X, horizon, stop = random_population(args.n, args.seed), 0.15, False
-        elif pop == "push":
-            X, horizon, stop = push_population(args.n, args.seed), 0.2, True
-        elif pop == "impact":
-            X, horizon, stop = impact_population(args.n, args.seed), 0.2, False
-        elif pop == "push-run":
-            X, horizon, stop = run_push_population(args.n, args.seed), 0.2, True
-        else:
+        if pop not in POPULATIONS:
             raise SystemExit(f"--populations: unknown population {pop!r} "
-                             "(random, push, impact, push-run)")
+                             f"({', '.join(POPULATIONS)})")
+        make, horizon, stop = POPULATIONS[pop]
+        X = make(args.n, args.seed)
         out[pop] = bench_population(pop, X, horizon, stop, args.rounds, args.rtols,
                                     args.dop853_rtols, args.scipy_n, args.seed)
     out["load_after"] = load()

@@ -49,14 +49,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bench_kernel import (H, impact_population, load, push_population,  # noqa: E402
-                          random_population, run_push_population)
-
-
-#: name -> (rows(n, seed), horizon in s, the DE's early stop at dphi_1/dt > 0)
-POPULATIONS: dict[str, tuple[Callable[[int, int], np.ndarray], float, bool]] = {
-    "random": (random_population, 0.15, False), "push": (push_population, 0.2, True),
-    "impact": (impact_population, 0.2, False), "push-run": (run_push_population, 0.2, True)}
+from bench_kernel import H, POPULATIONS, load  # noqa: E402
 
 
 class RevisionError(Exception):

@@ -27,24 +27,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bench_kernel import (H, IMPACT_FILE, PUSH_FILE, PUSH_RUN_FILE,  # noqa: E402
-                          random_population)
+from bench_kernel import H, POPULATIONS  # noqa: E402
 from kick_ros.core.simulate import evaluate_batch  # noqa: E402
 
-#: name -> (recorded file or None for random kicks, horizon in s, the DE's early stop)
-POPULATIONS = {"random": (None, 0.15, False), "push": (PUSH_FILE, 0.2, True),
-               "impact": (IMPACT_FILE, 0.2, False), "push-run": (PUSH_RUN_FILE, 0.2, True)}
 QUANTILES = (50, 90, 99, 100)
 
 
 def rows(name: str, n: int) -> np.ndarray:
-    path, _, _ = POPULATIONS[name]
-    if path is None:
-        return random_population(n or 200, 1)
-    X = np.load(path)["X"]
-    if n and n < X.shape[0]:
-        X = X[np.random.default_rng(1).choice(X.shape[0], n, replace=False)]
-    return np.ascontiguousarray(X)
+    """``n`` rows of population ``name`` (seed 1); n = 0: every recorded trial, 200 random kicks."""
+    make, _, _ = POPULATIONS[name]
+    return np.ascontiguousarray(make(n or (200 if name == "random" else sys.maxsize), 1))
 
 
 def main() -> int:
