@@ -28,6 +28,7 @@ from kick_ros.actuator import HeldProfile  # noqa: E402
 from kick_ros.contract import MONITOR_HEARTBEAT, TIMED_TRAJECTORY  # noqa: E402
 from kick_ros.hardware.protocol import (EXIT_MOTOR_MODE, decode_command,  # noqa: E402
                                        encode_command, special_frame)
+from kick_ros.hardware.bridge import BridgeFault  # noqa: E402
 from kick_ros.hardware.timed_command import TimedCommand  # noqa: E402
 from kick_ros.nodes.common import COMMAND_QOS  # noqa: E402
 from kick_ros.nodes.messages import held_trajectory_msg  # noqa: E402
@@ -352,6 +353,58 @@ def test_a_stall_between_the_clock_reads_does_not_shift_the_plan():
                           actuator_clock=actuator, steady_clock=lambda: steady[0])
     source.load(HeldProfile(1049.0, np.array([0.0, 5.0]), np.zeros((2, 3))), steady[0])
     assert source.plan_start_s == pytest.approx(49.0, abs=1e-9)
+
+
+def test_a_stall_of_the_bridge_itself_is_not_blamed_on_the_monitor():
+    """Injected clocks (no rclpy). Heartbeats every 5 ms, the control loop every 10 ms: a
+    gap in the loop's calls longer than the heartbeat timeout (the bridge's process or the
+    machine stalled, so its executor heard nothing either) cancels the plan as a "control
+    loop stall" naming the gap; the same silence with the loop running is the monitor's
+    ("heartbeat timeout"). A gap within the timeout is no fault, and a stall outside a plan
+    is none either."""
+    def source_at(t0: float) -> tuple[TimedCommand, list[float]]:
+        steady = [t0]
+        src = TimedCommand(command_timeout_s=0.5, heartbeat_timeout_s=0.2, period_s=PERIOD_S,
+                           actuator_clock=lambda: steady[0] + 1000.0,
+                           steady_clock=lambda: steady[0])
+        return src, steady
+
+    level = (0.5, -0.4, 0.3)
+    plan = HeldProfile(1050.5, np.array([0.0, 5.0]), np.array([level, level]))
+    # the loop stalls 336 ms while the monitor beats (its beats undelivered meanwhile)
+    source, _ = source_at(50.0)
+    assert source.torque(49.99) == (0.0, 0.0, 0.0)            # idle: no plan, no verdict
+    source.load(plan, 50.0)
+    source.torque(50.01)
+    assert not source.timed_out
+    assert source.torque(50.01 + 0.336) == (0.0, 0.0, 0.0)
+    assert source.timed_out and BridgeFault(source.timeout_reason) is BridgeFault.CONTROL_STALL
+    assert "did not run for 336 ms" in source.timeout_detail
+    assert source.status()["heartbeat_timeouts"] == 0
+    # the monitor falls silent while the loop runs on: the monitor's timeout, as before
+    source, _ = source_at(50.0)
+    source.load(plan, 50.0)
+    t = 50.0
+    while not source.timed_out and t < 51.0:
+        t += 0.01
+        source.torque(t)
+    assert source.timeout_reason == "heartbeat timeout" and t == pytest.approx(50.21, abs=1e-6)
+    assert "no heartbeat from the monitor" in source.timeout_detail
+    # a 150 ms stall with the beats coming before and after: nothing to say
+    source, _ = source_at(50.0)
+    source.load(plan, 50.0)
+    source.torque(50.01)
+    source.heartbeat(50.01)
+    source.heartbeat(50.16)                                   # delivered as the loop wakes
+    source.torque(50.16)
+    assert not source.timed_out and source.state.value == "waiting"
+    # a stall with no plan loaded, then a plan: the plan runs
+    source, _ = source_at(50.0)
+    source.torque(50.0)
+    source.torque(50.5)
+    source.load(plan, 50.5)
+    source.torque(50.51)
+    assert not source.timed_out
 
 
 def test_a_malformed_plan_is_counted_and_never_applied(stand):

@@ -13,7 +13,7 @@
   ask the :class:`CommandSource` for the joint torques, clamp each to the motor's
   ``torque_limit_nm`` and send one pure-torque command (kp = kd = 0) per motor;
 * faults (a motor silent for ``reply_timeout_s``, the source's command or heartbeat
-  timeout, an e-stop, a bus error): zero torque to every motor still answering, then ``exit motor
+  timeout or its control loop's stall, an e-stop, a bus error): zero torque to every motor still answering, then ``exit motor
   mode`` to all, latched until the next :meth:`activate`. :meth:`deactivate` does the
   same without a fault.
 
@@ -126,6 +126,7 @@ class BridgeFault(str, Enum):
     MOTOR_SILENT = "motor not answering"
     COMMAND_TIMEOUT = "command timeout"
     HEARTBEAT_TIMEOUT = "heartbeat timeout"
+    CONTROL_STALL = "control loop stall"
     ESTOP = "e-stop"
     BUS_ERROR = "bus error"
     BAD_COMMAND = "bad command"

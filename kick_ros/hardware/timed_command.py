@@ -22,7 +22,11 @@ monitor's heartbeat (``/kick/monitor_heartbeat``) must come every ``heartbeat_ti
 of steady time; when it goes stale the plan is cancelled and :attr:`TimedCommand.timed_out`
 becomes true with :attr:`TimedCommand.timeout_reason` ``"heartbeat timeout"``: the bridge
 then does what it does on its command timeout (zero torque, exit motor mode, latched
-fault), since both mean the monitor has gone silent with torque on.
+fault), since both mean the monitor has gone silent with torque on. Silence is only
+heard while the bridge listens: when its own control loop did not run for longer than the
+heartbeat timeout during a plan (the process or the machine stalled: its executor took no
+heartbeats either), the plan is cancelled the same way with the reason ``"control loop
+stall"``, not blamed on the monitor.
 
 Clocks (seconds): ``now_s`` arguments are the steady clock (periods, timeouts, heartbeats);
 the actuator clock, on which plans are stamped, is injected (the node clock on the leg).
@@ -73,7 +77,8 @@ class TimedCommand:
         self.loaded_s: float | None = None
         self.last_period_s: float | None = None
         self._lock = threading.Lock()
-        self._heartbeat_out = False
+        self._out = ""                # why a plan timed out: "" or a BridgeFault value
+        self._last_call_s: float | None = None
         self.heartbeats = 0
         self.last_tau: tuple[float, float, float] = ZERO3
 
@@ -92,17 +97,18 @@ class TimedCommand:
     def timed_out(self) -> bool:
         """The held command was dropped for silence, or the heartbeat went stale during a
         plan (until the next input)."""
-        return self.held.timed_out or self._heartbeat_out
+        return self.held.timed_out or bool(self._out)
 
     @property
     def timeout_reason(self) -> str:
-        """Which timeout: ``"heartbeat timeout"`` or ``"command timeout"``."""
-        return "heartbeat timeout" if self._heartbeat_out else "command timeout"
+        """Which timeout: ``"heartbeat timeout"``, ``"control loop stall"`` or ``"command
+        timeout"``."""
+        return self._out or "command timeout"
 
     @property
     def timeout_detail(self) -> str:
         """What the timeout was, for the fault's text."""
-        if self._heartbeat_out:
+        if self._out:
             return self.executor.cancel_reason
         return f"no command for more than {self.held.timeout_s * 1e3:g} ms"
 
@@ -110,8 +116,19 @@ class TimedCommand:
         """The torque of the period starting now (steady ``now_s``), N m; zero for a period
         that started before the latest plan arrived."""
         with self._lock:
-            if self.executor.check(now_s):
-                self._heartbeat_out = True
+            gap = None if self._last_call_s is None else now_s - self._last_call_s
+            self._last_call_s = float(now_s)
+            limit = self.executor.heartbeat_timeout_s
+            if gap is not None and limit > 0.0 and gap > limit and self.executor.executing:
+                # Not heard is not silent: the heartbeats of the stall may be waiting
+                # undelivered, and the plan went unattended for the stall's length.
+                self.executor.cancel(
+                    f"this bridge's control loop did not run for {gap * 1e3:.3g} ms during the "
+                    f"plan (longer than the heartbeat timeout, {limit * 1e3:g} ms): the process "
+                    "or the machine stalled")
+                self._out = "control loop stall"
+            elif self.executor.check(now_s):
+                self._out = "heartbeat timeout"
             if self.executor.holding and self.loaded_s is not None and now_s < self.loaded_s:
                 # A period that began before the plan arrived (its start read by the control
                 # thread, which then waited for the GIL while the plan was loaded): not the
@@ -134,7 +151,7 @@ class TimedCommand:
         with self._lock:
             self.held.clear()
             self.executor.release()
-            self._heartbeat_out = False
+            self._out = ""
 
     # ---------------------------------------------------------------- inputs
     def on_command(self, tau: Sequence[float], now_s: float) -> None:
@@ -142,7 +159,7 @@ class TimedCommand:
         cancels a plan and is held."""
         with self._lock:
             self.executor.release()
-            self._heartbeat_out = False
+            self._out = ""
             self.held.on_command(tau, now_s)
 
     def load(self, profile: HeldProfile, now_s: float) -> None:
@@ -152,7 +169,7 @@ class TimedCommand:
         steady = HeldProfile(profile.start_s - offset, profile.times_s, profile.efforts_nm)
         with self._lock:
             self.held.clear()
-            self._heartbeat_out = False
+            self._out = ""
             self.executor.load(steady, now_s)
             self.plan_start_s = steady.start_s
             self.loaded_s = float(now_s)
