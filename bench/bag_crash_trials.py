@@ -11,7 +11,9 @@ agree, the log times must never go back in the file, and ``metadata.yaml`` must 
 topic of the file and count no more than it holds. Then every message an independent
 subscriber (this process: :class:`crash_harness.Harness`, with its unique probe messages
 on ``/diagnostics`` every 10 ms) saw more than the writer's loss bound (1.25 x the 0.2 s
-flush period + 0.1 s of scheduling) before the kill must be in the bag, compared decoded
+flush period + 0.1 s of scheduling; widened by any stall of the machine itself inside it,
+:meth:`crash_harness.Harness.writer_bound_s`, recorded per trial) before the kill must be
+in the bag, compared decoded
 by value (:func:`bag_forensics.compare_bag`: CDR padding bytes are not initialised).
 Last, ``kick bag recover`` runs and what it changed is counted; it must not change the
 messages.
@@ -87,8 +89,9 @@ def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
         kept = set(probe_seqs(msgs))
         with h.lock:
             t_end = max((t for t, q in h.probes if q in kept), default=t_up)
+    bound, stalled = h.writer_bound_s(t_kill)
     cmp = compare_bag(h, msgs, t_up=t_up, t_kill=t_end, t_start=t_start, matched=matched,
-                      probes_up=probes_up)
+                      probes_up=probes_up, bound_s=bound)
     problems += cmp.problems
     report = recover_bag(bag)
     after = read_as_is(bag)
@@ -104,6 +107,7 @@ def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
             "in_bag_not_seen_by_watcher": cmp.unseen,
             "missing_messages": len(cmp.missing),
             "oldest_missing_s": max((t_end - t for t, _, _ in cmp.missing), default=None),
+            "bound_s": bound, "host_stall_in_bound_ms": 1e3 * stalled,
             "recover_status": report.status, "recover_changes": list(report.changes),
             "problems": problems, "loss": bool(problems)}
 

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from live_harness import ROOT, NodeProcess, Received, Spinner, wait_for  # bench/
+from live_harness import ROOT, HostStalls, NodeProcess, Received, Spinner, wait_for  # bench/
 
 DEFAULT_PLAN = ROOT / "kick_ros" / "data" / "default_plan.yaml"
 WRITER_BOUND_S = 0.25 + 0.1        # BagWriter: 1.25 x flush period (0.2 s), + scheduling
@@ -21,7 +21,8 @@ PROBE_PERIOD_S = 0.01              # the watcher's unique probe messages on /dia
 
 
 class Harness:
-    """Actuator-side observer and independent raw recorder (one context, one thread)."""
+    """Actuator-side observer and independent raw recorder (one context, one thread), and a
+    watch on the machine's own stalls (:attr:`host_stalls`)."""
 
     def __init__(self) -> None:
         import rclpy
@@ -38,6 +39,7 @@ class Harness:
 
         self._status_values = status_values
         self._Trigger = Trigger
+        self.host_stalls = HostStalls(threshold_s=0.02).__enter__()
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
         self.node = Node("crash_watcher", context=self.ctx)
@@ -157,6 +159,19 @@ class Harness:
         self.spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
+        self.host_stalls.__exit__(None, None, None)
+
+    def writer_bound_s(self, t_kill: float) -> tuple[float, float]:
+        """The loss bound of a kill at steady ``t_kill``, s: :data:`WRITER_BOUND_S` of the
+        writer's time, widened by the machine's stalls inside it (the writer had none of
+        that time); and that widening, s."""
+        bound = WRITER_BOUND_S
+        for _ in range(5):       # a stall inside the widened part widens it again
+            stalled = self.host_stalls.within(t_kill - bound, t_kill)
+            if WRITER_BOUND_S + stalled <= bound + 1e-6:
+                break
+            bound = WRITER_BOUND_S + stalled
+        return bound, bound - WRITER_BOUND_S
 
 
 def _t(x: Any) -> float:

@@ -2,8 +2,8 @@
 test/test_monitor_stress_live.py): the real executables in processes of their own on an
 isolated ``ROS_DOMAIN_ID`` (:class:`NodeProcess`, :func:`isolate`), a rig that plays the
 optimiser and the actuators around a monitor (:class:`Rig`), executors spun in threads
-(:class:`Spinner`) and the ``/kick/plan`` they publish (:func:`plan_message`). A library,
-not a benchmark.
+(:class:`Spinner`), the ``/kick/plan`` they publish (:func:`plan_message`), and a watch
+on the machine itself (:class:`HostStalls`). A library, not a benchmark.
 """
 from __future__ import annotations
 
@@ -24,6 +24,63 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 POSTURE = (0.6, -1.2, 0.6)
 WAIT_S = 15.0            # hang guard for anything that should happen
+
+
+class HostStalls(threading.Thread):
+    """The machine's own stalls while open (a context manager): a thread under SCHED_FIFO
+    99 where allowed (else normal scheduling: then it also counts its process's waits)
+    sleeps ``tick_s`` at a time and records each wake-up later than ``threshold_s``. No
+    thread of the project runs above priority 60, so a late wake-up of this one is time
+    the machine gave nobody here: a virtual machine's host taking its vCPUs, not a process
+    of the kick holding its own. Times in s, on the steady clock (``time.monotonic``).
+
+    Attributes:
+        stalls: ``(steady time at the wake-up, how late)`` of each, s.
+        fifo: whether SCHED_FIFO 99 was granted.
+    """
+
+    def __init__(self, *, threshold_s: float = 0.05, tick_s: float = 0.001) -> None:
+        super().__init__(name="host_stalls", daemon=True)
+        self.threshold_s, self.tick_s = float(threshold_s), float(tick_s)
+        self.stalls: list[tuple[float, float]] = []
+        self.fifo = False
+        self._stop_event = threading.Event()
+
+    @property
+    def longest_s(self) -> float:
+        """The longest stall seen, s (0 if none)."""
+        return max((late for _, late in self.stalls), default=0.0)
+
+    def run(self) -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(99))  # this thread
+            self.fifo = True
+        except (OSError, AttributeError):
+            pass
+        last = time.monotonic()
+        while not self._stop_event.wait(self.tick_s):
+            now = time.monotonic()
+            if now - last - self.tick_s > self.threshold_s:
+                self.stalls.append((now, now - last - self.tick_s))
+            last = now
+
+    def within(self, t0: float, t1: float) -> float:
+        """How much of the steady interval ``[t0, t1]`` the stalls took, s."""
+        return sum(max(0.0, min(t1, t) - max(t0, t - late)) for t, late in list(self.stalls))
+
+    def __enter__(self) -> "HostStalls":
+        self.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._stop_event.set()
+        self.join(timeout=1.0)
+
+    def describe(self) -> str:
+        """One line: how many stalls, the longest, under which scheduling."""
+        how = "SCHED_FIFO 99" if self.fifo else "normal scheduling"
+        return (f"{len(self.stalls)} host stall(s) over {self.threshold_s * 1e3:g} ms, longest "
+                f"{self.longest_s * 1e3:.0f} ms (watch under {how})")
 
 
 def isolate(domain_id: int, *, udp_only: bool = False) -> None:

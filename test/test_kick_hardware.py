@@ -10,6 +10,11 @@ the recorded states') equals the rig's within the quantisation bound (as in
 test_emulated_kick_live.py); the bridge
 loaded the plan once before its start (nothing skipped) and every child exited cleanly.
 How close the kick comes to the prediction on this machine is bench/emulated_kick.py's.
+A kick during which the machine itself stalled (:class:`live_harness.HostStalls`: a
+priority-99 thread of this process woke >= 100 ms late, time no process of the kick had)
+and which then failed is run again, twice at most: a host that takes the vCPUs from a
+100 Hz kick for longer than its heartbeat timeout stops it, as it should. A failure without
+such a stall fails at once.
 Bad flags: one line, exit 2, nothing written.
 """
 from __future__ import annotations
@@ -28,7 +33,11 @@ pytest.importorskip("can")
 ROOT = Path(__file__).resolve().parents[1]
 PLAN = ROOT / "results" / "best" / "push_J0.12" / "seed2" / "plan.yaml"
 from conftest import domain_id  # noqa: E402
+from live_harness import HostStalls  # noqa: E402
 DOMAIN_ID = domain_id("kick_hardware")
+#: A failed kick is run again when the machine stalled this long during it, s.
+HOST_STALL_S = 0.1
+ATTEMPTS = 3
 
 
 def _kick(*args: str, domain: int) -> subprocess.CompletedProcess:
@@ -47,16 +56,23 @@ def _quantisation_bound() -> float:
 
 
 def test_a_kick_through_the_bridge_and_the_emulated_rig(tmp_path):
-    out = tmp_path / "hw"
-    # 100 Hz: the emulated rig and the bridge are Python processes exchanging 8 frames a
-    # period over kick_loopback; at 1 kHz they need about half a core each, which a shared
-    # 2-core machine running the test suite does not give (bench/emulated_kick.py measures
-    # 1 kHz)
-    proc = _kick("--hardware", "emulated", "--can-latency-ms", "1", "--control-rate", "100",
-                 "--plan", str(PLAN), "--out", str(out), domain=DOMAIN_ID)
+    for attempt in range(1, ATTEMPTS + 1):
+        out = tmp_path / f"hw{attempt}"
+        # 100 Hz: the emulated rig and the bridge are Python processes exchanging 8 frames
+        # a period over kick_loopback; at 1 kHz they need about half a core each, which a
+        # shared 2-core machine running the test suite does not give (bench/emulated_kick.py
+        # measures 1 kHz)
+        with HostStalls(threshold_s=0.02) as stalls:
+            proc = _kick("--hardware", "emulated", "--can-latency-ms", "1", "--control-rate",
+                         "100", "--plan", str(PLAN), "--out", str(out), domain=DOMAIN_ID)
+        if proc.returncode == 0 or stalls.longest_s < HOST_STALL_S or attempt == ATTEMPTS:
+            break
+        print(f"attempt {attempt}: {stalls.describe()}; the kick failed: run again\n"
+              + proc.stdout[-600:])
     logs = "\n".join(f"{f.name}: {f.read_text()[-800:]}" for f in (out / "logs").glob("*.log")) \
         if (out / "logs").is_dir() else ""
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:] + logs
+    assert proc.returncode == 0, (f"attempt {attempt}: {stalls.describe()}\n" + proc.stdout[-2000:]
+                                  + proc.stderr[-2000:] + logs)
     s = json.loads((out / "summary.json").read_text())
     assert s["mode"].startswith("hardware emulated") and s["can_latency_ms"] == 1.0
     assert s["faults"] == []
