@@ -631,9 +631,11 @@ def _first_crossing(kind, want_positive, values_at, v0, x, h, F, t0, mode, pre, 
         eps = _G_NOISE if kind == 0 else 0.0
         crossed = v > eps if want_positive else v < -eps
         if crossed:
-            if kind == 0 and prev_t == 0.0 and prev_v == 0.0:
-                # the step starts on the wall (just after an event): if g_N first moved the
-                # other way, the crossing is after the turning point, not at theta = 0
+            if kind == 0 and prev_t == 0.0 and abs(prev_v) <= _G_NOISE:
+                # the step starts on the wall (just after an event; its g_N there exactly 0
+                # or a rounding off it: a graze entered at -1.1e-16 m once took off 1e-13 s
+                # later, before its dip): if g_N first moved the other way, the crossing is
+                # after the turning point, not at theta = 0
                 d0 = _event_value(1, 0.0, x, h, F, t0, mode, pre, tk, tf, A, tconst, buf)
                 d1 = _event_value(1, th, x, h, F, t0, mode, pre, tk, tf, A, tconst, buf)
                 away = d0 < 0.0 < d1 if want_positive else d0 > 0.0 > d1
