@@ -151,6 +151,31 @@ def test_dop853_stage_sines_and_cosines_are_within_an_ulp():
         assert worst <= eps, (lo, hi, worst / eps)
 
 
+def test_dop853_chained_step_sines_and_cosines_stay_within_the_stated_bound():
+    """A step's start takes its sines and cosines from the last step's final stage (each the
+    series on the step before's) for dop853._SC_CHAIN steps, then from libm: along chains of
+    that many steps of a contact's and of a swing's size (d up to 4e-3 and 0.125 rad), the
+    chained values stay within the 9 ulp (2e-15) the kernel's comment states, with
+    sin^2 + cos^2 within as much of 1."""
+    from numba import njit
+    near = njit(lambda p, p0, s0, c0: dop853._sincos_near(p, p0, s0, c0))
+    rng = np.random.default_rng(23)
+    eps = np.finfo(float).eps
+    for d_max in (4e-3, 0.125):
+        worst = norm = 0.0
+        for _ in range(500):
+            p = rng.uniform(-7.0, 7.0)
+            s, c = np.sin(p), np.cos(p)
+            for _ in range(dop853._SC_CHAIN):
+                q = p + rng.uniform(-d_max, d_max)
+                s, c = near(q, p, s, c)
+                p = q
+                worst = max(worst, float(abs(np.longdouble(s) - np.sin(np.longdouble(p)))),
+                            float(abs(np.longdouble(c) - np.cos(np.longdouble(p)))))
+                norm = max(norm, abs(s * s + c * c - 1.0))
+        assert worst <= 9 * eps and norm <= 9 * eps, (d_max, worst / eps, norm / eps)
+
+
 def test_dop853_stage_torques_equal_torque3():
     """A step's torques, computed for all its stage times together, are torque3's at each
     time to rounding (the phase's sine and cosine from the step start's: a few ulp, grown

@@ -100,6 +100,8 @@ _NEAR = 0.125
 # |d| up to which the series to d^5 (sin) and d^4 (cos) do (a contact step's stages: the
 # terms left out are below 6e-18 there)
 _NEAR_SHORT = 4e-3
+# accepted steps whose start's sines and cosines come from the step before (see integrate)
+_SC_CHAIN = 16
 _R6, _R12, _R20, _R30, _R42, _R56, _R72, _R90 = (1.0 / 6.0, 1.0 / 12.0, 1.0 / 20.0, 1.0 / 30.0,
                                                   1.0 / 42.0, 1.0 / 56.0, 1.0 / 72.0, 1.0 / 90.0)
 
@@ -304,6 +306,14 @@ def _stage_state(x, h, K, a, s, xs, n):
 
 
 @njit(inline="always")
+def _start_sincos(x, sc0):
+    """sin and cos of x's phi_1..3 into sc0 (6,), from libm."""
+    for i in range(3):
+        sc0[i] = math.sin(x[1 + i])
+        sc0[3 + i] = math.cos(x[1 + i])
+
+
+@njit(inline="always")
 def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws, fs, sc0, tq):
     """One DOP853 step from (t, x) with K[0] = f(t, x) given; K[12] = f(t + h, xnew) after,
     each stage's (f_N, f_T) in N into fs[:, 1..12], sin and cos of x's phi_1..3 into sc0 (6,);
@@ -311,9 +321,16 @@ def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws,
 
     Returns the error norm (the 5th- and 3rd-order estimates combined as in Hairer's code).
     """
-    for i in range(3):
-        sc0[i] = math.sin(x[1 + i])
-        sc0[3 + i] = math.cos(x[1 + i])
+    _start_sincos(x, sc0)
+    return _rk_step_sc(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws, fs,
+                       sc0, tq)
+
+
+@njit(inline="always")
+def _rk_step_sc(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws, fs, sc0,
+                tq):
+    """:func:`_rk_step` with sc0 given (sin and cos of x's phi_1..3); the final stage's, of
+    xnew's, are in ws[SINCOS:SINCOS+6] after it."""
     _torques_at(t, h, _C_STEP, tk, tf, A, tconst, tq)
     for s in range(1, _NS):
         _stage_state(x, h, K, _A[s], s, xs, N_MECH)
@@ -343,8 +360,11 @@ def _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs, xnew, rtol, atol, ws,
 
 
 # the step as a call, for the rare shortened step to an event: inlining the step twice
-# into the loop would double the loop's compile time for nothing
-_rk_step_call = njit(cache=True)(_rk_step.py_func)
+# into the loop would double the loop's compile time for nothing. With sc0 as the full
+# step had it: the event was located on that step's dense output, built on the same sc0
+# (from libm instead, the two differ by an ulp, and a graze's state at its located
+# contact came out a hair off the wall: a take-off 1e-13 s after it, and a second contact)
+_rk_step_sc_call = njit(cache=True)(_rk_step_sc.py_func)
 
 
 @njit(inline="always")
@@ -810,6 +830,12 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
     fs = np.zeros((2, _NS + 1))  # (f_N, f_T) at the stages of the last step
     qbuf = np.empty(_NS + 1)
     sc0 = np.empty(6)  # sin, cos of phi_1..3 at the last step's start
+    sc1 = np.empty(6)  # the same at its end (its final stage's)
+    # accepted steps since sc0 came from libm: the next step starts from the last one's
+    # final-stage values (the angle-sum series on the step's start, within 0.55 ulp of
+    # libm for the values it is given: after _SC_CHAIN steps at most ~9 ulp, 2e-15, against
+    # the step's rtol of 1e-8), and from libm again after _SC_CHAIN or any event
+    chained = 0
     tq = np.empty(_TQ_SHAPE)  # the stage torques of a step and their scratch (_torques_at)
     t = t0
     if mode == UNDECIDED:
@@ -858,8 +884,12 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
         if t + h >= stop:
             h = stop - t
             at_stop = True
-        err = _rk_step(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws,
-                       fs, sc0, tq)
+        if chained == 0:
+            _start_sincos(x, sc0)
+        err = _rk_step_sc(t, x, h, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol,
+                          ws, fs, sc0, tq)
+        for i in range(6):
+            sc1[i] = ws[SINCOS + i]
         n_steps += 1
         # K[12] is f(t + h, xnew): keep its toe kinematics and forces for the next step
         _, g1, dgT1, dg1 = _toe_ws(xnew, pre, ws)
@@ -1033,6 +1063,12 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 K[0, i] = K[_NS, i]
             g0 = g1; dgT0 = dgT1; dg0 = dg1
             fN0 = fN1; fT0 = fT1; t_k0 = t + h
+            chained += 1
+            if chained < _SC_CHAIN:
+                for i in range(6):
+                    sc0[i] = sc1[i]
+            else:
+                chained = 0
             t = t_piece
             if not takeoff_seen:
                 stats[ST_MAX_DPHI1] = max(stats[ST_MAX_DPHI1], x[5])
@@ -1049,10 +1085,11 @@ def integrate(x, t0, t_end, mode, pre, tk, tf, A, tconst, rtol, atol, hmax, h0,
                 h = h_next
             continue
         # ---- an event at theta = th_ev: recompute the state there by a shorter step ----
+        chained = 0
         he = th_ev * h
         if he > 0.0:
-            _rk_step_call(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol, atol, ws,
-                          fs, sc0, tq)
+            _rk_step_sc_call(t, x, he, mode, pre, tk, tf, A, tconst, K, xs_buf, xnew, rtol,
+                             atol, ws, fs, sc0, tq)
             for i in range(N_STATE):
                 x[i] = xnew[i]
         te = t + he
