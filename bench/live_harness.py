@@ -32,7 +32,9 @@ class HostStalls(threading.Thread):
     sleeps ``tick_s`` at a time and records each wake-up later than ``threshold_s``. No
     thread of the project runs above priority 60, so a late wake-up of this one is time
     the machine gave nobody here: a virtual machine's host taking its vCPUs, not a process
-    of the kick holding its own. Times in s, on the steady clock (``time.monotonic``).
+    of the kick holding its own (or this process's other threads held the GIL it wakes to:
+    keep them waiting on a child meanwhile, as subprocess.run does). Times in s, on the
+    steady clock (``time.monotonic``).
 
     Attributes:
         stalls: ``(steady time at the wake-up, how late)`` of each, s.

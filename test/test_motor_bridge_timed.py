@@ -405,6 +405,12 @@ def test_a_stall_of_the_bridge_itself_is_not_blamed_on_the_monitor():
     source.load(plan, 50.5)
     source.torque(50.51)
     assert not source.timed_out
+    # deactivated and activated again (clear), a plan loaded before the loop's first period:
+    # the loop's pause while inactive is no stall
+    source.clear()
+    source.load(HeldProfile(1060.5, np.array([0.0, 5.0]), np.array([level, level])), 60.0)
+    source.torque(60.01)
+    assert not source.timed_out and source.state.value == "waiting"
 
 
 def test_a_malformed_plan_is_counted_and_never_applied(stand):

@@ -147,11 +147,13 @@ class TimedCommand:
             return tau
 
     def clear(self) -> None:
-        """Zero torque, no plan, nothing to time out (activation)."""
+        """Zero torque, no plan, nothing to time out (activation; the control loop starts
+        again, its gap since the last period before is no stall)."""
         with self._lock:
             self.held.clear()
             self.executor.release()
             self._out = ""
+            self._last_call_s = None
 
     # ---------------------------------------------------------------- inputs
     def on_command(self, tau: Sequence[float], now_s: float) -> None:
