@@ -13,7 +13,8 @@ subscriber (this process: :class:`crash_harness.Harness`, with its unique probe 
 on ``/diagnostics`` every 10 ms) saw more than the writer's loss bound (1.25 x the 0.2 s
 flush period + 0.1 s of scheduling; widened by any stall of the machine itself inside it,
 :meth:`crash_harness.Harness.writer_bound_s`, recorded per trial) before the kill must be
-in the bag, compared decoded
+in the bag (from the bag's first message of its publisher on: what a new recorder had not
+matched yet it never received; counted per trial as ``late_matched_messages``), compared decoded
 by value (:func:`bag_forensics.compare_bag`: CDR padding bytes are not initialised).
 Last, ``kick bag recover`` runs and what it changed is counted; it must not change the
 messages.
@@ -103,6 +104,7 @@ def _check(h: Harness, bag: Path, *, t_up: float, t_kill: float, t_start: float,
             "in_log_order": as_is.in_log_order, "yaml_consistent": as_is.yaml_consistent,
             "closed_with_summary": as_is.summary,
             "checked_probes": cmp.checked_probes, "checked_messages": cmp.checked_messages,
+            "late_matched_messages": cmp.late_matched,
             "loss_window_ms": None if as_is.summary else 1e3 * (t_kill - cmp.newest_ok),
             "in_bag_not_seen_by_watcher": cmp.unseen,
             "missing_messages": len(cmp.missing),

@@ -6,6 +6,7 @@ one message differ by path and carry uninitialised padding), the watcher's probe
 """
 from __future__ import annotations
 
+import math
 import re
 from collections import Counter
 from dataclasses import dataclass
@@ -92,6 +93,8 @@ class BagComparison:
         newest_ok: publish time of the newest probe found in the bag.
         unseen: messages in the bag this watcher never saw (decoded).
         missing: ``(t, topic, canonical)`` of the messages missing from the bag.
+        late_matched: messages seen here in the window before the bag's first message of
+            their publisher (the recorder had not matched it yet): not compared.
     """
 
     problems: list
@@ -100,6 +103,17 @@ class BagComparison:
     newest_ok: float
     unseen: int
     missing: list
+    late_matched: int = 0
+
+
+def _publisher(topic: str, canonical: bytes | None) -> tuple[str, bytes | None]:
+    """Which publisher a message (its :func:`_canonical` form) is of, as far as the window
+    needs: ``/diagnostics`` by the node whose status it carries, other topics by topic."""
+    if topic == "/diagnostics" and canonical is not None:
+        for name in (b"kick_ros/monitor", b"kick_ros/sim_node"):
+            if name in canonical:
+                return topic, name
+    return topic, None
 
 
 def is_probe(topic: str, canonical: bytes | None) -> bool:
@@ -152,8 +166,19 @@ def compare_bag(h: Harness, msgs: Sequence[tuple[str, bytes]], *, t_up: float, t
     # the bag at least as many times as seen. (The optimiser's are left out: a new
     # participant is discovered by the monitor up to ~1 s after this watcher, measured.)
     seen = [(t, *c(topic, data)) for t, topic, data in h.since("raw", t_up)]
-    old = [(t, topic, data) for t, topic, data in seen if t < t_kill - bound
-           and matched(topic, data)]
+    # A publisher counts from the bag's first message of it: a new recorder process on a
+    # loaded machine matched the monitor's /diagnostics writer seconds after the
+    # simulator's (its first 10 messages, never received, were once counted as lost). A
+    # crash loses the newest messages, never a publisher's oldest while its later ones stay.
+    first_in_bag: dict[tuple[str, bytes | None], float] = {}
+    for t, topic, data in seen:
+        if in_bag[(topic, data)] > 0:
+            key = _publisher(topic, data)
+            first_in_bag[key] = min(t, first_in_bag.get(key, t))
+    window = [(t, topic, data) for t, topic, data in seen if t < t_kill - bound
+              and matched(topic, data)]
+    old = [(t, topic, data) for t, topic, data in window
+           if t >= first_in_bag.get(_publisher(topic, data), -math.inf)]
     short = Counter((topic, data) for _, topic, data in old) - in_bag
     missing = [(t, topic, data) for t, topic, data in old if short[(topic, data)] > 0]
     if short:
@@ -169,4 +194,4 @@ def compare_bag(h: Harness, msgs: Sequence[tuple[str, bytes]], *, t_up: float, t
     unseen = sum((in_bag - published).values())
     return BagComparison(problems=problems, checked_probes=len(checked),
                          checked_messages=len(old), newest_ok=newest_ok, unseen=unseen,
-                         missing=missing)
+                         missing=missing, late_matched=len(window) - len(old))
