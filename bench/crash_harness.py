@@ -39,7 +39,8 @@ class Harness:
 
         self._status_values = status_values
         self._Trigger = Trigger
-        self.host_stalls = HostStalls(threshold_s=0.02).__enter__()
+        self.host_stalls = HostStalls(threshold_s=0.02)
+        self.host_stalls.start()
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
         self.node = Node("crash_watcher", context=self.ctx)
@@ -159,7 +160,7 @@ class Harness:
         self.spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
-        self.host_stalls.__exit__(None, None, None)
+        self.host_stalls.stop()
 
     def writer_bound_s(self, t_kill: float) -> tuple[float, float]:
         """The loss bound of a kill at steady ``t_kill``, s: :data:`WRITER_BOUND_S` of the

@@ -70,13 +70,17 @@ class HostStalls(threading.Thread):
         """How much of the steady interval ``[t0, t1]`` the stalls took, s."""
         return sum(max(0.0, min(t1, t) - max(t0, t - late)) for t, late in list(self.stalls))
 
+    def stop(self) -> None:
+        """End the watch (the thread exits within a tick)."""
+        self._stop_event.set()
+        self.join(timeout=1.0)
+
     def __enter__(self) -> "HostStalls":
         self.start()
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        self._stop_event.set()
-        self.join(timeout=1.0)
+        self.stop()
 
     def describe(self) -> str:
         """One line: how many stalls, the longest, under which scheduling."""
